@@ -1,0 +1,40 @@
+# The two commands a user needs: `make demo` and `make test`.  Both create or
+# update .venv from pyproject.toml and build the FMUs first.
+PYTHON ?= python3.11
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+SOURCES := $(shell find components -name '*.py' -o -name '*.c' -o -name '*.h' | grep -v __pycache__)
+
+.PHONY: all venv fmus demo test lint bench clean
+
+all: demo
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+fmus/.built: $(STAMP) $(SOURCES)
+	$(BIN)/slfm build
+	touch $@
+
+fmus: fmus/.built
+
+demo: fmus
+	$(BIN)/slfm demo
+
+test: fmus
+	$(BIN)/python -m pytest -q
+
+lint: $(STAMP)
+	$(BIN)/ruff check components orchestrator tests benchmarks
+
+bench: fmus
+	$(BIN)/python benchmarks/plant_step.py
+
+clean:
+	rm -rf fmus/*.fmu fmus/.built results build *.egg-info

@@ -1,0 +1,284 @@
+/*
+ * The native front of every Python FMU we build: binaries/<platform>/<model>.so.
+ *
+ * It loads pythonfmu's library (shipped beside it as libpythonfmu-export.so)
+ * and forwards every FMI 2.0 call to it, adding two things pythonfmu lacks:
+ *
+ *  1. A clean fmi2Error.  pythonfmu turns any Python exception into fmi2Fatal
+ *     and frees the Python instance, after which fmi2Terminate/FreeInstance
+ *     touch freed objects.  Our Python base never raises into pythonfmu; it
+ *     logs why and sets a per-instance flag that lives here (claimed through
+ *     slfm_claim_error_flag while fmi2Instantiate runs).  The calls below turn
+ *     a set flag into fmi2Error, and the instance stays valid for the
+ *     terminate/free that follow.
+ *
+ *  2. A usable interpreter in hosts that are not Python processes (see
+ *     python_boot.c): libpython promoted to global symbols, the interpreter
+ *     initialised with its own home and the build's site-packages, and
+ *     finalised from atexit on the thread that initialised it.
+ */
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <limits.h>
+#include <pthread.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+
+int slfm_python_boot(const char *resources_dir, char *why, size_t why_len);
+
+typedef struct {
+    fmi2Component inner;
+    int error;
+    fmi2CallbackLogger logger;
+    fmi2ComponentEnvironment env;
+    char *name;
+} Instance;
+
+static void *inner_lib;
+static pthread_mutex_t lock = PTHREAD_MUTEX_INITIALIZER;
+static Instance *pending; /* the instance whose Python object is being built */
+
+__attribute__((visibility("default"))) int *slfm_claim_error_flag(void)
+{
+    return pending ? &pending->error : NULL;
+}
+
+#define INNER(name) static fmi2##name##TYPE *p_##name;
+INNER(GetTypesPlatform) INNER(GetVersion) INNER(SetDebugLogging) INNER(Instantiate)
+INNER(FreeInstance) INNER(SetupExperiment) INNER(EnterInitializationMode)
+INNER(ExitInitializationMode) INNER(Terminate) INNER(Reset) INNER(GetReal)
+INNER(GetInteger) INNER(GetBoolean) INNER(GetString) INNER(SetReal) INNER(SetInteger)
+INNER(SetBoolean) INNER(SetString) INNER(GetFMUstate) INNER(SetFMUstate)
+INNER(FreeFMUstate) INNER(SerializedFMUstateSize) INNER(SerializeFMUstate)
+INNER(DeSerializeFMUstate) INNER(GetDirectionalDerivative) INNER(SetRealInputDerivatives)
+INNER(GetRealOutputDerivatives) INNER(DoStep) INNER(CancelStep) INNER(GetStatus)
+INNER(GetRealStatus) INNER(GetIntegerStatus) INNER(GetBooleanStatus) INNER(GetStringStatus)
+#undef INNER
+
+static int load_inner(char *why, size_t why_len)
+{
+    if (inner_lib) return 0;
+    Dl_info info;
+    if (!dladdr((void *)&load_inner, &info) || !info.dli_fname) {
+        snprintf(why, why_len, "cannot locate the FMU's own binary");
+        return -1;
+    }
+    char path[PATH_MAX];
+    snprintf(path, sizeof path, "%s", info.dli_fname);
+    char *slash = strrchr(path, '/');
+    if (!slash) {
+        snprintf(why, why_len, "unexpected binary path %s", info.dli_fname);
+        return -1;
+    }
+    snprintf(slash + 1, sizeof path - (size_t)(slash + 1 - path), "libpythonfmu-export.so");
+    void *h = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (!h) {
+        snprintf(why, why_len, "cannot load %s: %s", path, dlerror());
+        return -1;
+    }
+#define BIND(name)                                                              \
+    p_##name = (fmi2##name##TYPE *)dlsym(h, "fmi2" #name);                      \
+    if (!p_##name) {                                                            \
+        snprintf(why, why_len, "%s lacks fmi2" #name, path);                    \
+        return -1;                                                              \
+    }
+    BIND(GetTypesPlatform) BIND(GetVersion) BIND(SetDebugLogging) BIND(Instantiate)
+    BIND(FreeInstance) BIND(SetupExperiment) BIND(EnterInitializationMode)
+    BIND(ExitInitializationMode) BIND(Terminate) BIND(Reset) BIND(GetReal)
+    BIND(GetInteger) BIND(GetBoolean) BIND(GetString) BIND(SetReal) BIND(SetInteger)
+    BIND(SetBoolean) BIND(SetString) BIND(GetFMUstate) BIND(SetFMUstate)
+    BIND(FreeFMUstate) BIND(SerializedFMUstateSize) BIND(SerializeFMUstate)
+    BIND(DeSerializeFMUstate) BIND(GetDirectionalDerivative) BIND(SetRealInputDerivatives)
+    BIND(GetRealOutputDerivatives) BIND(DoStep) BIND(CancelStep) BIND(GetStatus)
+    BIND(GetRealStatus) BIND(GetIntegerStatus) BIND(GetBooleanStatus) BIND(GetStringStatus)
+#undef BIND
+    inner_lib = h;
+    return 0;
+}
+
+/* Resource URIs arrive as file:///abs/path[/]; pythonfmu wants the same. */
+static void resources_path(const char *uri, char *out, size_t n)
+{
+    const char *p = uri ? uri : "";
+    if (strncmp(p, "file://", 7) == 0) p += 7;
+    snprintf(out, n, "%s", p);
+    size_t len = strlen(out);
+    while (len > 1 && out[len - 1] == '/') out[--len] = '\0';
+}
+
+static void log_error(fmi2CallbackLogger logger, fmi2ComponentEnvironment env, const char *name,
+                      const char *msg)
+{
+    if (logger) logger(env, name ? name : "", fmi2Error, "logStatusError", "%s", msg);
+    else fprintf(stderr, "%s: %s\n", name ? name : "FMU", msg);
+}
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
+                              fmi2Boolean visible, fmi2Boolean loggingOn)
+{
+    char why[PATH_MAX + 256] = "";
+    fmi2CallbackLogger logger = functions ? functions->logger : NULL;
+    fmi2ComponentEnvironment env = functions ? functions->componentEnvironment : NULL;
+    char resources[PATH_MAX];
+    resources_path(fmuResourceLocation, resources, sizeof resources);
+    if (slfm_python_boot(resources, why, sizeof why) != 0 || load_inner(why, sizeof why) != 0) {
+        log_error(logger, env, instanceName, why);
+        return NULL;
+    }
+    Instance *w = calloc(1, sizeof *w);
+    if (!w) return NULL;
+    w->logger = logger;
+    w->env = env;
+    w->name = strdup(instanceName ? instanceName : "");
+    pthread_mutex_lock(&lock);
+    pending = w;
+    w->inner = p_Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, functions, visible,
+                             loggingOn);
+    pending = NULL;
+    pthread_mutex_unlock(&lock);
+    if (!w->inner) {
+        free(w->name);
+        free(w);
+        return NULL;
+    }
+    return w;
+}
+
+#define W ((Instance *)c)
+#define CHECKED(call)                                                           \
+    do {                                                                        \
+        if (W->error) return fmi2Error;                                         \
+        fmi2Status s_ = (call);                                                 \
+        if (W->error) return fmi2Error;                                         \
+        return s_;                                                              \
+    } while (0)
+
+void fmi2FreeInstance(fmi2Component c)
+{
+    if (!c) return;
+    p_FreeInstance(W->inner);
+    free(W->name);
+    free(W);
+}
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cats[])
+{
+    return p_SetDebugLogging(W->inner, on, n, cats);
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol, fmi2Real start,
+                               fmi2Boolean stopDef, fmi2Real stop)
+{
+    CHECKED(p_SetupExperiment(W->inner, tolDef, tol, start, stopDef, stop));
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) { CHECKED(p_EnterInitializationMode(W->inner)); }
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) { CHECKED(p_ExitInitializationMode(W->inner)); }
+fmi2Status fmi2Terminate(fmi2Component c) { return p_Terminate(W->inner); }
+
+fmi2Status fmi2Reset(fmi2Component c)
+{
+    pthread_mutex_lock(&lock);
+    pending = W; /* pythonfmu builds a new Python object, which claims the flag again */
+    W->error = 0;
+    fmi2Status s = p_Reset(W->inner);
+    pending = NULL;
+    pthread_mutex_unlock(&lock);
+    return W->error ? fmi2Error : s;
+}
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[])
+{
+    return p_GetReal(W->inner, vr, n, v);
+}
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[])
+{
+    return p_GetInteger(W->inner, vr, n, v);
+}
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[])
+{
+    return p_GetBoolean(W->inner, vr, n, v);
+}
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[])
+{
+    return p_GetString(W->inner, vr, n, v);
+}
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[])
+{
+    CHECKED(p_SetReal(W->inner, vr, n, v));
+}
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[])
+{
+    CHECKED(p_SetInteger(W->inner, vr, n, v));
+}
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[])
+{
+    CHECKED(p_SetBoolean(W->inner, vr, n, v));
+}
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[])
+{
+    CHECKED(p_SetString(W->inner, vr, n, v));
+}
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) { return p_GetFMUstate(W->inner, s); }
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) { return p_SetFMUstate(W->inner, s); }
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) { return p_FreeFMUstate(W->inner, s); }
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *n)
+{
+    return p_SerializedFMUstateSize(W->inner, s, n);
+}
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n)
+{
+    return p_SerializeFMUstate(W->inner, s, b, n);
+}
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s)
+{
+    return p_DeSerializeFMUstate(W->inner, b, n, s);
+}
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu,
+                                        const fmi2ValueReference z[], size_t nz, const fmi2Real dv[],
+                                        fmi2Real dz[])
+{
+    return p_GetDirectionalDerivative(W->inner, u, nu, z, nz, dv, dz);
+}
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                       const fmi2Integer order[], const fmi2Real v[])
+{
+    return p_SetRealInputDerivatives(W->inner, vr, n, order, v);
+}
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                        const fmi2Integer order[], fmi2Real v[])
+{
+    return p_GetRealOutputDerivatives(W->inner, vr, n, order, v);
+}
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior)
+{
+    CHECKED(p_DoStep(W->inner, t, h, noSetPrior));
+}
+fmi2Status fmi2CancelStep(fmi2Component c) { return p_CancelStep(W->inner); }
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind k, fmi2Status *v)
+{
+    return p_GetStatus(W->inner, k, v);
+}
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v)
+{
+    return p_GetRealStatus(W->inner, k, v);
+}
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind k, fmi2Integer *v)
+{
+    return p_GetIntegerStatus(W->inner, k, v);
+}
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v)
+{
+    return p_GetBooleanStatus(W->inner, k, v);
+}
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k, fmi2String *v)
+{
+    return p_GetStringStatus(W->inner, k, v);
+}

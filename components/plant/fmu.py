@@ -1,0 +1,57 @@
+"""FMU facade of the flexible-link plant: variables in, PlantModel, variables out."""
+from __future__ import annotations
+
+from ..fmi.base import SlfmSlave, inp, out, param
+from ..params import PHYSICAL, Physical
+from .model import ENCODER_RESOLUTION, PlantModel, Sensors
+
+
+class FlexibleLinkPlant(SlfmSlave):
+    model_description = ("Single-link flexible manipulator on a DC motor: N clamped-free assumed modes, "
+                         "hub friction, voltage saturation, unilateral spring environment, noisy sensors")
+    variables = [
+        *[param(name, default, unit, desc) for name, (default, unit, desc) in PHYSICAL.items()],
+        param("n_modes", 3, None, "number of assumed modes of the link (1..5)", type=int),
+        param("theta_0", 0.0, "rad", "initial hub angle"),
+        param("env_dir", -1, None, "side of the wall: -1 below y_e (the paper's case), +1 above", type=int),
+        param("seed", 0, None, "seed of the sensor-noise generator", type=int),
+        param("theta_resolution", ENCODER_RESOLUTION, "rad", "encoder quantum of theta_meas (0: none)"),
+        param("theta_noise", 0.0, "rad", "standard deviation of Gaussian noise on theta_meas"),
+        param("alpha_noise", 2e-4, "rad", "standard deviation of Gaussian noise on alpha_meas"),
+        param("max_substep", 1e-3, "s", "longest internal integration step"),
+        inp("u", 0.0, "V", "motor voltage request (saturated at u_max)"),
+        inp("env_K_e", 0.0, "N/m", "environment stiffness (0: no environment)"),
+        inp("env_y_e", 0.0, "rad", "environment rest position as a tip angle"),
+        out("theta", "rad", "hub angle"),
+        out("dtheta", "rad/s", "hub angular velocity"),
+        out("alpha", "rad", "tip deflection angle atan(w(l)/l)"),
+        out("dalpha", "rad/s", "rate of the tip deflection angle"),
+        out("y", "rad", "tip angle theta + alpha"),
+        out("f_e", "N", "true contact force on the tip, positive toward increasing y"),
+        out("theta_meas", "rad", "encoder reading of theta (quantised, noisy)"),
+        out("alpha_meas", "rad", "strain-gauge reading of alpha (noisy)"),
+        out("u_applied", "V", "motor voltage after saturation"),
+        out("energy", "J", "mechanical energy of hub and link"),
+    ]
+
+    def setup(self) -> None:
+        phys = Physical(**{name: float(getattr(self, name)) for name in PHYSICAL})
+        self.model = PlantModel(
+            phys, n_modes=self.n_modes, theta_0=self.theta_0, env_dir=self.env_dir, seed=self.seed,
+            sensors=Sensors(self.theta_resolution, self.theta_noise, self.alpha_noise),
+            max_substep=self.max_substep)
+        self._publish()
+
+    def step(self, t: float, h: float) -> None:
+        self.model.step(h, self.u, self.env_K_e, self.env_y_e)
+        self._publish()
+
+    def _publish(self) -> None:
+        m = self.model
+        self.theta, self.dtheta = m.theta, m.dtheta
+        self.alpha, self.dalpha = m.alpha, m.dalpha
+        self.y = self.theta + self.alpha
+        self.f_e = m.f_e
+        self.theta_meas, self.alpha_meas = m.theta_meas, m.alpha_meas
+        self.u_applied = m.u_applied
+        self.energy = m.energy()

@@ -1,0 +1,285 @@
+"""The flexible-link plant: DC motor, hub friction, N clamped-free assumed
+modes and a unilateral spring environment (DESIGN.md sections 2, 3 and 10).
+
+State ``x = [theta, q_1..q_N, theta', q_1'..q_N']``.  The equations of motion
+
+    M [theta'', q''] + C [theta', q'] + K [theta, q] = e_0 (kappa_1 u - A_f tanh(lambda_v theta')) + [l, phi_e] f_e
+
+are linear except for the Coulomb friction and the contact force, both scalar
+functions of the state acting along fixed directions.  That shapes the
+integrator (:class:`ExpRK4`): the linear part and the zero-order-hold voltage
+are propagated exactly with matrix exponentials (so the stiff higher modes set
+no step-size limit and add no error), and the two scalar nonlinearities are
+integrated with a fourth-order integrating-factor Runge-Kutta scheme (Lawson
+RK4).  Each stage needs only three linear functionals of the state (theta,
+tip deflection, theta'), so a step costs one matrix-vector product and a few
+dozen float operations.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import expm
+
+from ..beam import ModalModel, modal_model
+from ..params import Physical
+
+ENCODER_RESOLUTION = 2 * math.pi / 4096  # SRV02 encoder, 4096 counts per turn
+
+# Near zero hub speed the tanh friction is a stiff damper (A_f lambda_v / J_h is
+# about 480 1/s).  Treated explicitly it costs the scheme its order; so a
+# share of its slope is moved into the exactly integrated linear part, picked
+# per step from these values as the one closest to sech^2(lambda_v theta').
+FRICTION_SLOPES = (1.0, 0.6, 0.3, 0.1, 0.0)
+MAX_REFINE = 4  # a step is halved at most this often (1 ms -> 15.6 us)
+
+
+@dataclass(frozen=True)
+class Sensors:
+    theta_resolution: float = ENCODER_RESOLUTION  # encoder quantum [rad]; 0 = none
+    theta_noise: float = 0.0                      # extra Gaussian noise on theta [rad]
+    alpha_noise: float = 2e-4                     # strain-gauge noise on alpha [rad]
+
+    def check(self) -> None:
+        for name in ("theta_resolution", "theta_noise", "alpha_noise"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"parameter {name} = {v!r} must be finite and >= 0")
+
+
+class LinearPart:
+    """Continuous-time matrices of the plant: ``x' = A x + b u + d_f g_f + d_c f_e``."""
+
+    def __init__(self, p: Physical, modes: ModalModel, friction_slope: float = 0.0):
+        n = modes.n_modes + 1
+        M = modes.mass_matrix()
+        Minv = np.linalg.inv(M)
+        K = np.diag(np.concatenate([[0.0], modes.omega**2]))
+        # friction_slope * A_f * lambda_v of the Coulomb term is moved into the
+        # linear part (see FRICTION_SLOPES)
+        self.friction_damping = friction_slope * p.A_f * p.lambda_v
+        C = np.diag(np.concatenate([[p.kappa_2 + p.b_v + self.friction_damping], 2 * p.xi * modes.omega]))
+        A = np.zeros((2 * n, 2 * n))
+        A[:n, n:] = np.eye(n)
+        A[n:, :n] = -Minv @ K
+        A[n:, n:] = -Minv @ C
+        e0 = np.zeros(n)
+        e0[0] = 1.0
+        self.n = n
+        self.A = A
+        self.b = np.concatenate([np.zeros(n), Minv @ e0 * p.kappa_1])
+        self.d_fric = np.concatenate([np.zeros(n), Minv @ e0])  # times the friction remainder
+        self.d_contact = np.concatenate([np.zeros(n), Minv @ np.concatenate([[p.l], modes.phi_e])])
+        # functionals: theta, z = sum(phi_e q)/l (tan of the tip deflection), theta'
+        L = np.zeros((3, 2 * n))
+        L[0, 0] = 1.0
+        L[1, 1:n] = modes.phi_e / p.l
+        L[2, n] = 1.0
+        self.L = L
+
+
+class ExpRK4:
+    """One step of length ``h`` of the exponential (Lawson) RK4 scheme."""
+
+    def __init__(self, lin: LinearPart, h: float):
+        dim = lin.A.shape[0]
+        # exact propagators of the linear part and of a constant input, from
+        # one exponential of the augmented matrix [[A, b], [0, 0]]
+        aug = np.zeros((dim + 1, dim + 1))
+        aug[:dim, :dim] = lin.A
+        aug[:dim, dim] = lin.b
+        full = expm(aug * h)
+        half = expm(aug * (h / 2))
+        E, G = full[:dim, :dim], full[:dim, dim]
+        E2, G2 = half[:dim, :dim], half[:dim, dim]
+        d1, d2 = lin.d_fric, lin.d_contact
+        self.h = h
+        # x_new = P @ [x, u, c1..c6] with c the stage-weighted nonlinear terms
+        self.P = np.column_stack([E, G, E @ d1, E @ d2, E2 @ d1, E2 @ d2, d1, d2])
+        L = lin.L
+        self.LE2 = L @ E2
+        self.LE = L @ E
+        self.LG2 = L @ G2
+        self.LG = L @ G
+        self.LE2d = (L @ (E2 @ d1), L @ (E2 @ d2))
+        self.Ld = (L @ d1, L @ d2)
+
+
+class PlantModel:
+    """The plant as a plain object: parameters in, ``step`` advances, outputs read off."""
+
+    def __init__(self, p: Physical, n_modes: int = 3, theta_0: float = 0.0, env_dir: int = -1,
+                 seed: int = 0, sensors: Sensors = Sensors(), max_substep: float = 1e-3):
+        p.check()
+        sensors.check()
+        if not (isinstance(n_modes, (int, np.integer)) and 1 <= n_modes <= 5):
+            raise ValueError(f"parameter n_modes = {n_modes!r} must be an integer in 1..5")
+        if env_dir not in (-1, 1):
+            raise ValueError(f"parameter env_dir = {env_dir!r} must be -1 (wall below) or +1 (wall above)")
+        if not (math.isfinite(theta_0)):
+            raise ValueError(f"parameter theta_0 = {theta_0!r} is not finite")
+        if not (max_substep > 0 and math.isfinite(max_substep)):
+            raise ValueError(f"parameter max_substep = {max_substep!r} must be > 0")
+        self.p = p
+        self.modes = modal_model(p, int(n_modes))
+        self.lins = [LinearPart(p, self.modes, c) for c in FRICTION_SLOPES]
+        self.lin = self.lins[-1]
+        self.env_dir = int(env_dir)
+        self.sensors = sensors
+        self.max_substep = max_substep
+        self._schemes: dict[tuple[float, int], ExpRK4] = {}
+        self.x = np.zeros(2 * self.lin.n)
+        self.x[0] = theta_0
+        self.rng = np.random.Generator(np.random.PCG64(int(seed)))
+        self.u_applied = 0.0
+        self.K_e = 0.0
+        self.y_e = 0.0
+        self.theta_meas = 0.0
+        self.alpha_meas = 0.0
+        self.measure()
+
+    # -- environment and friction ------------------------------------------------
+    def contact_force(self, y: float) -> float:
+        """Unilateral spring: pushes the tip out of the wall, never pulls."""
+        pen = self.env_dir * (y - self.y_e)
+        if pen <= 0.0 or self.K_e == 0.0:
+            return 0.0
+        return -self.env_dir * self.K_e * self.p.l * pen
+
+    def _g(self, theta: float, z: float, dtheta: float, damping: float = 0.0) -> tuple[float, float]:
+        fric = -self.p.A_f * math.tanh(self.p.lambda_v * dtheta) + damping * dtheta
+        return fric, self.contact_force(theta + math.atan(z))
+
+    # -- stepping ------------------------------------------------------------------
+    def _scheme(self, h: float, i: int) -> ExpRK4:
+        key = (h, i)
+        s = self._schemes.get(key)
+        if s is None:
+            s = self._schemes[key] = ExpRK4(self.lins[i], h)
+        return s
+
+    def _slope_index(self, dtheta: float) -> int:
+        """Index of the friction slope closest to the local slope sech^2(lambda_v theta')."""
+        if self.p.A_f == 0:
+            return len(FRICTION_SLOPES) - 1
+        a = self.p.lambda_v * dtheta
+        local = 0.0 if abs(a) > 20 else 1.0 / math.cosh(a) ** 2
+        return min(range(len(FRICTION_SLOPES)), key=lambda i: abs(FRICTION_SLOPES[i] - local))
+
+    def step(self, h: float, u: float, K_e: float = 0.0, y_e: float = 0.0) -> None:
+        """Advance by ``h`` with voltage request ``u`` held constant and the
+        environment ``(K_e, y_e)`` held constant."""
+        if K_e < 0:
+            raise ValueError(f"input env_K_e = {K_e!r} must be >= 0 (0 means no environment)")
+        umax = self.p.u_max
+        self.u_applied = umax if u > umax else (-umax if u < -umax else float(u))
+        self.K_e, self.y_e = float(K_e), float(y_e)
+        n_sub = max(1, math.ceil(h / self.max_substep - 1e-9))
+        for _ in range(n_sub):
+            self.x = self._advance(self.x, h / n_sub, 0)
+        self.measure()
+
+    def _advance(self, x: np.ndarray, h: float, depth: int) -> np.ndarray:
+        """One step, halved recursively while the friction slope changes
+        within it: the tanh switches over ~1/lambda_v rad/s, often in less
+        than a step, and a fixed step through that loses the scheme's order."""
+        i = self._slope_index(float(x[self.lin.n]))
+        x_new, v_stages = self._substep(self._scheme(h, i), self.lins[i].friction_damping, x, self.u_applied)
+        if depth < MAX_REFINE and any(self._slope_index(v) != i for v in v_stages):
+            x_mid = self._advance(x, h / 2, depth + 1)
+            return self._advance(x_mid, h / 2, depth + 1)
+        return x_new
+
+    def _substep(self, s: ExpRK4, damping: float, x: np.ndarray, u: float):
+        h = s.h
+
+        def g(th, z, dth):
+            return self._g(th, z, dth, damping)
+
+        th, z, dth = float(x[0]), float(self.lin.L[1] @ x), float(x[self.lin.n])
+        f1, c1 = g(th, z, dth)
+        base2 = s.LE2 @ x + s.LG2 * u  # functionals of E(h/2) x + G(h/2) u
+        a1, a2 = s.LE2d
+        v2 = base2 + (0.5 * h) * (f1 * a1 + c1 * a2)
+        f2, c2 = g(v2[0], v2[1], v2[2])
+        dd1, dd2 = s.Ld
+        v3 = base2 + (0.5 * h) * (f2 * dd1 + c2 * dd2)
+        f3, c3 = g(v3[0], v3[1], v3[2])
+        v4 = s.LE @ x + s.LG * u + h * (f3 * a1 + c3 * a2)
+        f4, c4 = g(v4[0], v4[1], v4[2])
+        w = h / 6.0
+        coeffs = np.concatenate([x, [u, w * f1, w * c1, 2 * w * (f2 + f3), 2 * w * (c2 + c3), w * f4, w * c4]])
+        return s.P @ coeffs, (float(v2[2]), float(v3[2]), float(v4[2]))
+
+    # -- outputs ---------------------------------------------------------------------
+    @property
+    def theta(self) -> float:
+        return float(self.x[0])
+
+    @property
+    def dtheta(self) -> float:
+        return float(self.x[self.lin.n])
+
+    def tip_z(self) -> tuple[float, float]:
+        """``z = sum(phi_e q)/l`` and its rate."""
+        n = self.lin.n
+        pe = self.modes.phi_e / self.p.l
+        return float(pe @ self.x[1:n]), float(pe @ self.x[n + 1:])
+
+    @property
+    def alpha(self) -> float:
+        return math.atan(self.tip_z()[0])
+
+    @property
+    def dalpha(self) -> float:
+        z, dz = self.tip_z()
+        return dz / (1.0 + z * z)
+
+    @property
+    def y(self) -> float:
+        return self.theta + self.alpha
+
+    @property
+    def f_e(self) -> float:
+        return self.contact_force(self.y)
+
+    def energy(self) -> float:
+        """Mechanical energy: kinetic of hub and link plus modal strain energy [J]."""
+        n = self.lin.n
+        v = self.x[n:]
+        q = self.x[1:n]
+        return float(0.5 * v @ self.modes.mass_matrix() @ v + 0.5 * np.sum(self.modes.omega**2 * q**2))
+
+    def measure(self) -> None:
+        s = self.sensors
+        th = self.theta
+        if s.theta_noise > 0:
+            th += s.theta_noise * self.rng.standard_normal()
+        if s.theta_resolution > 0:
+            th = s.theta_resolution * round(th / s.theta_resolution)
+        al = self.alpha
+        if s.alpha_noise > 0:
+            al += s.alpha_noise * self.rng.standard_normal()
+        self.theta_meas, self.alpha_meas = th, al
+
+    # -- FMU state -----------------------------------------------------------------------
+    def get_state(self) -> dict:
+        return {"x": self.x.copy(), "rng": self.rng.bit_generator.state, "u_applied": self.u_applied,
+                "K_e": self.K_e, "y_e": self.y_e, "meas": (self.theta_meas, self.alpha_meas)}
+
+    def set_state(self, st: dict) -> None:
+        self.x = np.array(st["x"], dtype=float)
+        self.rng.bit_generator.state = st["rng"]
+        self.u_applied, self.K_e, self.y_e = st["u_applied"], st["K_e"], st["y_e"]
+        self.theta_meas, self.alpha_meas = st["meas"]
+
+    # -- reference dynamics for tests and cross-checks -----------------------------------
+    def rhs(self, x: np.ndarray, u_applied: float) -> np.ndarray:
+        """``x'`` of the full nonlinear model (for scipy reference integration)."""
+        lin = self.lin
+        L = lin.L
+        th, z, dth = L @ x
+        fric, fe = self._g(th, z, dth)
+        return lin.A @ x + lin.b * u_applied + lin.d_fric * fric + lin.d_contact * fe
