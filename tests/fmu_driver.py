@@ -1,0 +1,66 @@
+"""Drive one FMU by variable name through fmpy (for tests of a block alone)."""
+from __future__ import annotations
+
+import shutil
+
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+
+class FmuDriver:
+    def __init__(self, path, instance: str = "inst", t0: float = 0.0):
+        self.path = str(path)
+        self.md = read_model_description(self.path)
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        self.dir = extract(self.path)
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
+                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=instance)
+        self.fmu.instantiate(loggingOn=False)
+        self.fmu.setupExperiment(startTime=t0)
+        self.fmu.enterInitializationMode()
+        self.t = t0
+        self.closed = False
+
+    def set(self, **values) -> None:
+        for name, value in values.items():
+            v = self.vars[name]
+            if v.type == "Real":
+                self.fmu.setReal([v.valueReference], [float(value)])
+            elif v.type == "Integer":
+                self.fmu.setInteger([v.valueReference], [int(value)])
+            elif v.type == "Boolean":
+                self.fmu.setBoolean([v.valueReference], [bool(value)])
+            else:
+                raise TypeError(f"{name}: type {v.type}")
+
+    def get(self, *names):
+        out = []
+        for name in names:
+            v = self.vars[name]
+            if v.type == "Real":
+                out.append(self.fmu.getReal([v.valueReference])[0])
+            elif v.type == "Integer":
+                out.append(self.fmu.getInteger([v.valueReference])[0])
+            else:
+                out.append(self.fmu.getBoolean([v.valueReference])[0])
+        return out[0] if len(out) == 1 else out
+
+    def initialize(self) -> None:
+        self.fmu.exitInitializationMode()
+
+    def step(self, h: float, **inputs) -> None:
+        if inputs:
+            self.set(**inputs)
+        self.fmu.doStep(currentCommunicationPoint=self.t, communicationStepSize=h)
+        self.t += h  # tests only; the orchestrator uses t0 + k*h
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        self.closed = True
+        try:
+            self.fmu.terminate()
+        except Exception:  # noqa: BLE001 - an FMU in error state may refuse terminate
+            pass
+        self.fmu.freeInstance()
+        shutil.rmtree(self.dir, ignore_errors=True)
