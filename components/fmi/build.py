@@ -22,6 +22,7 @@ its zip carries timestamps; ours is reproducible from the sources.
 from __future__ import annotations
 
 import hashlib
+import os
 import importlib
 import shutil
 import subprocess
@@ -143,7 +144,7 @@ def build_fmu(model: str, dest_dir: Path, loader: Path, digest: str | None = Non
     guid = str(uuid.uuid5(uuid.NAMESPACE_URL, f"slfm:{model}:{digest}"))
     dest_dir.mkdir(parents=True, exist_ok=True)
     target = dest_dir / f"{model}.fmu"
-    tmp = target.with_suffix(".fmu.tmp")
+    tmp = target.with_name(f".{model}.{os.getpid()}.tmp")  # concurrent builds never share a file
     pyfmu_dir = Path(pythonfmu.__file__).parent
     with zipfile.ZipFile(tmp, "w") as zf:
         _add(zf, "modelDescription.xml", _model_description(model, module, guid))
