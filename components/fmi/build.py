@@ -49,6 +49,15 @@ CATALOG: dict[str, str] = {
     "TTARC": "ttarc.fmu",
 }
 
+# Small blocks for the orchestrator's tests and benchmark; built on request
+# into a directory of the caller's choice, never into fmus/.
+TEST_CATALOG: dict[str, str] = {
+    "Gain": "testing.blocks",
+    "UnitDelay": "testing.blocks",
+    "Integrator": "testing.blocks",
+    "FaultInjector": "testing.blocks",
+}
+
 _ZIP_DATE = (2020, 1, 1, 0, 0, 0)
 
 
@@ -134,10 +143,12 @@ def _add(zf: zipfile.ZipFile, arcname: str, data: bytes) -> None:
     zf.writestr(info, data)
 
 
-def build_fmu(model: str, dest_dir: Path, loader: Path, digest: str | None = None) -> Path:
-    if model not in CATALOG:
-        raise BuildError(f"unknown model {model!r}; known: {', '.join(CATALOG)}")
-    module = CATALOG[model]
+def build_fmu(model: str, dest_dir: Path, loader: Path, digest: str | None = None,
+              catalog: dict[str, str] | None = None) -> Path:
+    catalog = CATALOG if catalog is None else catalog
+    if model not in catalog:
+        raise BuildError(f"unknown model {model!r}; known: {', '.join(catalog)}")
+    module = catalog[model]
     digest = digest or source_hash()
     pkg = f"slfm_{model}_{digest[:10]}"
     slave = f"{pkg}_slave"
@@ -165,9 +176,10 @@ def build_fmu(model: str, dest_dir: Path, loader: Path, digest: str | None = Non
     return target
 
 
-def build_all(dest_dir: Path, models: list[str] | None = None) -> list[Path]:
-    models = models or available_models()
+def build_all(dest_dir: Path, models: list[str] | None = None,
+              catalog: dict[str, str] | None = None) -> list[Path]:
+    models = models or (available_models() if catalog is None else list(catalog))
     digest = source_hash()
     with tempfile.TemporaryDirectory(prefix="slfm_build_") as td:
         loader = compile_loader(Path(td) / "loader.so")
-        return [build_fmu(m, Path(dest_dir), loader, digest) for m in models]
+        return [build_fmu(m, Path(dest_dir), loader, digest, catalog) for m in models]

@@ -1,0 +1,1 @@
+"""Small FMUs for the orchestrator's tests and benchmark (never shipped in fmus/)."""

@@ -1,0 +1,105 @@
+"""Trivial blocks with outputs known in closed form, so the orchestrator's
+tests can check co-simulation semantics value by value.
+
+Timing convention of every block (that of our base class): outputs are
+computed in ``setup()`` (fmi2ExitInitializationMode) and at the end of each
+``doStep``, from the inputs held constant over the step.  Setting an input
+never changes an output until the next step.
+"""
+from __future__ import annotations
+
+import math
+
+from ..fmi.base import BlockError, SlfmSlave, Var, inp, out, param
+
+
+class Gain(SlfmSlave):
+    """``y = k*u``, also at initialisation (a direct feedthrough)."""
+
+    model_description = "Static gain y = k*u (orchestrator test block)"
+    variables = [
+        param("k", 1.0, "1", "gain"),
+        inp("u", 0.0, "1", "input"),
+        out("y", "1", "k*u"),
+    ]
+
+    def setup(self) -> None:
+        self.y = self.k * self.u
+
+    def step(self, t: float, h: float) -> None:
+        self.y = self.k * self.u
+
+    def get_state(self) -> dict:
+        return {}
+
+
+class UnitDelay(SlfmSlave):
+    """``y(t_{k+1}) = u(t_k)``, ``y(t_0) = y0``: no feedthrough, not even at initialisation."""
+
+    model_description = "Unit delay y(t+h) = u(t) (orchestrator test block)"
+    variables = [
+        param("y0", 0.0, "1", "output at the start time"),
+        inp("u", 0.0, "1", "input"),
+        out("y", "1", "the input held during the previous step"),
+    ]
+
+    def setup(self) -> None:
+        self.y = self.y0
+
+    def step(self, t: float, h: float) -> None:
+        self.y = self.u
+
+    def get_state(self) -> dict:
+        return {}
+
+
+class Integrator(SlfmSlave):
+    """``y' = u`` integrated exactly for an input held over each step."""
+
+    model_description = "Integrator y' = u (orchestrator test block)"
+    variables = [
+        param("y0", 0.0, "rad", "initial value"),
+        param("seed", 0, None, "unused; lets tests check the scenario seed", type=int),
+        inp("u", 0.0, "rad/s", "rate"),
+        out("y", "rad", "integral of u"),
+        out("steps", None, "number of steps taken", start=0, type=int),
+    ]
+
+    def setup(self) -> None:
+        self.y = self.y0
+        self.steps = 0
+
+    def step(self, t: float, h: float) -> None:
+        self.y = self.y + h * self.u
+        self.steps = self.steps + 1
+
+    def get_state(self) -> dict:
+        return {}
+
+
+class FaultInjector(SlfmSlave):
+    """``y = u`` until ``t_fail``; from the first step ending at or after
+    ``t_fail`` on it fails as ``mode`` says: 1 fmi2Error, 2 y = NaN, 3 y = +inf."""
+
+    model_description = "Pass-through that fails at a given time (orchestrator test block)"
+    variables = [
+        param("t_fail", 1.0, "s", "time of the fault"),
+        param("mode", 1, None, "0 none, 1 fmi2Error, 2 NaN output, 3 infinite output", type=int),
+        inp("u", 0.0, "1", "input"),
+        Var("flag", "input", 0, None, "an Integer input (for type checks)", type=int),
+        out("y", "1", "u, until the fault"),
+    ]
+
+    def setup(self) -> None:
+        self.y = self.u
+
+    def step(self, t: float, h: float) -> None:
+        if self.mode and t + h >= self.t_fail - 1e-12:
+            if self.mode == 1:
+                raise BlockError(f"injected fault at t = {t + h:.6g} s")
+            self.y = math.nan if self.mode == 2 else math.inf
+            return
+        self.y = self.u
+
+    def get_state(self) -> dict:
+        return {}
