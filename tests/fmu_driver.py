@@ -4,7 +4,7 @@ from __future__ import annotations
 import shutil
 
 from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 
 
 class FmuDriver:
@@ -15,11 +15,25 @@ class FmuDriver:
         self.dir = extract(self.path)
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
                              modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=instance)
-        self.fmu.instantiate(loggingOn=False)
+        self.log: list[tuple[int, str]] = []  # (status, message) of every log call
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(self._logger)
+        cb.allocateMemory = defaultCallbacks.allocateMemory
+        cb.freeMemory = defaultCallbacks.freeMemory
+        cb.stepFinished = defaultCallbacks.stepFinished
+        cb.componentEnvironment = None
+        self._callbacks = cb  # ctypes must keep it alive as long as the instance
+        self.fmu.instantiate(callbacks=cb, loggingOn=True)
         self.fmu.setupExperiment(startTime=t0)
         self.fmu.enterInitializationMode()
         self.t = t0
         self.closed = False
+
+    def _logger(self, env, instance, status, category, message):
+        self.log.append((int(status), message.decode("utf-8", "replace")))
+
+    def log_text(self) -> str:
+        return "\n".join(m for _, m in self.log)
 
     def set(self, **values) -> None:
         for name, value in values.items():

@@ -112,7 +112,15 @@ static void resources_path(const char *uri, char *out, size_t n)
 static void log_error(fmi2CallbackLogger logger, fmi2ComponentEnvironment env, const char *name,
                       const char *msg)
 {
-    if (logger) logger(env, name ? name : "", fmi2Error, "logStatusError", "%s", msg);
+    /* the message is passed as the format: some importers (fmpy) read only the format */
+    char safe[2 * PATH_MAX + 512];
+    size_t j = 0;
+    for (size_t i = 0; msg[i] && j + 2 < sizeof safe; i++) {
+        if (msg[i] == '%') safe[j++] = '%';
+        safe[j++] = msg[i];
+    }
+    safe[j] = '\0';
+    if (logger) logger(env, name ? name : "", fmi2Error, "logStatusError", safe);
     else fprintf(stderr, "%s: %s\n", name ? name : "FMU", msg);
 }
 
