@@ -17,6 +17,7 @@ dozen float operations.
 """
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -33,7 +34,9 @@ ENCODER_RESOLUTION = 2 * math.pi / 4096  # SRV02 encoder, 4096 counts per turn
 # share of its slope is moved into the exactly integrated linear part, picked
 # per step from these values as the one closest to sech^2(lambda_v theta').
 FRICTION_SLOPES = (1.0, 0.6, 0.3, 0.1, 0.0)
-MAX_REFINE = 4  # a step is halved at most this often (1 ms -> 15.6 us)
+# FRICTION_SLOPES is decreasing; bisecting its negated midpoints finds the closest slope
+_SLOPE_MIDPOINTS = [-(a + b) / 2 for a, b in zip(FRICTION_SLOPES, FRICTION_SLOPES[1:])]
+MAX_REFINE = 4  # a step is halved at most this often (1 ms -> 62.5 us)
 
 
 @dataclass(frozen=True)
@@ -127,6 +130,9 @@ class PlantModel:
         self.lins = [LinearPart(p, self.modes, c) for c in FRICTION_SLOPES]
         self.lin = self.lins[-1]
         self.env_dir = int(env_dir)
+        self._lambda_v = p.lambda_v
+        self._has_friction = p.A_f > 0
+        self._no_slope = len(FRICTION_SLOPES) - 1
         self.sensors = sensors
         self.max_substep = max_substep
         self._schemes: dict[tuple[float, int], ExpRK4] = {}
@@ -162,11 +168,10 @@ class PlantModel:
 
     def _slope_index(self, dtheta: float) -> int:
         """Index of the friction slope closest to the local slope sech^2(lambda_v theta')."""
-        if self.p.A_f == 0:
-            return len(FRICTION_SLOPES) - 1
-        a = self.p.lambda_v * dtheta
-        local = 0.0 if abs(a) > 20 else 1.0 / math.cosh(a) ** 2
-        return min(range(len(FRICTION_SLOPES)), key=lambda i: abs(FRICTION_SLOPES[i] - local))
+        a = self._lambda_v * dtheta
+        if a > 20.0 or a < -20.0:
+            return self._no_slope
+        return bisect.bisect_left(_SLOPE_MIDPOINTS, -1.0 / math.cosh(a) ** 2) if self._has_friction else self._no_slope
 
     def step(self, h: float, u: float, K_e: float = 0.0, y_e: float = 0.0) -> None:
         """Advance by ``h`` with voltage request ``u`` held constant and the
