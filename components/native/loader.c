@@ -99,13 +99,31 @@ static int load_inner(char *why, size_t why_len)
     return 0;
 }
 
-/* Resource URIs arrive as file:///abs/path[/]; pythonfmu wants the same. */
+static int hex(int c)
+{
+    return c >= '0' && c <= '9' ? c - '0' : c >= 'a' && c <= 'f' ? c - 'a' + 10 : c >= 'A' && c <= 'F' ? c - 'A' + 10 : -1;
+}
+
+/* Resource URIs arrive as file:///abs/path, file://localhost/abs/path or
+ * file:/abs/path, percent-encoded (RFC 3986; FMI 2.0 section 2.1.7).
+ * pythonfmu strips only "file://" and decodes only %20, so it is handed the
+ * decoded path itself, which it passes through unchanged. */
 static void resources_path(const char *uri, char *out, size_t n)
 {
     const char *p = uri ? uri : "";
-    if (strncmp(p, "file://", 7) == 0) p += 7;
-    snprintf(out, n, "%s", p);
-    size_t len = strlen(out);
+    if (strncmp(p, "file://localhost/", 17) == 0) p += 16;
+    else if (strncmp(p, "file://", 7) == 0) p += 7;
+    else if (strncmp(p, "file:", 5) == 0) p += 5;
+    size_t len = 0;
+    for (; *p && len + 1 < n; p++) {
+        if (p[0] == '%' && hex(p[1]) >= 0 && hex(p[2]) >= 0) {
+            out[len++] = (char)(hex(p[1]) * 16 + hex(p[2]));
+            p += 2;
+        } else {
+            out[len++] = *p;
+        }
+    }
+    out[len] = '\0';
     while (len > 1 && out[len - 1] == '/') out[--len] = '\0';
 }
 
@@ -136,19 +154,23 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     fmi2ComponentEnvironment env = functions ? functions->componentEnvironment : NULL;
     char resources[PATH_MAX];
     resources_path(fmuResourceLocation, resources, sizeof resources);
+    /* one lock for boot and instantiate: hosts may instantiate from several threads */
+    pthread_mutex_lock(&lock);
     if (slfm_python_boot(resources, why, sizeof why) != 0 || load_inner(why, sizeof why) != 0) {
+        pthread_mutex_unlock(&lock);
         log_error(logger, env, instanceName, why);
         return NULL;
     }
     Instance *w = calloc(1, sizeof *w);
-    if (!w) return NULL;
+    if (!w) {
+        pthread_mutex_unlock(&lock);
+        return NULL;
+    }
     w->logger = logger;
     w->env = env;
     w->name = strdup(instanceName ? instanceName : "");
-    pthread_mutex_lock(&lock);
     pending = w;
-    w->inner = p_Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, functions, visible,
-                             loggingOn);
+    w->inner = p_Instantiate(instanceName, fmuType, fmuGUID, resources, functions, visible, loggingOn);
     pending = NULL;
     pthread_mutex_unlock(&lock);
     if (!w->inner) {

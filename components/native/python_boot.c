@@ -9,8 +9,16 @@
  *     pythonfmu and numpy's extension modules resolve against it;
  *   - initialise the interpreter with the recorded home (otherwise it derives
  *     one from the host executable and PATH and may pick up another
- *     installation's standard library) and put the recorded site-packages on
- *     sys.path;
+ *     installation's standard library), ignoring PYTHON* variables of the
+ *     host's environment (a tool's own PYTHONHOME/PYTHONPATH would point at
+ *     another interpreter) and without the base installation's site-packages,
+ *     then add the recorded site-packages with site.addsitedir: sys.path is
+ *     then what the build's (virtual-environment) python has, .pth files
+ *     included, and a numpy in the base installation cannot shadow the
+ *     build's;
+ *   - pin this library (RTLD_NODELETE): glibc runs a shared library's atexit
+ *     handlers when it is dlclose'd, and a tool that unloads FMUs one by one
+ *     would otherwise finalise the interpreter under the FMUs still loaded;
  *   - finalise it from an atexit handler on the initialising thread: pythonfmu
  *     then sees an initialised interpreter and never finalises it itself (its
  *     worker-thread Py_Finalize segfaults with numpy loaded), and never
@@ -23,6 +31,7 @@
 #define _GNU_SOURCE
 #include <dlfcn.h>
 #include <limits.h>
+#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -38,12 +47,15 @@ typedef void *py_save(void);
 typedef void py_restore(void *);
 
 static void *saved_thread;
+static pthread_t init_thread;
 static py_restore *p_restore;
 static py_void_void *p_finalize;
 
 static void finalize_at_exit(void)
 {
-    if (p_restore && p_finalize) {
+    /* Py_Finalize belongs on the thread that initialised; a host that exits
+     * from another thread gets the pre-finalisation behaviour instead */
+    if (p_restore && p_finalize && pthread_equal(pthread_self(), init_thread)) {
         p_restore(saved_thread);
         p_finalize();
     }
@@ -68,7 +80,7 @@ int slfm_python_boot(const char *resources, char *why, size_t why_len)
         return -1;
     }
     char lib[PATH_MAX] = "", home[PATH_MAX] = "", line[PATH_MAX];
-    char code[16 * PATH_MAX] = "import sys\n";
+    char code[16 * PATH_MAX] = "import sys, site\n";
     if (!fgets(lib, sizeof lib, f) || !fgets(home, sizeof home, f)) {
         fclose(f);
         snprintf(why, why_len, "%s: expected libpython path and home on its first two lines", cfg);
@@ -81,7 +93,7 @@ int slfm_python_boot(const char *resources, char *why, size_t why_len)
         if (!*line) continue;
         size_t used = strlen(code);
         /* repr-safe enough: paths we write never contain quotes or backslashes */
-        snprintf(code + used, sizeof code - used, "sys.path.append(r'''%s''')\n", line);
+        snprintf(code + used, sizeof code - used, "site.addsitedir(r'''%s''')\n", line);
     }
     fclose(f);
 
@@ -103,6 +115,12 @@ int slfm_python_boot(const char *resources, char *why, size_t why_len)
         return -1;
     }
     if (!is_init()) {
+        /* the legacy flags, read by Py_InitializeEx: the FMU's file, not the
+         * host's environment, says which interpreter and packages it uses */
+        int *no_site = (int *)dlsym(h, "Py_NoSiteFlag");
+        int *ignore_env = (int *)dlsym(h, "Py_IgnoreEnvironmentFlag");
+        if (no_site) *no_site = 1;
+        if (ignore_env) *ignore_env = 1;
         static wchar_t *whome; /* must outlive the interpreter */
         whome = decode(home, NULL);
         if (!whome) {
@@ -111,12 +129,19 @@ int slfm_python_boot(const char *resources, char *why, size_t why_len)
         }
         sethome(whome);
         init_ex(0);
-        if (run(code) != 0) {
-            snprintf(why, why_len, "cannot extend sys.path from %s", cfg);
+        int bad_path = run(code) != 0;
+        saved_thread = save(); /* release the GIL: pythonfmu takes it per call */
+        init_thread = pthread_self();
+        Dl_info self;
+        if (dladdr((void *)&finalize_at_exit, &self) && self.dli_fname)
+            dlopen(self.dli_fname, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE);
+        atexit(finalize_at_exit);
+        if (bad_path) {
+            /* the interpreter stays up and owned by us; the next instantiate will not retry */
+            snprintf(why, why_len, "cannot add the site-packages listed in %s (traceback on stderr)", cfg);
+            booted = 1;
             return -1;
         }
-        saved_thread = save(); /* release the GIL: pythonfmu takes it per call */
-        atexit(finalize_at_exit);
     }
     booted = 1;
     return 0;
