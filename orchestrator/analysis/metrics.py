@@ -1,0 +1,147 @@
+"""Metrics of a compliance-control run (issue: the paper's experiments).
+
+Column names follow the paper scenarios: ``traj``, ``imp``, ``ttarc``, ``plant``, ``obs``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from components.beam import modal_model
+from components.params import Physical
+
+STEADY_WINDOW = 0.3  # s: steady force is the mean over the last 0.3 s of a contact window
+
+
+def analytic_steady_force(K_e: float, K_d: float, y_e: float, y_d: float, gamma: float,
+                          p: Physical = Physical(), n_modes: int = 3) -> float:
+    """DESIGN.md section 11: wall on the negative side, exact inner loop, f_e_hat = f_e.
+
+    ``c = (1-Gamma) sum(phi_ie^2/omega_i^2)/l`` is the tip compliance seen through y_G.
+    """
+    m = modal_model(p, n_modes)
+    c = (1.0 - gamma) * float(np.sum(m.phi_e**2 / m.omega**2)) / p.l
+    return K_e * p.l * (y_e - y_d) / (1.0 + K_e / K_d + K_e * p.l * c)
+
+
+def col(data: np.ndarray, name: str) -> np.ndarray:
+    if name not in data.dtype.names:
+        raise KeyError(f"result has no column {name!r}; it has {', '.join(data.dtype.names)}")
+    return np.asarray(data[name], dtype=float)
+
+
+def contact_windows(data: np.ndarray, k_col: str = "plant.env_K_e") -> list[tuple[float, float]]:
+    """Intervals where the environment is present (env_K_e > 0), from the recorded input."""
+    t = col(data, "time")
+    on = col(data, k_col) > 0
+    edges = np.flatnonzero(np.diff(on.astype(int)))
+    windows, start = [], (t[0] if on[0] else None)
+    for i in edges:
+        if not on[i]:
+            start = t[i + 1]
+        else:
+            windows.append((start, t[i]))
+            start = None
+    if start is not None:
+        windows.append((start, t[-1]))
+    return windows
+
+
+@dataclass
+class ContactMetrics:
+    window: tuple[float, float]
+    y_e: float
+    K_e: float
+    steady_force: float
+    analytic_force: float | None
+    error_pct: float | None
+    penetration: float           # y_e - y, mean over the steady window [rad]
+    peak_force: float
+    overshoot_pct: float
+    true_onset: float | None     # first t with f_e > 0 in the window
+    detected_onset: float | None  # first rising edge of obs.contact in the window
+    force_estimate_rms: float | None  # RMS(f_e_hat - f_e) while f_e > 0
+
+
+def contact_metrics(data: np.ndarray, K_d: float | None = None, gamma: float | None = None,
+                    y_d_hold: float | None = None, p: Physical = Physical(), n_modes: int = 3,
+                    observer: str = "obs") -> list[ContactMetrics]:
+    t = col(data, "time")
+    f = col(data, "plant.f_e")
+    y = col(data, "plant.y")
+    out = []
+    for (t0, t1) in contact_windows(data):
+        inw = (t >= t0) & (t <= t1)
+        steady = inw & (t >= t1 - STEADY_WINDOW)
+        K_e = float(np.median(col(data, "plant.env_K_e")[inw]))
+        y_e = float(np.median(col(data, "plant.env_y_e")[inw]))
+        f_ss = float(np.mean(f[steady]))
+        analytic = err = None
+        if K_d is not None and gamma is not None:
+            yd = float(np.mean(col(data, "traj.y_d")[steady])) if y_d_hold is None else y_d_hold
+            analytic = analytic_steady_force(K_e, K_d, y_e, yd, gamma, p, n_modes)
+            err = 100.0 * (f_ss - analytic) / analytic
+        peak = float(np.max(f[inw]))
+        touching = np.flatnonzero(inw & (f > 0))
+        true_onset = float(t[touching[0]]) if touching.size else None
+        detected = rms = None
+        if f"{observer}.contact" in data.dtype.names:
+            c = col(data, f"{observer}.contact") > 0.5
+            rising = np.flatnonzero(inw[1:] & c[1:] & ~c[:-1]) + 1
+            detected = float(t[rising[0]]) if rising.size else None
+        if f"{observer}.f_e_hat" in data.dtype.names and touching.size:
+            rms = float(np.sqrt(np.mean((col(data, f"{observer}.f_e_hat")[touching] - f[touching]) ** 2)))
+        out.append(ContactMetrics(
+            window=(float(t0), float(t1)), y_e=y_e, K_e=K_e, steady_force=f_ss, analytic_force=analytic,
+            error_pct=err, penetration=float(np.mean(y_e - y[steady])), peak_force=peak,
+            overshoot_pct=100.0 * (peak - f_ss) / f_ss if f_ss > 0 else math.nan,
+            true_onset=true_onset, detected_onset=detected, force_estimate_rms=rms))
+    return out
+
+
+def transitions(data: np.ndarray, tol: float = 1e-9) -> list[tuple[float, float]]:
+    """(start, end) of each move of the reference, from traj.dy_d."""
+    t = col(data, "time")
+    moving = np.abs(col(data, "traj.dy_d")) > tol
+    edges = np.flatnonzero(np.diff(moving.astype(int)))
+    out, start = [], None
+    for i in edges:
+        if not moving[i]:
+            start = t[i + 1]
+        elif start is not None:
+            out.append((float(start), float(t[i])))
+            start = None
+    return out
+
+
+@dataclass
+class FreeMotionMetrics:
+    tracking_rms: float         # RMS(y_G - y_r) over the run [rad] (ttarc.e_r)
+    tip_rms: float              # RMS(y - y_d) over the run [rad]
+    steady_errors: list[float]  # |y - y_d| 0.5 s after each transition ends [rad]
+    residual_vibration: float   # RMS of alpha over 0.1..1.0 s after each move ends [rad]
+
+
+def free_motion_metrics(data: np.ndarray, settle: float = 0.5, window: tuple[float, float] = (0.1, 1.0)
+                        ) -> FreeMotionMetrics:
+    t = col(data, "time")
+    y, yd, alpha = col(data, "plant.y"), col(data, "traj.y_d"), col(data, "plant.alpha")
+    e_r = col(data, "ttarc.e_r") if "ttarc.e_r" in data.dtype.names else y - yd
+    steady, resid = [], []
+    for _, end in transitions(data):
+        k = int(np.searchsorted(t, end + settle))
+        if k < len(t):
+            steady.append(float(abs(y[k] - yd[k])))
+        sel = (t >= end + window[0]) & (t <= end + window[1])
+        if sel.any():
+            resid.append(alpha[sel])
+    rv = float(np.sqrt(np.mean(np.concatenate(resid) ** 2))) if resid else math.nan
+    return FreeMotionMetrics(tracking_rms=float(np.sqrt(np.mean(e_r**2))),
+                             tip_rms=float(np.sqrt(np.mean((y - yd) ** 2))),
+                             steady_errors=steady, residual_vibration=rv)
+
+
+def as_dict(obj) -> dict:
+    return asdict(obj)
