@@ -12,7 +12,13 @@
  *     a set flag into fmi2Error, and the instance stays valid for the
  *     terminate/free that follow.
  *
- *  2. A usable interpreter in hosts that are not Python processes (see
+ *  2. Errors that reach the host's logger.  pythonfmu drops every message,
+ *     errors included, unless the host turned debug logging on, so a tool
+ *     with logging off would see fmi2Error and no reason.  pythonfmu is given
+ *     our logger with logging always on; it forwards warnings and errors
+ *     always, and the rest as the host's fmi2SetDebugLogging asks.
+ *
+ *  3. A usable interpreter in hosts that are not Python processes (see
  *     python_boot.c): libpython promoted to global symbols, the interpreter
  *     initialised with its own home and the build's site-packages, and
  *     finalised from atexit on the thread that initialised it.
@@ -29,12 +35,18 @@
 
 int slfm_python_boot(const char *resources_dir, char *why, size_t why_len);
 
+#define MAX_CATEGORIES 16
+
 typedef struct {
     fmi2Component inner;
     int error;
     fmi2CallbackLogger logger;
     fmi2ComponentEnvironment env;
     char *name;
+    fmi2CallbackFunctions inner_callbacks; /* what pythonfmu sees; it keeps the pointer */
+    int debug_logging;
+    size_t n_categories;
+    char *categories[MAX_CATEGORIES];
 } Instance;
 
 static void *inner_lib;
@@ -142,6 +154,27 @@ static void log_error(fmi2CallbackLogger logger, fmi2ComponentEnvironment env, c
     else fprintf(stderr, "%s: %s\n", name ? name : "FMU", msg);
 }
 
+static void clear_categories(Instance *w)
+{
+    for (size_t i = 0; i < w->n_categories; i++) free(w->categories[i]);
+    w->n_categories = 0;
+}
+
+static void forward_log(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status,
+                        fmi2String category, fmi2String message, ...)
+{
+    Instance *w = env;
+    if (!w->logger) return;
+    int wanted = status >= fmi2Warning;
+    if (!wanted && w->debug_logging) {
+        wanted = w->n_categories == 0;
+        for (size_t i = 0; !wanted && i < w->n_categories; i++)
+            wanted = category && strcmp(category, w->categories[i]) == 0;
+    }
+    /* pythonfmu passes the Python text as the format; "%s" keeps a '%' in it literal */
+    if (wanted) w->logger(w->env, name, status, category, "%s", message ? message : "");
+}
+
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
 
@@ -169,8 +202,13 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     w->logger = logger;
     w->env = env;
     w->name = strdup(instanceName ? instanceName : "");
+    w->debug_logging = loggingOn;
+    if (functions) w->inner_callbacks = *functions;
+    w->inner_callbacks.logger = forward_log;
+    w->inner_callbacks.componentEnvironment = w;
     pending = w;
-    w->inner = p_Instantiate(instanceName, fmuType, fmuGUID, resources, functions, visible, loggingOn);
+    w->inner = p_Instantiate(instanceName, fmuType, fmuGUID, resources, &w->inner_callbacks, visible,
+                             fmi2True);
     pending = NULL;
     pthread_mutex_unlock(&lock);
     if (!w->inner) {
@@ -194,13 +232,18 @@ void fmi2FreeInstance(fmi2Component c)
 {
     if (!c) return;
     p_FreeInstance(W->inner);
+    clear_categories(W);
     free(W->name);
     free(W);
 }
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cats[])
 {
-    return p_SetDebugLogging(W->inner, on, n, cats);
+    clear_categories(W);
+    W->debug_logging = on;
+    for (size_t i = 0; on && cats && i < n && i < MAX_CATEGORIES; i++)
+        if (cats[i]) W->categories[W->n_categories++] = strdup(cats[i]);
+    return fmi2OK; /* pythonfmu's own logger stays fully on; forward_log filters */
 }
 
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol, fmi2Real start,
