@@ -171,8 +171,26 @@ static void forward_log(fmi2ComponentEnvironment env, fmi2String name, fmi2Statu
         for (size_t i = 0; !wanted && i < w->n_categories; i++)
             wanted = category && strcmp(category, w->categories[i]) == 0;
     }
-    /* pythonfmu passes the Python text as the format; "%s" keeps a '%' in it literal */
-    if (wanted) w->logger(w->env, name, status, category, "%s", message ? message : "");
+    if (!wanted) return;
+    /* The text goes out as the format itself: hosts such as fmpy show the
+     * format and ignore the arguments.  A '%' is doubled for the hosts that
+     * do format it. */
+    const char *m = message ? message : "";
+    if (!strchr(m, '%')) {
+        w->logger(w->env, name, status, category, m);
+        return;
+    }
+    size_t n = strlen(m);
+    char *esc = malloc(2 * n + 1);
+    if (!esc) return;
+    char *q = esc;
+    for (const char *p = m; *p; p++) {
+        *q++ = *p;
+        if (*p == '%') *q++ = '%';
+    }
+    *q = '\0';
+    w->logger(w->env, name, status, category, esc);
+    free(esc);
 }
 
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
