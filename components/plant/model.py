@@ -26,6 +26,7 @@ from scipy.linalg import expm
 
 from ..beam import ModalModel, modal_model
 from ..params import Physical
+from .noise import Xoshiro256
 
 ENCODER_RESOLUTION = 2 * math.pi / 4096  # SRV02 encoder, 4096 counts per turn
 
@@ -138,7 +139,8 @@ class PlantModel:
         self._schemes: dict[tuple[float, int], ExpRK4] = {}
         self.x = np.zeros(2 * self.lin.n)
         self.x[0] = theta_0
-        self.rng = np.random.Generator(np.random.PCG64(int(seed)))
+        # a generator the native plant reproduces bit for bit (see noise.py)
+        self.rng = Xoshiro256(int(seed))
         self.u_applied = 0.0
         self.K_e = 0.0
         self.y_e = 0.0
@@ -271,12 +273,12 @@ class PlantModel:
 
     # -- FMU state -----------------------------------------------------------------------
     def get_state(self) -> dict:
-        return {"x": self.x.copy(), "rng": self.rng.bit_generator.state, "u_applied": self.u_applied,
+        return {"x": self.x.copy(), "rng": self.rng.state, "u_applied": self.u_applied,
                 "K_e": self.K_e, "y_e": self.y_e, "meas": (self.theta_meas, self.alpha_meas)}
 
     def set_state(self, st: dict) -> None:
         self.x = np.array(st["x"], dtype=float)
-        self.rng.bit_generator.state = st["rng"]
+        self.rng.state = tuple(st["rng"])
         self.u_applied, self.K_e, self.y_e = st["u_applied"], st["K_e"], st["y_e"]
         self.theta_meas, self.alpha_meas = st["meas"]
 
