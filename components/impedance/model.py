@@ -1,0 +1,92 @@
+"""Cartesian impedance filter (DESIGN.md section 6, paper eq. 31).
+
+    M_d (x_r'' - x_d'') + B_d (x_r' - x_d') + K_d (x_r - x_d) = f_e,   x = l y
+
+is a second-order filter on the deviation ``e = y_r - y_d`` alone:
+
+    M_d l e'' + B_d l e' + K_d l e = f_e
+
+so the reference ``y_d`` never passes through a numerical integrator: it is
+added back at the output, ``y_r = y_d + e``.  With no force ``e`` stays exactly
+0.0 and ``y_r`` is ``y_d`` bit for bit.  The state ``[e, e']`` is propagated
+exactly with the matrix exponential of the 2x2 system under a zero-order-hold
+``f_e`` (computed once per step size), so the step response is exact for any
+communication step and the filter is unconditionally stable.
+
+Sign (DESIGN.md section 2): ``f_e > 0`` pushes toward increasing ``y``, so a
+wall below the arm (``f_e > 0``) moves ``y_r`` up by ``f_e/(K_d l)`` at steady
+state: the arm yields.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.linalg import expm
+
+
+class ImpedanceModel:
+    def __init__(self, M_d: float = 0.05, B_d: float = 1.0, K_d: float = 5.0, l: float = 0.381):
+        for name, v in (("M_d", M_d), ("B_d", B_d), ("K_d", K_d), ("l", l)):
+            if not math.isfinite(v):
+                raise ValueError(f"parameter {name} = {v!r} is not finite")
+        if M_d <= 0:
+            raise ValueError(f"parameter M_d = {M_d!r} kg must be > 0")
+        if B_d < 0:
+            raise ValueError(f"parameter B_d = {B_d!r} N.s/m must be >= 0")
+        if K_d <= 0:
+            raise ValueError(f"parameter K_d = {K_d!r} N/m must be > 0")
+        if l <= 0:
+            raise ValueError(f"parameter l = {l!r} m must be > 0")
+        self.M_d, self.B_d, self.K_d, self.l = float(M_d), float(B_d), float(K_d), float(l)
+        # z' = A z + b f_e with z = [e, e']
+        self.A = np.array([[0.0, 1.0], [-K_d / M_d, -B_d / M_d]])
+        self.b = np.array([0.0, 1.0 / (M_d * l)])
+        self._disc: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self.z = np.zeros(2)
+        self.f_e = 0.0
+
+    def _discrete(self, h: float) -> tuple[np.ndarray, np.ndarray]:
+        d = self._disc.get(h)
+        if d is None:
+            aug = np.zeros((3, 3))
+            aug[:2, :2] = self.A
+            aug[:2, 2] = self.b
+            full = expm(aug * h)
+            if len(self._disc) > 16:  # a master with a wildly varying step must not grow this forever
+                self._disc.clear()
+            d = self._disc[h] = (full[:2, :2].copy(), full[:2, 2].copy())
+        return d
+
+    def step(self, h: float, f_e: float) -> None:
+        """Advance ``[e, e']`` by ``h`` with ``f_e`` held constant."""
+        if not h > 0:
+            raise ValueError(f"step size h = {h!r} must be > 0")
+        self.f_e = float(f_e)
+        if self.f_e == 0.0 and not self.z.any():
+            return  # at rest with no force: stays at rest (keeps e exactly 0.0, never -0.0)
+        E, g = self._discrete(h)
+        self.z = E @ self.z + g * self.f_e
+
+    @property
+    def e(self) -> float:
+        return float(self.z[0])
+
+    @property
+    def de(self) -> float:
+        return float(self.z[1])
+
+    @property
+    def dde(self) -> float:
+        """``e''`` from the ODE at the current state and the force just applied."""
+        return (self.f_e / self.l - self.B_d * self.z[1] - self.K_d * self.z[0]) / self.M_d
+
+    def reference(self, y_d: float, dy_d: float, ddy_d: float) -> tuple[float, float, float]:
+        return y_d + self.e, dy_d + self.de, ddy_d + float(self.dde)
+
+    def get_state(self) -> dict:
+        return {"z": self.z.copy(), "f_e": self.f_e}
+
+    def set_state(self, st: dict) -> None:
+        self.z = np.array(st["z"], dtype=float)
+        self.f_e = float(st["f_e"])

@@ -1,0 +1,70 @@
+"""FMU facade of the force observer: u and the two sensor readings in, ObserverModel, estimates out at t + h."""
+from __future__ import annotations
+
+from ..fmi.base import SlfmSlave, inp, out, param, require_finite
+from ..params import PHYSICAL, Physical
+from .model import ObserverModel
+
+
+class ForceObserver(SlfmSlave):
+    model_description = ("EKF on [theta', theta, alpha', alpha, f_e] with the one-mode model (random-walk force), "
+                         "contact detection with hysteresis and an environment (K_e, y_e) estimator")
+    variables = [
+        *[param(name, default, unit, f"nominal {desc}") for name, (default, unit, desc) in PHYSICAL.items()],
+        param("static_correction", 1, None,
+              "1: scale the modal stiffness so the one-mode static tip compliance is l^3/(3 EI); 0: off", type=int),
+        param("q_f", 0.1, "N2/s", "intensity of the random walk of the contact force"),
+        param("sigma_ddtheta", 0.3, "rad/s2", "std of the unmodelled hub acceleration, held over each step"),
+        param("sigma_ddalpha", 3.0, "rad/s2", "std of the unmodelled deflection acceleration, held over each step"),
+        param("r_theta", 4.5e-4, "rad", "std of the theta_meas error (encoder quantum/sqrt(12))"),
+        param("r_alpha", 2e-4, "rad", "std of the alpha_meas noise"),
+        param("f_threshold", 0.07, "N", "contact switches on when |f_e_hat| exceeds this"),
+        param("f_threshold_off", 0.035, "N", "contact switches off when |f_e_hat| falls below this"),
+        param("env_estimator", 0, None, "0: snapshot of y at contact onset (paper); 1: recursive least squares",
+              type=int),
+        param("forgetting", 0.999, "1", "forgetting factor of the RLS estimator, per step"),
+        param("max_substep", 1e-3, "s", "longest RK4 substep of the prediction"),
+        inp("u", 0.0, "V", "motor voltage applied over the step (the plant's u_applied)"),
+        inp("theta_meas", 0.0, "rad", "encoder reading of theta at the end of the step"),
+        inp("alpha_meas", 0.0, "rad", "strain-gauge reading of alpha at the end of the step"),
+        out("theta_hat", "rad", "estimated hub angle"),
+        out("dtheta_hat", "rad/s", "estimated hub angular velocity"),
+        out("alpha_hat", "rad", "estimated tip deflection angle"),
+        out("dalpha_hat", "rad/s", "estimated rate of the tip deflection angle"),
+        out("f_e_hat", "N", "estimated contact force, positive toward increasing y"),
+        out("contact", "1", "1 while contact is detected, else 0"),
+        out("y_e_hat", "rad", "estimated rest position of the environment (held after contact)"),
+        out("K_e_hat", "N/m", "estimated environment stiffness (held after contact; 0 before the first)"),
+        out("f_e_std", "N", "standard deviation of f_e_hat from the EKF covariance"),
+        out("y_hat", "rad", "estimated tip angle theta_hat + alpha_hat"),
+    ]
+
+    def setup(self) -> None:
+        if self.static_correction not in (0, 1):
+            raise ValueError(f"parameter static_correction = {self.static_correction!r} must be 0 or 1")
+        require_finite(theta_meas=self.theta_meas, alpha_meas=self.alpha_meas)
+        phys = Physical(**{name: float(getattr(self, name)) for name in PHYSICAL})
+        # the filter starts at rest at the first readings
+        self.model = ObserverModel(
+            phys, static_correction=bool(self.static_correction), q_f=self.q_f,
+            sigma_ddtheta=self.sigma_ddtheta, sigma_ddalpha=self.sigma_ddalpha,
+            r_theta=self.r_theta, r_alpha=self.r_alpha, f_threshold=self.f_threshold,
+            f_threshold_off=self.f_threshold_off, env_estimator=self.env_estimator,
+            forgetting=self.forgetting, max_substep=self.max_substep,
+            theta_0=self.theta_meas, alpha_0=self.alpha_meas)
+        self._publish()
+
+    def step(self, t: float, h: float) -> None:
+        self.model.step(h, self.u, self.theta_meas, self.alpha_meas)
+        self._publish()
+
+    def _publish(self) -> None:
+        m = self.model
+        x = m.x
+        self.dtheta_hat, self.theta_hat = float(x[0]), float(x[1])
+        self.dalpha_hat, self.alpha_hat = float(x[2]), float(x[3])
+        self.f_e_hat = float(x[4])
+        self.contact = 1.0 if m.contact else 0.0
+        self.y_e_hat, self.K_e_hat = m.y_e_hat, m.K_e_hat
+        self.f_e_std = m.f_e_std
+        self.y_hat = m.y_hat

@@ -1,0 +1,47 @@
+"""FMU facade of the reference trajectory: parameters in, TrajectoryModel, y_d out at t + h."""
+from __future__ import annotations
+
+import math
+
+from ..fmi.base import SlfmSlave, out, param
+from .model import TrajectoryModel
+
+
+class Trajectory(SlfmSlave):
+    model_description = ("Square-wave tip reference between y_low and y_high with trapezoidal-velocity "
+                         "transitions limited by v_max and a_max (triangular when too short)")
+    variables = [
+        param("y_low", 0.0, "rad", "level before the first transition"),
+        param("y_high", math.radians(-40.0), "rad", "level reached by the first transition"),
+        param("v_max", math.radians(80.0), "rad/s", "speed limit of a transition"),
+        param("a_max", math.radians(240.0), "rad/s2", "acceleration limit of a transition"),
+        param("t_first", 1.0, "s", "start time of the first transition"),
+        param("half_period", 2.0, "s", "time between the starts of consecutive transitions"),
+        out("y_d", "rad", "desired tip angle"),
+        out("dy_d", "rad/s", "desired tip angular velocity"),
+        out("ddy_d", "rad/s2", "desired tip angular acceleration"),
+        out("move_duration", "s", "duration of one transition"),
+    ]
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.time0 = 0.0
+
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        # the outputs at fmi2ExitInitializationMode belong to the start time
+        self.time0 = float(start_time)
+
+    def setup(self) -> None:
+        self.model = TrajectoryModel(self.y_low, self.y_high, self.v_max, self.a_max,
+                                     self.t_first, self.half_period)
+        self.move_duration = self.model.move_duration
+        self._publish(self.time0)
+
+    def step(self, t: float, h: float) -> None:
+        self._publish(t + h)
+
+    def _publish(self, t: float) -> None:
+        self.y_d, self.dy_d, self.ddy_d = self.model.evaluate(t)
+
+    def get_state(self) -> dict:
+        return {}  # outputs are a pure function of time and parameters
