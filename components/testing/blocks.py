@@ -58,10 +58,10 @@ class Integrator(SlfmSlave):
 
     model_description = "Integrator y' = u (orchestrator test block)"
     variables = [
-        param("y0", 0.0, "rad", "initial value"),
+        param("y0", 0.0, "1", "initial value"),
         param("seed", 0, None, "unused; lets tests check the scenario seed", type=int),
-        inp("u", 0.0, "rad/s", "rate"),
-        out("y", "rad", "integral of u"),
+        inp("u", 0.0, "1", "rate"),
+        out("y", "1", "integral of u"),
         out("steps", None, "number of steps taken", start=0, type=int),
     ]
 

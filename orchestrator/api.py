@@ -1,0 +1,126 @@
+"""Public API of the orchestrator (stable; see docs/orchestrator.md).
+
+    from orchestrator.api import run_scenario, load_scenario
+
+    result = run_scenario("scenarios/plant_pulse.toml", param={"plant.env_dir": 1})
+    result.status            # "ok" or "failed" (then result.error says why)
+    result.data["plant.theta"], result.data["time"]
+    result.meta              # what the JSON metadata file holds
+
+Bad input (the scenario, an override, an FMU that does not fit) raises
+:class:`ScenarioError`; a run that an FMU stops returns a Result with status
+"failed" and the values up to the failure.
+"""
+from __future__ import annotations
+
+import copy
+import hashlib
+import platform
+import sys
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+from .algorithm import simulate
+from .interface import Wiring, wire
+from .observers import Observer, ProgressBar, StepTimer
+from .results import Result, structured, write
+from .scenario import Scenario, ScenarioError, apply_overrides, load_scenario
+from .signals import time_grid
+
+__all__ = ["run_scenario", "load_scenario", "check_scenario", "Result", "Scenario", "ScenarioError"]
+
+
+def _merge(overrides, fmu, param, start) -> dict:
+    merged = {k: dict(v or {}) for k, v in (overrides or {}).items()}
+    for k, v in (("fmu", fmu), ("param", param), ("start", start)):
+        if v:
+            merged.setdefault(k, {}).update(v)
+    return merged
+
+
+def _scenario(path_or_scenario, overrides: dict) -> Scenario:
+    if isinstance(path_or_scenario, Scenario):
+        sc = copy.deepcopy(path_or_scenario)
+        if overrides:
+            apply_overrides(sc, overrides)
+        return sc
+    return load_scenario(path_or_scenario, overrides or None)
+
+
+def check_scenario(path_or_scenario, overrides: dict | None = None, *, fmu=None, param=None, start=None) -> Wiring:
+    """Validate the scenario and every FMU interface it uses, without stepping."""
+    return wire(_scenario(path_or_scenario, _merge(overrides, fmu, param, start)))
+
+
+def versions() -> dict:
+    from importlib import metadata
+
+    out = {"python": sys.version.split()[0], "platform": platform.platform()}
+    for pkg in ("slfm", "fmpy", "pythonfmu", "numpy", "scipy", "tqdm"):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            out[pkg] = None
+    return out
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def run_scenario(path_or_scenario, overrides: dict | None = None, out_dir=None, quiet: bool = True, *,
+                 fmu: dict | None = None, param: dict | None = None, start: dict | None = None,
+                 observers: list[Observer] | None = None) -> Result:
+    """Run a scenario (a path or a :class:`Scenario`).
+
+    ``overrides`` = ``{"fmu": {comp: path}, "param": {"comp.var": value}, "start": {...}}``
+    (or the same as the keyword arguments ``fmu``, ``param``, ``start``).
+    Files (``<stem>.csv``, ``<stem>.json``) are written to ``out_dir`` if given,
+    also for a failed run.  ``quiet=False`` shows a progress bar on runs
+    longer than about 2 s."""
+    t_wall = time.perf_counter()
+    started_at = datetime.now(timezone.utc).isoformat(timespec="seconds")
+    merged = _merge(overrides, fmu, param, start)
+    sc = _scenario(path_or_scenario, merged)
+    wiring = wire(sc)
+    exp = sc.experiment
+    timer = StepTimer()
+    obs = [timer] + list(observers or [])
+    if not quiet:
+        obs.append(ProgressBar(label=sc.name))
+    try:
+        outcome, rec, bus = simulate(wiring, obs)
+    except KeyboardInterrupt:
+        raise
+    n = rec.n
+    times = time_grid(exp.start, exp.step, exp.n_steps)[rec.steps[:n]] if n else time_grid(exp.start, exp.step, 0)[:0]
+    data = structured(times, rec.columns, rec.rows[:n])
+    meta = {
+        "status": outcome.status,
+        "error": outcome.error,
+        "scenario": {"path": str(sc.path.resolve()), "content": sc.text, "overrides": sc.overrides},
+        "experiment": {"start": exp.start, "stop": exp.stop, "step": exp.step, "n_steps": exp.n_steps,
+                       "steps_done": outcome.steps_done, "ordering": exp.ordering, "order": wiring.order,
+                       "delayed_connections": ("all" if exp.ordering == "jacobi"
+                                               else [f"{a} -> {b}" for a, b in wiring.delayed]),
+                       "decimation": sc.record.decimation},
+        "seed": exp.seed,
+        "components": {name: {"fmu": str(cw.info.path), "model_name": cw.info.model_name, "guid": cw.info.guid,
+                              "sha256": _sha256(cw.info.path),
+                              "parameters_set": {v.name: val for v, val, _ in cw.parameters},
+                              "start_set": {v.name: val for v, val, _ in cw.start},
+                              "parameters": outcome.parameters.get(name, {})}
+                       for name, cw in wiring.comps.items()},
+        "columns": ["time"] + rec.columns,
+        "rows": n,
+        "versions": versions(),
+        "started_at": started_at,
+        "metrics": timer.metrics(),
+        "fmu_log": outcome.fmu_log,
+    }
+    result = Result(data=data, meta=meta, status=outcome.status, error=outcome.error)
+    meta["wall_time_s"] = time.perf_counter() - t_wall
+    if out_dir is not None:
+        result.files = write(Path(out_dir), sc.name, result)
+    return result

@@ -1,0 +1,273 @@
+"""What each FMU offers, and whether a scenario's use of it fits.
+
+:func:`read_fmu` reads a modelDescription; :func:`wire` checks every variable
+a scenario connects, drives, sets or records against the FMUs (existence,
+causality, type, unit) and resolves the scenario into a :class:`Wiring`: per
+component, which values the master moves and sets.  Nothing here
+instantiates an FMU, so ``slfm check`` runs it alone.
+"""
+from __future__ import annotations
+
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .scenario import Connection, Scenario, ScenarioError, Source, Value, suggest
+
+_NOVALUE = object()
+
+
+@dataclass(frozen=True)
+class VarInfo:
+    name: str
+    vr: int
+    type: str          # Real, Integer, Boolean, String (an Enumeration counts as Integer)
+    causality: str
+    variability: str
+    unit: str | None
+    start: Any
+    description: str
+
+
+@dataclass
+class FmuInfo:
+    path: Path
+    guid: str
+    model_name: str
+    model_identifier: str
+    description: str
+    vars: dict[str, VarInfo]
+    md: Any = None
+
+    def outputs(self) -> list[str]:
+        return [v.name for v in self.vars.values() if v.causality == "output"]
+
+
+def read_fmu(path: Path, scenario_file=None, key: str | None = None) -> FmuInfo:
+    """The FMU's interface; a missing or unreadable FMU is a ScenarioError
+    naming the scenario key that points at it."""
+    from fmpy import read_model_description
+
+    where = scenario_file if scenario_file is not None else path
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(where, key, str(path), "FMU file not found")
+    try:
+        md = read_model_description(str(path), validate=False)
+    except (zipfile.BadZipFile, KeyError, OSError, Exception) as exc:  # noqa: BLE001 - any unreadable FMU is bad input
+        raise ScenarioError(where, key, str(path), f"not a readable FMU: {exc}") from None
+    if md.fmiVersion != "2.0" or md.coSimulation is None:
+        raise ScenarioError(where, key, str(path), f"not an FMI 2.0 co-simulation FMU (fmiVersion {md.fmiVersion})")
+    vars_ = {}
+    for v in md.modelVariables:
+        unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None)
+        typ = "Integer" if v.type == "Enumeration" else v.type
+        vars_[v.name] = VarInfo(v.name, v.valueReference, typ, v.causality, v.variability, unit or None,
+                                v.start, v.description or "")
+    return FmuInfo(path, md.guid, md.modelName, md.coSimulation.modelIdentifier, md.description or "", vars_, md)
+
+
+# -- the resolved scenario -----------------------------------------------------------
+@dataclass
+class Driver:
+    """What feeds one input: an output of another component or a source."""
+
+    var: VarInfo
+    src: tuple[str, str] | None = None   # (component, output)
+    source: Source | None = None
+    key: str = ""
+
+
+@dataclass
+class CompWiring:
+    name: str
+    info: FmuInfo
+    parameters: list[tuple[VarInfo, Any, str]] = field(default_factory=list)  # (var, value, key)
+    start: list[tuple[VarInfo, Any, str]] = field(default_factory=list)
+    inputs: list[Driver] = field(default_factory=list)
+    outputs: list[VarInfo] = field(default_factory=list)   # outputs the master reads each step
+
+    def upstream(self) -> set[str]:
+        return {d.src[0] for d in self.inputs if d.src is not None}
+
+
+@dataclass
+class Wiring:
+    scenario: Scenario
+    comps: dict[str, CompWiring]
+    record: list[tuple[str, VarInfo]]   # (component, variable), in column order
+    order: list[str]                    # Gauss-Seidel order (also the initialisation order)
+    delayed: list[tuple[str, str]]      # connections with a one-step delay under that order
+
+
+def load_infos(sc: Scenario) -> dict[str, FmuInfo]:
+    return {name: read_fmu(c.fmu, sc.path if not c.key.startswith("--") else "--fmu", c.key)
+            for name, c in sc.components.items()}
+
+
+def wire(sc: Scenario, infos: dict[str, FmuInfo] | None = None) -> Wiring:
+    infos = infos or load_infos(sc)
+    comps = {name: CompWiring(name, infos[name]) for name in sc.components}
+    chk = _Checker(sc, infos)
+    for name, c in sc.components.items():
+        cw = comps[name]
+        for var, val in c.parameters.items():
+            v = chk.var(name, var, val.key, val.raw, ("parameter",), "a parameter")
+            cw.parameters.append((v, chk.typed(v, val, name), val.key))
+        if sc.experiment.seed is not None and "seed" in infos[name].vars and "seed" not in c.parameters:
+            v = infos[name].vars["seed"]
+            if v.causality == "parameter" and v.type == "Integer":
+                cw.parameters.append((v, int(sc.experiment.seed), "experiment.seed"))
+        for var, val in c.start.items():
+            v = chk.var(name, var, val.key, val.raw, ("input",), "an input")
+            cw.start.append((v, chk.typed(v, val, name), val.key))
+    needed: dict[str, dict[str, VarInfo]] = {n: {} for n in comps}
+    for conn in sc.connections:
+        src = chk.var(conn.src[0], conn.src[1], f"{conn.key}.from", ".".join(conn.src), ("output",), "an output")
+        needed[conn.src[0]][src.name] = src
+        for d in conn.dst:
+            dst = chk.var(d[0], d[1], f"{conn.key}.to", ".".join(d), ("input",), "an input")
+            chk.compatible(conn, src, dst, d)
+            comps[d[0]].inputs.append(Driver(dst, src=conn.src, key=conn.key))
+    for s in sc.sources:
+        v = chk.var(s.target[0], s.target[1], s.key, ".".join(s.target), ("input",), "an input")
+        if v.type != "Real" and s.type != "constant":
+            raise ScenarioError(sc.path, s.key, s.type, f"{'.'.join(s.target)} is {v.type}: only a constant source can drive it")
+        if v.type in ("Integer", "Boolean") and float(s.value) != int(s.value):
+            raise ScenarioError(sc.path, s.key, s.value, f"{'.'.join(s.target)} is {v.type}: needs a whole number")
+        if v.type == "String":
+            raise ScenarioError(sc.path, s.key, s.type, f"{'.'.join(s.target)} is a String input: not supported")
+        if s.unit is not None and v.unit is not None and s.unit != v.unit:
+            raise ScenarioError(sc.path, s.key, s.unit,
+                                f"unit mismatch: the source's values are in {s.unit!r} but {'.'.join(s.target)} is in {v.unit!r}")
+        comps[s.target[0]].inputs.append(Driver(v, source=s, key=s.key))
+    record = []
+    seen = set()
+    for i, (comp, var) in enumerate(sc.record.patterns):
+        key = f"record.variables[{i}]"
+        targets = list(comps) if comp == "*" else [comp]
+        for c in targets:
+            if var == "*":
+                vs = [infos[c].vars[n] for n in infos[c].outputs()]
+            else:
+                vs = [chk.var(c, var, key, f"{comp}.{var}", ("output", "input"), "an output or an input")]
+            for v in vs:
+                if v.type == "String":
+                    raise ScenarioError(sc.path, key, f"{c}.{v.name}", "String variables cannot be recorded")
+                if (c, v.name) not in seen:
+                    seen.add((c, v.name))
+                    record.append((c, v))
+                    if v.causality == "output":
+                        needed[c][v.name] = v
+    for name, cw in comps.items():
+        cw.outputs = list(needed[name].values())
+    order = gauss_seidel_order(sc, comps)
+    pos = {c: i for i, c in enumerate(order)}
+    delayed = []
+    for conn in sc.connections:
+        for d in conn.dst:
+            if pos[conn.src[0]] >= pos[d[0]]:
+                delayed.append((".".join(conn.src), ".".join(d)))
+    return Wiring(sc, comps, record, order, delayed)
+
+
+def gauss_seidel_order(sc: Scenario, comps: dict[str, CompWiring]) -> list[str]:
+    """The scenario's ``order``, else a topological order of the connection
+    graph; a cycle is broken at the first remaining component in the file's
+    order, whose inputs from the rest of the cycle then lag one step."""
+    if sc.experiment.order:
+        return list(sc.experiment.order)
+    remaining = list(comps)
+    done: list[str] = []
+    while remaining:
+        ready = [c for c in remaining if comps[c].upstream() - {c} <= set(done)]
+        pick = ready[0] if ready else remaining[0]
+        done.append(pick)
+        remaining.remove(pick)
+    return done
+
+
+class _Checker:
+    def __init__(self, sc: Scenario, infos: dict[str, FmuInfo]):
+        self.sc, self.infos = sc, infos
+
+    def _file(self, key: str):
+        return key.split(" ", 1)[0] if key.startswith("--") else self.sc.path
+
+    def var(self, comp: str, name: str, key: str, value, causalities, what: str) -> VarInfo:
+        info = self.infos[comp]
+        fmu = info.path.name
+        file = self._file(key)
+        if name not in info.vars:
+            pool = [v.name for v in info.vars.values() if v.causality in causalities] or list(info.vars)
+            raise ScenarioError(file, key, value,
+                                f"component {comp} ({fmu}) has no variable {name!r}{suggest(name, pool)}")
+        v = info.vars[name]
+        if v.causality not in causalities:
+            pool = [x.name for x in info.vars.values() if x.causality in causalities]
+            raise ScenarioError(file, key, value,
+                                f"{comp}.{name} is {_article(v.causality)} of {fmu}, not {what}"
+                                f"{suggest(name, pool)}")
+        return v
+
+    def typed(self, v: VarInfo, val: Value, comp: str):
+        file = self._file(val.key)
+        raw = val.raw
+
+        def bad(problem):
+            return ScenarioError(file, val.key, raw, f"{comp}.{v.name}: {problem}")
+
+        if val.unit is not None:
+            if v.type != "Real":
+                raise bad(f"is {v.type}; a quantity with a unit needs a Real")
+            if v.unit is not None and val.unit != v.unit:
+                raise bad(f"unit mismatch: value in {val.unit!r} (SI), variable declared in {v.unit!r}")
+        x = val.value
+        if v.type == "Real":
+            if isinstance(x, bool) or not isinstance(x, (int, float)):
+                raise bad("is Real; expected a number or a quantity such as '-25 deg'")
+            return float(x)
+        if v.type == "Integer":
+            if isinstance(x, bool) or not (isinstance(x, int) or (isinstance(x, float) and x.is_integer())):
+                raise bad("is Integer; expected a whole number")
+            return int(x)
+        if v.type == "Boolean":
+            if not isinstance(x, bool):
+                raise bad("is Boolean; expected true or false")
+            return x
+        if not isinstance(raw, str):
+            raise bad("is String; expected a string")
+        return raw
+
+    def compatible(self, conn: Connection, src: VarInfo, dst: VarInfo, d) -> None:
+        s, t = ".".join(conn.src), ".".join(d)
+        if src.type != dst.type:
+            raise ScenarioError(self.sc.path, f"{conn.key}.to", t,
+                                f"type mismatch: {s} is {src.type} but {t} is {dst.type}")
+        if src.type == "String":
+            raise ScenarioError(self.sc.path, f"{conn.key}.to", t, "String connections are not supported")
+        if src.unit is not None and dst.unit is not None and src.unit != dst.unit:
+            raise ScenarioError(self.sc.path, f"{conn.key}.to", t,
+                                f"unit mismatch: {s} is in {src.unit!r} but {t} is in {dst.unit!r}")
+
+
+def _article(causality: str) -> str:
+    return ("an " if causality[0] in "aeiou" else "a ") + causality
+
+
+def describe(info: FmuInfo) -> str:
+    """The ``slfm info`` table."""
+    rows = [("name", "causality", "type", "unit", "start", "description")]
+    order = {"parameter": 0, "calculatedParameter": 1, "input": 2, "output": 3, "local": 4, "independent": 5}
+    for v in sorted(info.vars.values(), key=lambda v: (order.get(v.causality, 9), v.vr)):
+        rows.append((v.name, v.causality, v.type, v.unit or "", "" if v.start is None else str(v.start), v.description))
+    widths = [max(len(r[i]) for r in rows) for i in range(5)]
+    lines = [f"{info.path}: {info.model_name} (FMI 2.0 co-simulation, GUID {info.guid})"]
+    if info.description:
+        lines.append(info.description)
+    for i, r in enumerate(rows):
+        lines.append("  ".join(c.ljust(w) for c, w in zip(r[:5], widths)) + "  " + r[5])
+        if i == 0:
+            lines.append("  ".join("-" * w for w in widths) + "  " + "-" * 11)
+    return "\n".join(lines)

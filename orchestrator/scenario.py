@@ -1,0 +1,495 @@
+"""Scenario files: TOML, read with tomllib, schema in docs/scenarios.md.
+
+This module knows nothing about FMUs: it checks the file's own structure
+(keys, types, the time grid, quantities) and produces a :class:`Scenario`.
+Whether the named variables exist is checked against the FMUs in
+:mod:`orchestrator.interface`.
+
+Every problem is a :class:`ScenarioError` naming the file, the key and the
+value, printed by the CLI as one line.
+"""
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .units import UnitError, parse_quantity, to_si
+
+ORDERINGS = ("gauss-seidel", "jacobi")
+SOURCE_TYPES = ("constant", "step", "table", "csv")
+INTERPOLATIONS = ("previous", "linear")
+GRID_RTOL = 1e-9
+
+
+class ScenarioError(Exception):
+    """Bad input: the file, the key, the value and what is wrong, in one line."""
+
+    def __init__(self, file, key: str | None, value: Any, problem: str):
+        self.file, self.key, self.value, self.problem = str(file), key, value, problem
+        where = self.file + (f": {key}" if key else "")
+        shown = "" if value is _NOVALUE else f" = {value!r}"
+        super().__init__(f"{where}{shown}: {problem}")
+
+
+_NOVALUE = object()
+
+
+def suggest(name: str, candidates, n: int = 3) -> str:
+    close = difflib.get_close_matches(name, list(candidates), n=n, cutoff=0.6)
+    return f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+
+
+@dataclass
+class Value:
+    """A parameter or start value as written: ``value`` is SI, ``unit`` the SI
+    unit the quantity carried (None for a bare number, a bool, a string)."""
+
+    value: Any
+    unit: str | None
+    key: str
+    raw: Any = None
+
+
+@dataclass
+class Experiment:
+    start: float
+    stop: float
+    step: float
+    n_steps: int
+    ordering: str = "gauss-seidel"
+    order: list[str] | None = None
+    seed: int | None = None
+
+
+@dataclass
+class Component:
+    name: str
+    fmu: Path
+    key: str
+    parameters: dict[str, Value] = field(default_factory=dict)
+    start: dict[str, Value] = field(default_factory=dict)
+
+
+@dataclass
+class Connection:
+    src: tuple[str, str]
+    dst: list[tuple[str, str]]
+    key: str
+
+
+@dataclass
+class Source:
+    """A signal for an otherwise unconnected input; values SI."""
+
+    target: tuple[str, str]
+    type: str
+    key: str
+    value: float = 0.0                     # constant
+    time: float = 0.0                      # step
+    before: float = 0.0
+    after: float = 0.0
+    times: list[float] = field(default_factory=list)   # table and csv
+    values: list[float] = field(default_factory=list)
+    interpolation: str = "previous"
+    file: Path | None = None
+    unit: str | None = None                # SI unit of the values, when written with one
+
+
+@dataclass
+class Record:
+    patterns: list[tuple[str, str]]
+    decimation: int
+    key: str
+
+
+@dataclass
+class Scenario:
+    path: Path
+    text: str
+    experiment: Experiment
+    components: dict[str, Component]
+    connections: list[Connection]
+    sources: list[Source]
+    record: Record
+    overrides: dict = field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        return self.path.stem
+
+
+# -- helpers -------------------------------------------------------------------------
+class _Reader:
+    def __init__(self, path: Path):
+        self.path = path
+
+    def err(self, key, value, problem) -> ScenarioError:
+        return ScenarioError(self.path, key, value, problem)
+
+    def table(self, obj, key: str) -> dict:
+        if not isinstance(obj, dict):
+            raise self.err(key, obj, "must be a table")
+        return obj
+
+    def keys(self, table: dict, key: str, allowed, required=()) -> None:
+        for k in table:
+            if k not in allowed:
+                raise self.err(f"{key}.{k}" if key else k, table[k],
+                               f"unknown key{suggest(k, allowed)} (allowed: {', '.join(allowed)})")
+        for k in required:
+            if k not in table:
+                raise self.err(f"{key}.{k}" if key else k, _NOVALUE, "missing")
+
+    def number(self, value, key: str, unit_of: str | None = None) -> tuple[float, str | None]:
+        """A real number: bare (SI) or a quantity string; returns (SI value, SI unit or None)."""
+        if isinstance(value, bool):
+            raise self.err(key, value, "must be a number")
+        if isinstance(value, (int, float)):
+            v, unit = float(value), None
+            if unit_of is not None:
+                v, unit = self._convert(v, unit_of, key, value)
+        elif isinstance(value, str):
+            try:
+                v, unit = parse_quantity(value)
+            except UnitError as exc:
+                raise self.err(key, value, str(exc)) from None
+        else:
+            raise self.err(key, value, "must be a number or a quantity string such as '-25 deg'")
+        if not math.isfinite(v):
+            raise self.err(key, value, "must be finite")
+        return v, unit
+
+    def _convert(self, v, unit, key, raw):
+        try:
+            return to_si(v, unit)
+        except UnitError as exc:
+            raise self.err(key, raw, str(exc)) from None
+
+    def ref(self, text, key: str) -> tuple[str, str]:
+        if not isinstance(text, str) or "." not in text.strip(".") or text.startswith("."):
+            raise self.err(key, text, "must be 'component.variable'")
+        comp, var = text.split(".", 1)
+        if not comp or not var:
+            raise self.err(key, text, "must be 'component.variable'")
+        return comp, var
+
+
+def grid_steps(start: float, stop: float, step: float) -> int:
+    """Number of steps if ``stop - start`` is a whole number of ``step`` (relative
+    tolerance GRID_RTOL), else -1."""
+    n = (stop - start) / step
+    k = round(n)
+    if k < 1 or abs(n - k) > GRID_RTOL * max(1.0, abs(n)):
+        return -1
+    return int(k)
+
+
+# -- the parser ----------------------------------------------------------------------
+def load_scenario(path, overrides: dict | None = None) -> Scenario:
+    """Read and check a scenario file; ``overrides`` as for :func:`run_scenario`."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError(path, None, _NOVALUE, "scenario file not found") from None
+    except OSError as exc:
+        raise ScenarioError(path, None, _NOVALUE, f"cannot read: {exc.strerror}") from None
+    return parse_scenario(text, path, overrides)
+
+
+def parse_scenario(text: str, path, overrides: dict | None = None) -> Scenario:
+    path = Path(path)
+    r = _Reader(path)
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        # tomllib's message ends in "(at line L, column C)"
+        raise ScenarioError(path, None, _NOVALUE, f"malformed TOML: {exc}") from None
+    r.keys(doc, "", ("experiment", "components", "connections", "sources", "record"),
+           required=("experiment", "components"))
+    base = path.resolve().parent
+    exp = _experiment(r, r.table(doc["experiment"], "experiment"))
+    comps = _components(r, r.table(doc["components"], "components"), base)
+    conns = _connections(r, doc.get("connections", []))
+    sources = _sources(r, r.table(doc.get("sources", {}), "sources"), base)
+    record = _record(r, r.table(doc.get("record", {}), "record"))
+    sc = Scenario(path=path, text=text, experiment=exp, components=comps, connections=conns,
+                  sources=sources, record=record)
+    if overrides:
+        apply_overrides(sc, overrides)
+    _check_names(r, sc)
+    return sc
+
+
+def _experiment(r: _Reader, t: dict) -> Experiment:
+    r.keys(t, "experiment", ("start", "stop", "step", "ordering", "order", "seed"), required=("stop", "step"))
+    vals = {}
+    for name in ("start", "stop", "step"):
+        raw = t.get(name, 0.0)
+        v, u = r.number(raw, f"experiment.{name}")
+        if u not in (None, "s"):
+            raise r.err(f"experiment.{name}", raw, f"must be a time, not in {u}")
+        vals[name] = v
+    start, stop, step = vals["start"], vals["stop"], vals["step"]
+    if step <= 0:
+        raise r.err("experiment.step", t["step"], "must be > 0")
+    if stop <= start:
+        raise r.err("experiment.stop", t["stop"], f"must be after experiment.start = {start!r}")
+    n = grid_steps(start, stop, step)
+    if n < 0:
+        raise r.err("experiment.stop", t["stop"],
+                    f"stop - start = {stop - start!r} s is not a whole number of steps of {step!r} s "
+                    f"({(stop - start) / step!r} steps)")
+    ordering = t.get("ordering", "gauss-seidel")
+    if ordering not in ORDERINGS:
+        raise r.err("experiment.ordering", ordering, f"must be one of {', '.join(ORDERINGS)}{suggest(str(ordering), ORDERINGS)}")
+    order = t.get("order")
+    if order is not None and (not isinstance(order, list) or not all(isinstance(c, str) for c in order)):
+        raise r.err("experiment.order", order, "must be a list of component names")
+    seed = t.get("seed")
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)):
+        raise r.err("experiment.seed", seed, "must be an integer")
+    return Experiment(start=start, stop=stop, step=step, n_steps=n, ordering=ordering, order=order, seed=seed)
+
+
+def _values(r: _Reader, t: dict, key: str) -> dict[str, Value]:
+    out = {}
+    for name, raw in r.table(t, key).items():
+        k = f"{key}.{name}"
+        if isinstance(raw, bool) or isinstance(raw, int):
+            out[name] = Value(raw, None, k, raw)
+        elif isinstance(raw, float):
+            if not math.isfinite(raw):
+                raise r.err(k, raw, "must be finite")
+            out[name] = Value(raw, None, k, raw)
+        elif isinstance(raw, str):
+            try:
+                v, unit = parse_quantity(raw)
+                out[name] = Value(v, unit, k, raw)
+            except UnitError:
+                out[name] = Value(raw, None, k, raw)  # a String variable, or a typo the FMU check reports
+        else:
+            raise r.err(k, raw, "must be a number, a boolean, a string or a quantity such as '-25 deg'")
+    return out
+
+
+def _components(r: _Reader, t: dict, base: Path) -> dict[str, Component]:
+    if not t:
+        raise r.err("components", t, "at least one component is needed")
+    comps = {}
+    for name, c in t.items():
+        key = f"components.{name}"
+        if "." in name or not name:
+            raise r.err(key, name, "component names must be non-empty and contain no '.'")
+        c = r.table(c, key)
+        r.keys(c, key, ("fmu", "parameters", "start"), required=("fmu",))
+        if not isinstance(c["fmu"], str):
+            raise r.err(f"{key}.fmu", c["fmu"], "must be a path string")
+        comps[name] = Component(name=name, fmu=(base / c["fmu"]), key=f"{key}.fmu",
+                                parameters=_values(r, c.get("parameters", {}), f"{key}.parameters"),
+                                start=_values(r, c.get("start", {}), f"{key}.start"))
+    return comps
+
+
+def _connections(r: _Reader, lst) -> list[Connection]:
+    if not isinstance(lst, list):
+        raise r.err("connections", lst, "must be an array of tables: [[connections]] from = ..., to = ...")
+    out = []
+    for i, c in enumerate(lst):
+        key = f"connections[{i}]"
+        c = r.table(c, key)
+        r.keys(c, key, ("from", "to"), required=("from", "to"))
+        src = r.ref(c["from"], f"{key}.from")
+        to = c["to"] if isinstance(c["to"], list) else [c["to"]]
+        if not to:
+            raise r.err(f"{key}.to", c["to"], "needs at least one target")
+        out.append(Connection(src, [r.ref(d, f"{key}.to") for d in to], key))
+    return out
+
+
+def _sources(r: _Reader, t: dict, base: Path) -> list[Source]:
+    out = []
+    for target, spec in t.items():
+        key = f'sources."{target}"'
+        ref = r.ref(target, key)
+        if not isinstance(spec, dict):
+            v, unit = r.number(spec, key)
+            out.append(Source(ref, "constant", key, value=v, unit=unit))
+            continue
+        typ = spec.get("type")
+        if typ not in SOURCE_TYPES:
+            raise r.err(f"{key}.type", typ, f"must be one of {', '.join(SOURCE_TYPES)}{suggest(str(typ), SOURCE_TYPES)}")
+        allowed = {"constant": ("type", "value", "unit"),
+                   "step": ("type", "time", "before", "after", "unit"),
+                   "table": ("type", "times", "values", "interpolation", "unit"),
+                   "csv": ("type", "file", "interpolation", "unit")}[typ]
+        required = {"constant": ("value",), "step": ("time", "after"), "table": ("times", "values"),
+                    "csv": ("file",)}[typ]
+        r.keys(spec, key, allowed, required)
+        unit = spec.get("unit")
+        if unit is not None and not isinstance(unit, str):
+            raise r.err(f"{key}.unit", unit, "must be a unit string such as 'deg'")
+        src = Source(ref, typ, key, interpolation=spec.get("interpolation", "previous"))
+        units = set()
+
+        def num(value, k):
+            v, u = r.number(value, k, unit_of=unit)
+            units.add(u)
+            return v
+
+        if src.interpolation not in INTERPOLATIONS:
+            raise r.err(f"{key}.interpolation", src.interpolation,
+                        f"must be one of {', '.join(INTERPOLATIONS)}{suggest(str(src.interpolation), INTERPOLATIONS)}")
+        if typ == "constant":
+            src.value = num(spec["value"], f"{key}.value")
+        elif typ == "step":
+            src.time = r.number(spec["time"], f"{key}.time")[0]
+            src.before = num(spec.get("before", 0.0), f"{key}.before")
+            src.after = num(spec["after"], f"{key}.after")
+        elif typ == "table":
+            times, values = spec["times"], spec["values"]
+            for k, lst in (("times", times), ("values", values)):
+                if not isinstance(lst, list) or not lst:
+                    raise r.err(f"{key}.{k}", lst, "must be a non-empty array")
+            if len(times) != len(values):
+                raise r.err(f"{key}.values", values, f"has {len(values)} entries, times has {len(times)}")
+            src.times = [r.number(x, f"{key}.times[{i}]")[0] for i, x in enumerate(times)]
+            src.values = [num(x, f"{key}.values[{i}]") for i, x in enumerate(values)]
+            _check_times(r, src.times, f"{key}.times")
+        else:
+            if not isinstance(spec["file"], str):
+                raise r.err(f"{key}.file", spec["file"], "must be a path string")
+            src.file = base / spec["file"]
+            src.times, src.values = _read_csv(r, src.file, f"{key}.file", spec["file"])
+            if unit is not None:
+                src.values = [r._convert(v, unit, f"{key}.unit", unit)[0] for v in src.values]
+                units.add(to_si(1.0, unit)[1])
+        units.discard(None)
+        if len(units) > 1:
+            raise r.err(key, spec, f"mixes units {sorted(units)}")
+        src.unit = units.pop() if units else None
+        out.append(src)
+    return out
+
+
+def _check_times(r, times, key):
+    for i in range(1, len(times)):
+        if times[i] < times[i - 1]:
+            raise r.err(f"{key}[{i}]", times[i], f"times must not decrease (previous {times[i - 1]!r})")
+
+
+def _read_csv(r: _Reader, file: Path, key: str, raw: str):
+    import csv
+
+    try:
+        with open(file, newline="", encoding="utf-8") as f:
+            rows = list(csv.reader(f))
+    except FileNotFoundError:
+        raise r.err(key, raw, f"CSV file not found ({file})") from None
+    if not rows or [c.strip() for c in rows[0][:2]] != ["time", "value"]:
+        raise ScenarioError(file, "header", rows[0] if rows else "", "first line must be 'time,value'")
+    times, values = [], []
+    for i, row in enumerate(rows[1:], start=2):
+        if not row or all(not c.strip() for c in row):
+            continue
+        try:
+            t, v = float(row[0]), float(row[1])
+        except (ValueError, IndexError):
+            raise ScenarioError(file, f"line {i}", ",".join(row), "expected two numbers 'time,value'") from None
+        if not (math.isfinite(t) and math.isfinite(v)):
+            raise ScenarioError(file, f"line {i}", ",".join(row), "values must be finite")
+        times.append(t)
+        values.append(v)
+    if not times:
+        raise ScenarioError(file, "line 2", "", "no data rows")
+    for i in range(1, len(times)):
+        if times[i] < times[i - 1]:
+            raise ScenarioError(file, f"line {i + 2}", times[i], "time must not decrease")
+    return times, values
+
+
+def _record(r: _Reader, t: dict) -> Record:
+    r.keys(t, "record", ("variables", "decimation"))
+    pats = t.get("variables", ["*.*"])
+    if isinstance(pats, str):
+        pats = [pats]
+    if not isinstance(pats, list):
+        raise r.err("record.variables", pats, "must be a list of 'component.variable' or 'component.*'")
+    refs = [r.ref(p, f"record.variables[{i}]") for i, p in enumerate(pats)]
+    dec = t.get("decimation", 1)
+    if isinstance(dec, bool) or not isinstance(dec, int) or dec < 1:
+        raise r.err("record.decimation", dec, "must be an integer >= 1")
+    return Record(refs, dec, "record")
+
+
+def _check_names(r: _Reader, sc: Scenario) -> None:
+    """Component names used anywhere must be declared; each input driven once."""
+    names = list(sc.components)
+
+    def known(comp, key, value):
+        if comp not in sc.components:
+            raise r.err(key, value, f"unknown component {comp!r}{suggest(comp, names)} (components: {', '.join(names)})")
+
+    order = sc.experiment.order
+    if order is not None:
+        for i, c in enumerate(order):
+            known(c, f"experiment.order[{i}]", c)
+        if sorted(order) != sorted(names):
+            missing = [c for c in names if c not in order]
+            dup = sorted({c for c in order if order.count(c) > 1})
+            raise r.err("experiment.order", order,
+                        f"must name every component once (missing: {missing}, repeated: {dup})")
+    drivers: dict[tuple[str, str], str] = {}
+    for c in sc.connections:
+        known(c.src[0], f"{c.key}.from", ".".join(c.src))
+        for d in c.dst:
+            known(d[0], f"{c.key}.to", ".".join(d))
+            if d in drivers:
+                raise r.err(f"{c.key}.to", ".".join(d), f"input driven twice: already driven by {drivers[d]}")
+            drivers[d] = f"{c.key} (from {'.'.join(c.src)})"
+    for s in sc.sources:
+        known(s.target[0], s.key, ".".join(s.target))
+        if s.target in drivers:
+            raise r.err(s.key, s.type, f"input driven twice: already driven by {drivers[s.target]}")
+        drivers[s.target] = s.key
+    for i, (comp, var) in enumerate(sc.record.patterns):
+        if comp != "*":
+            known(comp, f"record.variables[{i}]", f"{comp}.{var}")
+
+
+def parse_cli_value(text: str):
+    """A value from the command line: a TOML value (``1``, ``2.5``, ``true``,
+    ``"x"``), otherwise the text itself (``-25 deg``)."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def apply_overrides(sc: Scenario, overrides: dict) -> None:
+    """``{"fmu": {comp: path}, "param": {"comp.var": value}, "start": {...}}``;
+    FMU paths are relative to the working directory, values as in the file."""
+    r = _Reader(sc.path)
+    unknown = set(overrides) - {"fmu", "param", "start"}
+    if unknown:
+        raise ScenarioError(sc.path, "overrides", sorted(unknown), "allowed: fmu, param, start")
+    names = list(sc.components)
+    for comp, p in (overrides.get("fmu") or {}).items():
+        if comp not in sc.components:
+            raise ScenarioError("--fmu", comp, str(p), f"unknown component{suggest(comp, names)} (components: {', '.join(names)})")
+        sc.components[comp].fmu = Path(p).resolve()
+        sc.components[comp].key = f"--fmu {comp}"
+    for kind, attr in (("param", "parameters"), ("start", "start")):
+        for ref, raw in (overrides.get(kind) or {}).items():
+            comp, var = r.ref(ref, f"--{kind}")
+            if comp not in sc.components:
+                raise ScenarioError(f"--{kind}", ref, raw, f"unknown component{suggest(comp, names)} (components: {', '.join(names)})")
+            vals = _values(r, {var: parse_cli_value(raw) if isinstance(raw, str) else raw}, f"--{kind} {comp}")
+            v = vals[var]
+            v.key = f"--{kind} {ref}"
+            getattr(sc.components[comp], attr)[var] = v
+    sc.overrides = {k: {kk: str(vv) for kk, vv in (v or {}).items()} for k, v in overrides.items()}

@@ -1,0 +1,173 @@
+"""One FMU instance: extraction, fmpy's FMU2Slave, its raw C entry points,
+and a log that keeps what the FMU said (the reason behind an fmi2Error).
+
+The per-step calls go straight to the ctypes function pointers of the FMU's
+library (``fmu.dll.fmi2DoStep`` and friends, the same objects fmpy binds with
+argtypes) rather than through fmpy's ``getReal``/``doStep`` wrappers, which
+allocate arrays and raise Python exceptions on every call.  The master checks
+the returned status itself.
+"""
+from __future__ import annotations
+
+import ctypes
+import shutil
+from collections import deque
+from pathlib import Path
+
+from fmpy import extract
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+from .interface import FmuInfo
+
+STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
+
+
+class FmuCallError(RuntimeError):
+    def __init__(self, comp: str, call: str, status: int, detail: str = ""):
+        self.comp, self.call, self.status = comp, call, status
+        label = STATUS[status] if 0 <= status < len(STATUS) else f"status {status}"
+        super().__init__(f"FMU {comp}: {call} returned fmi2{label.capitalize()}" + (f": {detail}" if detail else ""))
+
+
+class Extracted:
+    """An FMU unzipped once per run, shared by every instance of it."""
+
+    def __init__(self):
+        self._dirs: dict[Path, str] = {}
+
+    def get(self, path: Path) -> str:
+        path = Path(path).resolve()
+        if path not in self._dirs:
+            self._dirs[path] = extract(str(path))
+        return self._dirs[path]
+
+    def cleanup(self) -> None:
+        for d in self._dirs.values():
+            shutil.rmtree(d, ignore_errors=True)
+        self._dirs.clear()
+
+
+class Slave:
+    """A co-simulation instance named after its component."""
+
+    def __init__(self, name: str, info: FmuInfo, unzip_dir: str):
+        self.name, self.info = name, info
+        self.log: deque[str] = deque(maxlen=50)
+        self.state = "loaded"
+        self.fmu = FMU2Slave(guid=info.guid, unzipDirectory=unzip_dir, modelIdentifier=info.model_identifier,
+                             instanceName=name)
+        dll = self.fmu.dll
+        # the argtypes-bound ctypes functions fmpy prepared; status returned, never raised
+        self.setReal, self.getReal = dll.fmi2SetReal, dll.fmi2GetReal
+        self.setInteger, self.getInteger = dll.fmi2SetInteger, dll.fmi2GetInteger
+        self.setBoolean, self.getBoolean = dll.fmi2SetBoolean, dll.fmi2GetBoolean
+        self.doStep = dll.fmi2DoStep
+        self.c = None
+
+    def _logger(self, env, instance, status, category, message):
+        try:
+            text = message.decode("utf-8", "replace") if message else ""
+        except Exception:  # noqa: BLE001 - a logger must never raise into C
+            text = repr(message)
+        label = STATUS[status] if 0 <= status < len(STATUS) else str(status)
+        self.log.append(f"[{label}] {text}")
+
+    def instantiate(self) -> None:
+        from fmpy import calloc, free
+
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(self._logger)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:
+            from fmpy.logging import addLoggerProxy
+
+            addLoggerProxy(ctypes.byref(cb))  # formats the C varargs before our logger sees them
+        except Exception:  # noqa: BLE001 - without the proxy messages arrive unformatted
+            pass
+        self._callbacks = cb  # the FMU keeps the pointer: keep the struct alive
+        try:
+            self.fmu.instantiate(callbacks=cb, loggingOn=False)
+        except Exception as exc:  # noqa: BLE001
+            raise FmuCallError(self.name, "fmi2Instantiate", 3, self.last_message() or str(exc)) from None
+        self.c = ctypes.c_void_p(self.fmu.component)
+        self.state = "instantiated"
+
+    def last_message(self) -> str:
+        for m in reversed(self.log):
+            if not m.startswith("[ok]"):
+                return m.split("] ", 1)[-1]
+        return ""
+
+    def call(self, what: str, fn, *args) -> None:
+        """A non-stepping FMI call, status checked."""
+        s = fn(self.c, *args)
+        if s > 1:
+            raise FmuCallError(self.name, what, s, self.last_message())
+
+    def setup(self, start: float, stop: float) -> None:
+        self.call("fmi2SetupExperiment", self.fmu.dll.fmi2SetupExperiment, 0, 0.0, start, 1, stop)
+
+    def enter_init(self) -> None:
+        self.call("fmi2EnterInitializationMode", self.fmu.dll.fmi2EnterInitializationMode)
+        self.state = "init"
+
+    def exit_init(self) -> None:
+        self.call("fmi2ExitInitializationMode", self.fmu.dll.fmi2ExitInitializationMode)
+        self.state = "running"
+
+    def set_values(self, typ: str, vrs: list[int], values: list) -> None:
+        if not vrs:
+            return
+        n = len(vrs)
+        vr = (ctypes.c_uint * n)(*vrs)
+        if typ == "Real":
+            self.call("fmi2SetReal", self.setReal, vr, n, (ctypes.c_double * n)(*values))
+        elif typ == "Integer":
+            self.call("fmi2SetInteger", self.setInteger, vr, n, (ctypes.c_int * n)(*values))
+        elif typ == "Boolean":
+            self.call("fmi2SetBoolean", self.setBoolean, vr, n, (ctypes.c_int * n)(*[int(bool(v)) for v in values]))
+        elif typ == "String":
+            self.call("fmi2SetString", self.fmu.dll.fmi2SetString, vr, n,
+                      (ctypes.c_char_p * n)(*[str(v).encode() for v in values]))
+
+    def get_values(self, typ: str, vrs: list[int]) -> list:
+        if not vrs:
+            return []
+        n = len(vrs)
+        vr = (ctypes.c_uint * n)(*vrs)
+        if typ == "Real":
+            buf = (ctypes.c_double * n)()
+            self.call("fmi2GetReal", self.getReal, vr, n, buf)
+            return list(buf)
+        if typ == "Integer":
+            buf = (ctypes.c_int * n)()
+            self.call("fmi2GetInteger", self.getInteger, vr, n, buf)
+            return list(buf)
+        if typ == "Boolean":
+            buf = (ctypes.c_int * n)()
+            self.call("fmi2GetBoolean", self.getBoolean, vr, n, buf)
+            return [bool(x) for x in buf]
+        buf = (ctypes.c_char_p * n)()
+        self.call("fmi2GetString", self.fmu.dll.fmi2GetString, vr, n, buf)
+        return [b.decode() if b else "" for b in buf]
+
+    def close(self) -> None:
+        """Terminate (if initialised) and free; never raises, safe to call twice."""
+        if self.state in ("init", "running", "failed"):
+            try:
+                self.fmu.dll.fmi2Terminate(self.c)
+            except Exception:  # noqa: BLE001 - an FMU in error state may refuse; free it anyway
+                pass
+        if self.state != "loaded" and self.state != "freed":
+            try:
+                self.fmu.dll.fmi2FreeInstance(self.c)
+            except Exception:  # noqa: BLE001
+                pass
+        if self.state != "freed":
+            try:
+                self.fmu.freeLibrary()
+            except Exception:  # noqa: BLE001
+                pass
+        self.state = "freed"
