@@ -31,6 +31,62 @@ def _cmd_demo(args) -> int:
     return demo.main(Path(args.out), quiet=args.quiet)
 
 
+def _assignments(items, flag: str, ref: bool) -> dict:
+    """``c=path`` (--fmu) or ``c.v=value`` (--param, --start) into a dict."""
+    out = {}
+    for item in items or []:
+        name, sep, value = item.partition("=")
+        name = name.strip()
+        if not sep or not name or (ref and ("." not in name or name.startswith(".") or name.endswith("."))):
+            want = "component.variable=value" if ref else "component=path"
+            raise CliError(f"{flag} {item!r}: expected {want}")
+        out[name] = value.strip()
+    return out
+
+
+def _overrides(args) -> dict:
+    return {"fmu": _assignments(args.fmu, "--fmu", False),
+            "param": _assignments(args.param, "--param", True),
+            "start": _assignments(args.start, "--start", True)}
+
+
+def _cmd_run(args) -> int:
+    from orchestrator.api import run_scenario
+
+    scenario = Path(args.scenario)
+    out = Path(args.out) if args.out else Path("results") / scenario.stem
+    result = run_scenario(scenario, _overrides(args), out_dir=out, quiet=args.quiet)
+    files = ", ".join(str(f) for f in result.files.values())
+    if result.status != "ok":
+        print(f"slfm: run failed: {result.error} (results up to the failure in {files})", file=sys.stderr)
+        return 1
+    if not args.quiet:
+        m = result.meta["metrics"]
+        print(f"{scenario}: {result.meta['experiment']['n_steps']} steps in {m.get('stepping_wall_time_s', 0):.2f} s, "
+              f"{len(result.data)} rows -> {files}")
+    return 0
+
+
+def _cmd_check(args) -> int:
+    from orchestrator.api import check_scenario
+
+    w = check_scenario(Path(args.scenario), _overrides(args))
+    if not args.quiet:
+        exp = w.scenario.experiment
+        delayed = "all" if exp.ordering == "jacobi" else (", ".join(f"{a} -> {b}" for a, b in w.delayed) or "none")
+        print(f"{args.scenario}: ok: {len(w.comps)} components, {exp.n_steps} steps of {exp.step!r} s, "
+              f"{exp.ordering} order {' -> '.join(w.order)}; one-step delays: {delayed}; "
+              f"{len(w.record)} recorded variables")
+    return 0
+
+
+def _cmd_info(args) -> int:
+    from orchestrator.interface import describe, read_fmu
+
+    print(describe(read_fmu(Path(args.fmu))))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="slfm", description="SLFM compliance control as FMI 2.0 co-simulation")
     sub = ap.add_subparsers(dest="command", required=True)
@@ -43,14 +99,30 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--out", default=str(ROOT / "results"))
     d.add_argument("--quiet", action="store_true")
     d.set_defaults(func=_cmd_demo)
+    for name, func, help_ in (("run", _cmd_run, "run a scenario file and write results/<scenario>/"),
+                              ("check", _cmd_check, "validate a scenario and the FMU interfaces, without stepping")):
+        r = sub.add_parser(name, help=help_)
+        r.add_argument("scenario", help="scenario TOML file")
+        if name == "run":
+            r.add_argument("--out", help="output directory (default: results/<scenario stem>/)")
+        r.add_argument("--fmu", action="append", metavar="COMP=PATH", help="replace a component's FMU")
+        r.add_argument("--param", action="append", metavar="COMP.VAR=VALUE", help="set a parameter")
+        r.add_argument("--start", action="append", metavar="COMP.VAR=VALUE", help="set an input's start value")
+        r.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")
+        r.set_defaults(func=func)
+    i = sub.add_parser("info", help="list an FMU's variables: causality, type, unit, start, description")
+    i.add_argument("fmu")
+    i.set_defaults(func=_cmd_info)
     return ap
 
 
 def main(argv: list[str] | None = None) -> int:
+    from orchestrator.scenario import ScenarioError
+
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except CliError as exc:
+    except (CliError, ScenarioError) as exc:
         print(f"slfm: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
