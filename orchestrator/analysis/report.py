@@ -12,7 +12,8 @@ PAPER_FORCE = {"paper_soft": "0.189", "paper_stiff": "about 0.5"}
 
 
 def _param(meta: dict, comp: str, name: str, default=None):
-    return meta.get("parameters", {}).get(comp, {}).get(name, default)
+    """A parameter value the run actually used (read back from the FMU)."""
+    return meta.get("components", {}).get(comp, {}).get("parameters", {}).get(name, default)
 
 
 def contact_table(name: str, result) -> list[str]:
