@@ -199,16 +199,14 @@ class _Checker:
         info = self.infos[comp]
         fmu = info.path.name
         file = self._file(key)
+        pool = [v.name for v in info.vars.values() if v.causality in causalities]
         if name not in info.vars:
-            pool = [v.name for v in info.vars.values() if v.causality in causalities] or list(info.vars)
-            raise ScenarioError(file, key, value,
-                                f"component {comp} ({fmu}) has no variable {name!r}{suggest(name, pool)}")
+            raise ScenarioError(file, key, value, f"component {comp} ({fmu}) has no variable {name!r}"
+                                + _hint(name, pool or list(info.vars), what))
         v = info.vars[name]
         if v.causality not in causalities:
-            pool = [x.name for x in info.vars.values() if x.causality in causalities]
-            raise ScenarioError(file, key, value,
-                                f"{comp}.{name} is {_article(v.causality)} of {fmu}, not {what}"
-                                f"{suggest(name, pool)}")
+            raise ScenarioError(file, key, value, f"{comp}.{name} is {_article(v.causality)} of {fmu}, not {what}"
+                                + _hint(name, pool, what))
         return v
 
     def typed(self, v: VarInfo, val: Value, comp: str):
@@ -250,6 +248,16 @@ class _Checker:
         if src.unit is not None and dst.unit is not None and src.unit != dst.unit:
             raise ScenarioError(self.sc.path, f"{conn.key}.to", t,
                                 f"unit mismatch: {s} is in {src.unit!r} but {t} is in {dst.unit!r}")
+
+
+def _hint(name: str, pool: list[str], what: str) -> str:
+    """Close matches, or the whole (short) list of what would fit."""
+    close = suggest(name, pool)
+    if close or not pool:
+        return close
+    kinds = what.split(" ", 1)[1] + "s" if " " in what else what
+    shown = ", ".join(pool[:12]) + (", ..." if len(pool) > 12 else "")
+    return f" ({kinds}: {shown})"
 
 
 def _article(causality: str) -> str:

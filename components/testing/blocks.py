@@ -33,6 +33,27 @@ class Gain(SlfmSlave):
         return {}
 
 
+class Product(SlfmSlave):
+    """``y = k*u`` with the gain an input: the Gain's interface with ``k``
+    changing causality (for the orchestrator's swap checks)."""
+
+    model_description = "Product y = k*u of two inputs (orchestrator test block)"
+    variables = [
+        inp("k", 1.0, "1", "gain"),
+        inp("u", 0.0, "1", "input"),
+        out("y", "1", "k*u"),
+    ]
+
+    def setup(self) -> None:
+        self.y = self.k * self.u
+
+    def step(self, t: float, h: float) -> None:
+        self.y = self.k * self.u
+
+    def get_state(self) -> dict:
+        return {}
+
+
 class UnitDelay(SlfmSlave):
     """``y(t_{k+1}) = u(t_k)``, ``y(t_0) = y0``: no feedthrough, not even at initialisation."""
 
