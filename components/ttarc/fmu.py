@@ -1,0 +1,116 @@
+"""FMU facade of the TTARC inner controller: variables in, TTARCModel, variables out.
+
+Timing: at ``fmi2DoStep(t, h)`` the law is evaluated on the inputs as they are
+at that call (in the Gauss-Seidel order Trajectory -> Impedance -> TTARC ->
+Plant these are the plant's states at t), ``u`` is published for the plant to
+hold over [t, t+h], and the estimates then advance by one Euler step.
+"""
+from __future__ import annotations
+
+from ..fmi.base import SlfmSlave, inp, out, param
+from ..fmi.units import UNITS
+from ..params import PHYSICAL, Physical
+from .model import PARAM_NAMES, Gains, TTARCModel
+
+# Units of the estimates and adaptation rates that components/fmi/units.py
+# does not have yet (exponents of kg, m, s, A, rad). Registered before the
+# variables below are declared, because declaring checks the unit.
+_EXTRA_UNITS = {
+    "1/s2": ({"s": -2}, 1.0),
+    "rad/(s2.V)": ({"kg": -1, "m": -2, "s": 1, "A": 1, "rad": 1}, 1.0),
+    "rad/(s2.N)": ({"kg": -1, "m": -1, "rad": 1}, 1.0),
+    "1/(s2.V2)": ({"kg": -2, "m": -4, "s": 4, "A": 2}, 1.0),
+    "1/(s2.rad2)": ({"s": -2, "rad": -2}, 1.0),
+    "1/rad2": ({"rad": -2}, 1.0),
+    "1/(s2.N2)": ({"kg": -2, "m": -2, "s": 2}, 1.0),
+}
+for _name, _spec in _EXTRA_UNITS.items():
+    UNITS.setdefault(_name, _spec)
+
+_G = Gains()
+
+# name in PARAM_NAMES: (unit of the estimate, unit of its rate, default rate, description)
+ESTIMATES = {
+    "K_u": ("rad/(s2.V)", "1/(s2.V2)", "input gain zeta1 + Gamma zeta5 of y_G''"),
+    "c_alpha": ("1/s2", "1/(s2.rad2)", "coefficient zeta2 + Gamma zeta6 of alpha in y_G''"),
+    "c_dtheta": ("1/s", "1/rad2", "coefficient zeta3 + Gamma zeta7 of theta' in y_G''"),
+    "c_dalpha": ("1/s", "1/rad2", "coefficient zeta4 + Gamma zeta8 of alpha' in y_G''"),
+    "c_fric": ("rad/s2", "1/s2", "coefficient zeta9 + Gamma zeta10 of tanh(lambda_v theta') in y_G''"),
+    "c_fe": ("rad/(s2.N)", "1/(s2.N2)", "coefficient zeta11 + Gamma zeta12 of f_e in y_G''"),
+    "d": ("rad/s2", "1/s2", "lumped offset d_n of y_G''"),
+}
+assert tuple(ESTIMATES) == PARAM_NAMES
+
+
+class TTARC(SlfmSlave):
+    model_description = ("Two-time-scale adaptive robust inner controller (paper 3.1-3.3): redefined output "
+                         "y_G = theta + Gamma alpha, projected parameter adaptation, smooth robust term, "
+                         "fast vibration feedback on alpha")
+    variables = [
+        *[param(name, default, unit, f"nominal {desc} (controller model)")
+          for name, (default, unit, desc) in PHYSICAL.items()],
+        param("Gamma", _G.Gamma, "1", "output redefinition weight, 0 <= Gamma < Gamma*"),
+        param("k1", _G.k1, "1/s", "slope of the sliding surface s = e' + k1 e"),
+        param("k_r", _G.k_r, "1/s", "linear robust gain of u_s = -k_r s - h_s sat(s/eps)"),
+        param("h_s", _G.h_s, "rad/s2", "switching gain of the smooth robust term"),
+        param("eps", _G.eps, "rad/s", "boundary layer of sat(s/eps)"),
+        param("mu_f", _G.mu_f, "1", "scaling of the fast (vibration) feedback"),
+        param("p_fd", _G.p_fd, "1/s", "desired double pole of the one-mode fast subsystem (< 0)"),
+        param("fast_on", _G.fast_on, None, "1: fast feedback u_f on, 0: off", type=int),
+        param("adapt_on", _G.adapt_on, None, "1: parameter adaptation on, 0: estimates frozen at nominal",
+              type=int),
+        param("adapt_ignore_fast", _G.adapt_ignore_fast, None,
+              "1: adaptation driven by s minus the modelled response of s to u_f", type=int),
+        param("theta_uncertainty", _G.theta_uncertainty, "1",
+              "relative uncertainty of each nominal zeta_k, sets the projection bounds"),
+        param("d_max", _G.d_max, "rad/s2", "projection bound of |d_hat|"),
+        *[param(f"gamma_{name}", rate, unit_rate, f"adaptation rate of {name}_hat (0: frozen)")
+          for (name, (_, unit_rate, _d)), rate in zip(ESTIMATES.items(), _G.rates)],
+        inp("y_r", 0.0, "rad", "reference of y_G"),
+        inp("dy_r", 0.0, "rad/s", "first derivative of y_r"),
+        inp("ddy_r", 0.0, "rad/s2", "second derivative of y_r"),
+        inp("theta", 0.0, "rad", "hub angle"),
+        inp("dtheta", 0.0, "rad/s", "hub angular velocity"),
+        inp("alpha", 0.0, "rad", "tip deflection angle"),
+        inp("dalpha", 0.0, "rad/s", "rate of the tip deflection angle"),
+        inp("f_e", 0.0, "N", "contact force on the tip (estimate), positive toward increasing y"),
+        out("u", "V", "motor voltage for the next interval, clipped to +-u_max"),
+        out("e_r", "rad", "tracking error y_G - y_r"),
+        out("s_r", "rad/s", "sliding variable e' + k1 e"),
+        out("u_slow", "V", "slow part: model compensation and robust term"),
+        out("u_fast", "V", "fast part: vibration feedback"),
+        out("y_G", "rad", "redefined output theta + Gamma alpha"),
+        out("s_adapt", "rad/s", "signal driving the adaptation"),
+        *[out(f"{name}_hat", unit, f"estimate of the {desc}")
+          for name, (unit, _r, desc) in ESTIMATES.items()],
+        out("Gamma_star", "1", "critical Gamma l/(a1 phi_1e) of the nominal one-mode model"),
+        out("K_f1", "1/s2", "fast feedback gain on alpha (before mu_f)"),
+        out("K_f2", "1/s", "fast feedback gain on alpha' (before mu_f)"),
+        out("saturated", None, "1 when the requested voltage exceeded u_max", start=0, type=int),
+    ]
+
+    def setup(self) -> None:
+        phys = Physical(**{name: float(getattr(self, name)) for name in PHYSICAL})
+        gains = Gains(Gamma=self.Gamma, k1=self.k1, k_r=self.k_r, h_s=self.h_s, eps=self.eps, mu_f=self.mu_f,
+                      p_fd=self.p_fd, fast_on=self.fast_on, adapt_on=self.adapt_on,
+                      adapt_ignore_fast=self.adapt_ignore_fast, theta_uncertainty=self.theta_uncertainty,
+                      d_max=self.d_max, rates=tuple(float(getattr(self, f"gamma_{n}")) for n in PARAM_NAMES))
+        self.model = TTARCModel(phys, gains)
+        self.Gamma_star = self.model.gamma_star
+        # u at the start, from the initial inputs; the estimates do not move yet
+        self._publish(self.model.evaluate(*self._read())[0])
+
+    def _read(self):
+        return (self.y_r, self.dy_r, self.ddy_r, self.theta, self.dtheta, self.alpha, self.dalpha, self.f_e)
+
+    def step(self, t: float, h: float) -> None:
+        self._publish(self.model.step(h, *self._read()))
+
+    def _publish(self, o) -> None:
+        self.u, self.e_r, self.s_r = o.u, o.e, o.s
+        self.u_slow, self.u_fast, self.y_G = o.u_slow, o.u_fast, o.y_G
+        self.s_adapt = o.s_adapt
+        self.saturated = int(o.saturated)
+        for name, v in zip(PARAM_NAMES, o.estimates):
+            setattr(self, f"{name}_hat", float(v))
+        self.K_f1, self.K_f2, _ = self.model.fast_gains(float(o.estimates[0]))
