@@ -93,14 +93,16 @@ def simulate(wiring: Wiring, observers: list[Observer] | None = None, chunk: int
             started = True
             kernel = _compile(bus, slaves, wiring, rec)
             k = 0
-            while k < exp.n_steps:
-                k_end = min(k + chunk, exp.n_steps)
-                rec.n = kernel(k, k_end, rec.n)
-                k = k_end
-                outcome.steps_done = k
-                t = grid_time(exp.start, exp.step, k)
-                for ob in observers:
-                    ob.advanced(k - 1, t)
+            # inf * 0 in the finite check is expected to be NaN: no warning for it
+            with np.errstate(invalid="ignore", over="ignore"):
+                while k < exp.n_steps:
+                    k_end = min(k + chunk, exp.n_steps)
+                    rec.n = kernel(k, k_end, rec.n)
+                    k = k_end
+                    outcome.steps_done = k
+                    t = grid_time(exp.start, exp.step, k)
+                    for ob in observers:
+                        ob.advanced(k - 1, t)
         except _Fail as f:
             rec.n = f.r
             outcome.steps_done = f.k
@@ -282,7 +284,7 @@ def _explain(f: _Fail, bus: Bus, slaves: dict[str, Slave], wiring: Wiring, rec: 
         when = t_k1 if (f.i < 0 or stepped) else t_k
         if f.i < 0:
             rec.extra_row(bus.out, f.k + 1)
-        msg = (f"FMU {comp} ({wiring.comps[comp].info.path.name}): output {var} = {vals[bad[0]]!r} "
+        msg = (f"FMU {comp} ({wiring.comps[comp].info.path.name}): output {var} = {float(vals[bad[0]])!r} "
                f"at t = {when!r} s")
         if bad.size > 1:
             msg += f" (also non-finite: {', '.join(bus.names[j] for j in bad[1:4])})"

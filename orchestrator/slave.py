@@ -48,6 +48,27 @@ class Extracted:
         self._dirs.clear()
 
 
+# fmpy's varargs-formatting logger proxy is one global in its C helper: it
+# forwards every FMU's messages to the logger registered last.  So there is
+# one logger, and it routes each message by the instance name it carries.
+_LIVE: dict[str, "Slave"] = {}
+
+
+def _route(env, instance, status, category, message):
+    try:
+        name = instance.decode("utf-8", "replace") if instance else ""
+        text = message.decode("utf-8", "replace") if message else ""
+        target = _LIVE.get(name)
+        if target is not None:
+            label = STATUS[status] if 0 <= status < len(STATUS) else str(status)
+            target.log.append(f"[{label}] {text}")
+    except Exception:  # noqa: BLE001 - a logger must never raise into C
+        pass
+
+
+_LOGGER = fmi2CallbackLoggerTYPE(_route)
+
+
 class Slave:
     """A co-simulation instance named after its component."""
 
@@ -65,19 +86,11 @@ class Slave:
         self.doStep = dll.fmi2DoStep
         self.c = None
 
-    def _logger(self, env, instance, status, category, message):
-        try:
-            text = message.decode("utf-8", "replace") if message else ""
-        except Exception:  # noqa: BLE001 - a logger must never raise into C
-            text = repr(message)
-        label = STATUS[status] if 0 <= status < len(STATUS) else str(status)
-        self.log.append(f"[{label}] {text}")
-
     def instantiate(self) -> None:
         from fmpy import calloc, free
 
         cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(self._logger)
+        cb.logger = _LOGGER
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         try:
@@ -87,6 +100,7 @@ class Slave:
         except Exception:  # noqa: BLE001 - without the proxy messages arrive unformatted
             pass
         self._callbacks = cb  # the FMU keeps the pointer: keep the struct alive
+        _LIVE[self.name] = self
         try:
             self.fmu.instantiate(callbacks=cb, loggingOn=False)
         except Exception as exc:  # noqa: BLE001
@@ -171,3 +185,5 @@ class Slave:
             except Exception:  # noqa: BLE001
                 pass
         self.state = "freed"
+        if _LIVE.get(self.name) is self:
+            del _LIVE[self.name]
