@@ -356,7 +356,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size
         logf_(IN, fmi2Error, "FlexibleLinkPlant '%s': not a serialized state of this FMU", IN->name);
         return fmi2Error;
     }
-    Values *v = malloc(sizeof *v);
+    Values *v = *state ? (Values *)*state : malloc(sizeof *v); /* FMI: a given state is reused */
     if (!v) return fmi2Error;
     *v = s.v;
     *state = v;
