@@ -23,6 +23,8 @@ class ForceObserver(SlfmSlave):
         param("env_estimator", 0, None, "0: snapshot of y at contact onset (paper); 1: recursive least squares",
               type=int),
         param("forgetting", 0.999, "1", "forgetting factor of the RLS estimator, per step"),
+        param("rls_speed", 0.05, "rad/s",
+              "RLS skips samples where the tip leaves the wall faster than this (the force estimate lags)"),
         param("max_substep", 1e-3, "s", "longest RK4 substep of the prediction"),
         inp("u", 0.0, "V", "motor voltage applied over the step (the plant's u_applied)"),
         inp("theta_meas", 0.0, "rad", "encoder reading of theta at the end of the step"),
@@ -50,7 +52,7 @@ class ForceObserver(SlfmSlave):
             sigma_ddtheta=self.sigma_ddtheta, sigma_ddalpha=self.sigma_ddalpha,
             r_theta=self.r_theta, r_alpha=self.r_alpha, f_threshold=self.f_threshold,
             f_threshold_off=self.f_threshold_off, env_estimator=self.env_estimator,
-            forgetting=self.forgetting, max_substep=self.max_substep,
+            forgetting=self.forgetting, rls_speed=self.rls_speed, max_substep=self.max_substep,
             theta_0=self.theta_meas, alpha_0=self.alpha_meas)
         self._publish()
 

@@ -46,7 +46,11 @@ Environment estimators
   on ``[-l (y - y_on), l]`` with parameters ``[K_e, K_e (y_e - y_on)]``, the
   brief's ``[-l y, l]`` / ``[K_e, K_e y_e]`` shifted by the tip angle ``y_on``
   at onset: the same model, better conditioned, and its zero prior mean says
-  "the wall is about where contact was detected".
+  "the wall is about where contact was detected".  Samples where the tip moves
+  out of the wall (``f_e_hat y_hat' > 0``) faster than ``rls_speed`` are
+  skipped: the force estimate lags the tip, so while leaving it reads high for
+  the current ``y`` and the regression's slope comes out low; during contact
+  ringing that half of each cycle is what biased ``K_e`` by -7 to -10 %.
 """
 from __future__ import annotations
 
@@ -98,15 +102,17 @@ class ObserverModel:
                  r_theta: float = 4.5e-4, r_alpha: float = 2e-4,
                  f_threshold: float = 0.07, f_threshold_off: float = 0.035,
                  env_estimator: int = 0, forgetting: float = 0.999, max_substep: float = 1e-3,
-                 theta_0: float = 0.0, alpha_0: float = 0.0):
+                 theta_0: float = 0.0, alpha_0: float = 0.0, rls_speed: float = 0.05):
         p.check()
         for name, v in (("q_f", q_f), ("sigma_ddtheta", sigma_ddtheta), ("sigma_ddalpha", sigma_ddalpha),
                         ("r_theta", r_theta), ("r_alpha", r_alpha), ("f_threshold", f_threshold),
                         ("f_threshold_off", f_threshold_off), ("forgetting", forgetting),
-                        ("max_substep", max_substep), ("theta_0", theta_0), ("alpha_0", alpha_0)):
+                        ("max_substep", max_substep), ("theta_0", theta_0), ("alpha_0", alpha_0),
+                        ("rls_speed", rls_speed)):
             if not math.isfinite(v):
                 raise ValueError(f"parameter {name} = {v!r} is not finite")
-        for name, v in (("q_f", q_f), ("sigma_ddtheta", sigma_ddtheta), ("sigma_ddalpha", sigma_ddalpha)):
+        for name, v in (("q_f", q_f), ("sigma_ddtheta", sigma_ddtheta), ("sigma_ddalpha", sigma_ddalpha),
+                        ("rls_speed", rls_speed)):
             if v < 0:
                 raise ValueError(f"parameter {name} = {v!r} must be >= 0")
         for name, v in (("r_theta", r_theta), ("r_alpha", r_alpha), ("f_threshold", f_threshold),
@@ -139,6 +145,7 @@ class ObserverModel:
         self.env_estimator = int(env_estimator)
         self.forgetting = float(forgetting)
         self._Q: dict[float, np.ndarray] = {}
+        self.rls_speed = float(rls_speed)
 
         ekf = _OneModeEKF(dim_x=5, dim_z=2)
         ekf.transition = None  # instance attribute set below; not part of the state
@@ -240,6 +247,11 @@ class ObserverModel:
             self.y_on = y
             self.rls_theta = np.zeros(2)
             self.rls_P = self.rls_P0.copy()
+        # While the tip pulls out of the wall the lagging force estimate reads high for the
+        # current y, which tilts the regression (K_e 8-10 % low in the paper's windows);
+        # that data is skipped.  Entering, the arm decelerates and the lag matters less.
+        if f * self.dy_hat > 0.0 and abs(self.dy_hat) > self.rls_speed:
+            return
         phi = np.array([-l * (y - self.y_on), l])
         P = self.rls_P
         Pphi = P @ phi
@@ -269,6 +281,10 @@ class ObserverModel:
     @property
     def f_e_std(self) -> float:
         return math.sqrt(max(0.0, float(self.ekf.P[4, 4])))
+
+    @property
+    def dy_hat(self) -> float:
+        return float(self.ekf.x[0, 0] + self.ekf.x[2, 0])
 
     @property
     def y_hat(self) -> float:

@@ -1,0 +1,269 @@
+"""The ForceObserver FMU driven by recorded plant-FMU outputs (DESIGN.md section 7).
+
+The plant FMU runs the paper's first contact window: the square wave's move from 0 to -40 deg
+starting at 5 s, a wall at y_e = -25 deg present from 5.5 to 7.4 s (the arm is then already
+past it, at -26.7 deg), soft (K_e = 2 N/m) or stiff (20 N/m).  The voltage comes from a PD loop
+on the hub written here (plus a little tip-rate feedback so that the stiff contact does not ring
+for seconds); no controller FMU is involved.  The arm leaves the wall on its own when the wave
+turns back at 7 s (it passes -25 deg at 7.35 s).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from fmpy import read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.validation import validate_fmu
+
+from components.trajectory.model import TrajectoryModel
+from conftest import fmu_file
+from fmu_driver import FmuDriver
+
+H = 1e-3
+DEG = math.pi / 180
+L = 0.381
+T0, T1 = 4.0, 7.8
+WALL = (5.5, 7.4)
+Y_E = -25 * DEG
+STEADY = (6.2, 7.0)       # the arm has stopped (5.83 s) and rung down; the wave turns back at 7 s
+OUTPUTS = ("theta_hat", "dtheta_hat", "alpha_hat", "dalpha_hat", "f_e_hat", "contact",
+           "y_e_hat", "K_e_hat", "f_e_std", "y_hat")
+MEASURED: dict[str, float] = {}
+
+
+def simulate_plant(K_e: float) -> dict[str, np.ndarray]:
+    d = FmuDriver(fmu_file("FlexibleLinkPlant"), f"plant{K_e:g}", t0=T0)
+    try:
+        d.initialize()
+        traj = TrajectoryModel()
+        n = int(round((T1 - T0) / H))
+        names = ("theta", "dtheta", "dalpha", "y", "f_e", "theta_meas", "alpha_meas", "u_applied")
+        rec = np.zeros((n + 1, len(names)))
+        rec[0] = d.get(*names)
+        for k in range(n):
+            t = T0 + k * H
+            th, dth, dal = rec[k, :3]
+            y_d, dy_d, _ = traj.evaluate(t)
+            u = 30.0 * (y_d - th) + 1.5 * (dy_d - dth) - 1.0 * dal
+            d.t = t
+            d.step(H, u=u, env_K_e=K_e if WALL[0] <= t < WALL[1] else 0.0, env_y_e=Y_E)
+            rec[k + 1] = d.get(*names)
+        out = {name: rec[:, i] for i, name in enumerate(names)}
+        out["t"] = T0 + np.arange(n + 1) * H
+        return out
+    finally:
+        d.close()
+
+
+@pytest.fixture(scope="module")
+def plant_runs():
+    return {K_e: simulate_plant(K_e) for K_e in (0.0, 2.0, 20.0)}
+
+
+def observe(rec, n=None, d=None, **params):
+    """Observer outputs on the plant's grid; inputs of step k are the voltage applied over it
+    and the readings at its end."""
+    own = d is None
+    if own:
+        d = FmuDriver(fmu_file("ForceObserver"), "obs", t0=T0)
+        d.set(**params)
+        d.set(theta_meas=rec["theta_meas"][0], alpha_meas=rec["alpha_meas"][0])
+        d.initialize()
+    try:
+        n = len(rec["t"]) - 1 if n is None else n
+        out = np.zeros((n + 1, len(OUTPUTS)))
+        out[0] = d.get(*OUTPUTS)
+        for k in range(n):
+            d.t = T0 + k * H
+            d.step(H, u=rec["u_applied"][k + 1], theta_meas=rec["theta_meas"][k + 1],
+                   alpha_meas=rec["alpha_meas"][k + 1])
+            out[k + 1] = d.get(*OUTPUTS)
+        return {name: out[:, i] for i, name in enumerate(OUTPUTS)}
+    finally:
+        if own:
+            d.close()
+
+
+@pytest.fixture(scope="module")
+def estimates(plant_runs):
+    return {(K_e, est): observe(plant_runs[K_e], env_estimator=est)
+            for K_e in (2.0, 20.0) for est in (0, 1)}
+
+
+@pytest.fixture(scope="module", autouse=True)
+def report():
+    yield
+    if MEASURED:
+        print("\nobserver measurements:")
+        for k, v in MEASURED.items():
+            print(f"  {k}: {v:.4g}")
+
+
+def window_means(x, t, a, b, w=50):
+    i0, i1 = np.searchsorted(t, a), np.searchsorted(t, b)
+    m = (i1 - i0) // w
+    return x[i0:i0 + m * w].reshape(m, w).mean(axis=1)
+
+
+# -- the FMU ------------------------------------------------------------------------------
+def test_validates_with_zero_problems_and_units_on_every_real():
+    path = fmu_file("ForceObserver")
+    assert validate_fmu(str(path)) == []
+    md = read_model_description(str(path))
+    assert all(v.unit for v in md.modelVariables if v.type == "Real")
+    names = {v.name: v.causality for v in md.modelVariables}
+    assert all(names[n] == "input" for n in ("u", "theta_meas", "alpha_meas"))
+    assert all(names[n] == "output" for n in OUTPUTS)
+    # the nominal model takes the plant's physical parameter names
+    assert all(names[n] == "parameter" for n in ("l", "EI", "rho_A", "J_h", "m_p", "kappa_1", "xi"))
+
+
+# -- force ----------------------------------------------------------------------------------
+@pytest.mark.parametrize("K_e", [2.0, 20.0])
+def test_steady_contact_force_within_5_percent(plant_runs, estimates, K_e):
+    rec, est = plant_runs[K_e], estimates[(K_e, 0)]
+    m = (rec["t"] >= STEADY[0]) & (rec["t"] < STEADY[1])
+    f_true = rec["f_e"][m].mean()
+    rel = (est["f_e_hat"][m].mean() - f_true) / f_true
+    noise = (est["f_e_hat"][m] - rec["f_e"][m]).std()
+    MEASURED[f"K_e={K_e:g}: true steady force [N]"] = f_true
+    MEASURED[f"K_e={K_e:g}: steady force error [%]"] = 100 * rel
+    MEASURED[f"K_e={K_e:g}: per-sample force error std [N]"] = noise
+    assert f_true > 0.1
+    assert abs(rel) < 0.05
+
+
+@pytest.mark.parametrize("K_e", [2.0, 20.0])
+def test_force_settles_within_0_2_s_of_contact_onset(plant_runs, estimates, K_e):
+    """50 ms means of the estimate are within 5 % of the steady force from 0.2 s after the
+    true onset on (the per-sample estimate carries about 10 mN of noise from the strain gauge)."""
+    rec, est = plant_runs[K_e], estimates[(K_e, 0)]
+    t = rec["t"]
+    onset = t[np.argmax(rec["f_e"] > 0)]
+    assert onset == pytest.approx(WALL[0], abs=2 * H)
+    f_ss = rec["f_e"][(t >= STEADY[0]) & (t < STEADY[1])].mean()
+    err = window_means(est["f_e_hat"] - rec["f_e"], t, onset + 0.2, STEADY[1]) / f_ss
+    MEASURED[f"K_e={K_e:g}: max 50 ms-mean force error from onset + 0.2 s [%]"] = 100 * np.abs(err).max()
+    assert np.abs(err).max() < 0.05
+    # and it is a real transient: 0.1 s after onset it has not settled to this yet for
+    # the force ramping up inside the soft wall, while the stiff one is quicker
+    first = window_means(est["f_e_hat"] - rec["f_e"], t, onset, onset + 0.05) / f_ss
+    assert np.abs(first).max() > 0.02
+
+
+def test_static_correction_removes_most_of_the_high_reading(plant_runs):
+    rec = plant_runs[2.0]
+    m = (rec["t"] >= STEADY[0]) & (rec["t"] < STEADY[1])
+    f_true = rec["f_e"][m].mean()
+    off = observe(rec, static_correction=0)["f_e_hat"][m].mean() / f_true - 1
+    on = observe(rec, static_correction=1)["f_e_hat"][m].mean() / f_true - 1
+    MEASURED["K_e=2: steady force error without static correction [%]"] = 100 * off
+    assert off > 0.015          # the one-mode model is 2.9 % too stiff at the tip: it reads high
+    assert abs(on) < 0.5 * off
+
+
+# -- contact detection ---------------------------------------------------------------------------
+def test_no_false_contact_in_free_motion(plant_runs):
+    rec = plant_runs[0.0]
+    est = observe(rec)
+    MEASURED["free motion: peak |f_e_hat| [N]"] = np.abs(est["f_e_hat"]).max()
+    assert np.all(rec["f_e"] == 0.0)
+    assert np.all(est["contact"] == 0.0)
+    assert np.abs(est["f_e_hat"]).max() < 0.07  # below f_threshold, with some room
+
+
+@pytest.mark.parametrize("K_e", [2.0, 20.0])
+def test_contact_is_detected_during_the_contact_only(plant_runs, estimates, K_e):
+    rec, est = plant_runs[K_e], estimates[(K_e, 0)]
+    t, c = rec["t"], est["contact"] == 1.0
+    touching = rec["f_e"] > 0
+    on, off = t[np.argmax(touching)], t[len(t) - 1 - np.argmax(touching[::-1])]
+    t_on = t[np.argmax(c)]
+    t_off = t[len(t) - 1 - np.argmax(c[::-1])]
+    MEASURED[f"K_e={K_e:g}: detection delay [ms]"] = 1e3 * (t_on - on)
+    MEASURED[f"K_e={K_e:g}: release delay [ms]"] = 1e3 * (t_off - off)
+    assert on <= t_on < on + 0.1
+    assert np.count_nonzero(np.diff(c.astype(int)) == 1) == 1  # one contact, no chattering
+    # it ends when the estimate falls below f_threshold_off, a little before the tip is out
+    assert off - 0.1 < t_off <= off + 0.05
+
+
+# -- environment estimates -------------------------------------------------------------------------
+@pytest.mark.parametrize("K_e", [2.0, 20.0])
+def test_rls_estimates_the_environment(plant_runs, estimates, K_e):
+    est = estimates[(K_e, 1)]
+    K_hat, y_hat = est["K_e_hat"][-1], est["y_e_hat"][-1]  # held after the contact ended
+    MEASURED[f"K_e={K_e:g}: RLS K_e error [%]"] = 100 * (K_hat / K_e - 1)
+    MEASURED[f"K_e={K_e:g}: RLS y_e error [deg]"] = (y_hat - Y_E) / DEG
+    assert K_hat == pytest.approx(K_e, rel=0.10)
+    assert abs(y_hat - Y_E) < 0.5 * DEG
+
+
+@pytest.mark.parametrize("K_e", [2.0, 20.0])
+def test_snapshot_rule_is_biased_by_the_threshold(plant_runs, estimates, K_e):
+    """The paper's rule snapshots y when |f_e_hat| crosses f_threshold, when the tip is
+    already about f_threshold/(K_e l) inside the wall (more with the observer's lag), so
+    y_e_hat lies inside the wall and K_e_hat = f/(l (y_e_hat - y)) comes out too large."""
+    est = estimates[(K_e, 0)]
+    t = plant_runs[K_e]["t"]
+    at = t <= STEADY[1]
+    K_hat, y_hat = est["K_e_hat"][at][-1], est["y_e_hat"][-1]
+    depth = 0.07 / (K_e * L)  # default f_threshold
+    MEASURED[f"K_e={K_e:g}: snapshot K_e error [%]"] = 100 * (K_hat / K_e - 1)
+    MEASURED[f"K_e={K_e:g}: snapshot y_e error [deg]"] = (y_hat - Y_E) / DEG
+    MEASURED[f"K_e={K_e:g}: f_threshold/(K_e l) [deg]"] = depth / DEG
+    assert -2.5 * depth < y_hat - Y_E < -0.5 * depth
+    assert K_hat > 1.2 * K_e
+
+
+# -- FMU state -----------------------------------------------------------------------------------
+@pytest.mark.parametrize("env_estimator", [0, 1])
+def test_fmu_state_restore_is_bit_identical(plant_runs, env_estimator):
+    """Saved mid-contact (EKF, RLS, contact flag and snapshot all live), restored both from
+    the handle and from serialised bytes: the next 200 steps repeat bit for bit."""
+    rec = plant_runs[20.0]
+    d = FmuDriver(fmu_file("ForceObserver"), "state", t0=T0)
+    try:
+        d.set(env_estimator=env_estimator, theta_meas=rec["theta_meas"][0], alpha_meas=rec["alpha_meas"][0])
+        d.initialize()
+        k0 = int(round((5.6 - T0) / H))
+        observe(rec, n=k0, d=d)
+        assert d.get("contact") == 1.0
+        s = d.fmu.getFMUstate()
+        blob = d.fmu.serializeFMUstate(s)
+
+        def segment():
+            vals = []
+            for k in range(k0, k0 + 200):
+                d.t = T0 + k * H
+                d.step(H, u=rec["u_applied"][k + 1], theta_meas=rec["theta_meas"][k + 1],
+                       alpha_meas=rec["alpha_meas"][k + 1])
+                vals.append(d.get(*OUTPUTS))
+            return vals
+
+        first = segment()
+        d.fmu.setFMUstate(s)
+        assert segment() == first
+        d.fmu.setFMUstate(d.fmu.deSerializeFMUstate(blob))
+        assert segment() == first
+        d.fmu.freeFMUstate(s)
+    finally:
+        d.close()
+
+
+@pytest.mark.parametrize("name, value", [
+    ("f_threshold", 0.0), ("f_threshold_off", 0.1), ("env_estimator", 2), ("forgetting", 0.0),
+    ("forgetting", 1.5), ("r_alpha", 0.0), ("q_f", -1.0), ("static_correction", 3), ("EI", 0.0),
+])
+def test_bad_parameters_give_fmi2error_naming_them(name, value):
+    d = FmuDriver(fmu_file("ForceObserver"), "bad")
+    try:
+        d.set(**{name: value})
+        with pytest.raises(FMICallException) as info:
+            d.initialize()
+        assert info.value.status == 3
+        assert name in d.log_text() and repr(value) in d.log_text()
+    finally:
+        d.close()
