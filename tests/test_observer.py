@@ -17,6 +17,9 @@ from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
+from components.beam import modal_model
+from components.observer.model import ObserverModel, corrected_model
+from components.params import Physical
 from components.trajectory.model import TrajectoryModel
 from conftest import fmu_file
 from fmu_driver import FmuDriver
@@ -105,6 +108,39 @@ def window_means(x, t, a, b, w=50):
     i0, i1 = np.searchsorted(t, a), np.searchsorted(t, b)
     m = (i1 - i0) // w
     return x[i0:i0 + m * w].reshape(m, w).mean(axis=1)
+
+
+# -- the model alone (fast) -----------------------------------------------------------------
+def test_transition_is_the_one_mode_model_and_F_its_jacobian():
+    ob = ObserverModel(Physical(), static_correction=False)
+    m = ob.model
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        v = rng.normal(size=5) * [0.5, 0.3, 2.0, 0.02, 0.3]
+        u = float(rng.normal() * 3)
+        dv, _ = ob._rhs(v, u)
+        ddth, ddal = m.accelerations(u, v[3], v[0], v[2], v[4])
+        assert dv == pytest.approx([ddth, v[0], ddal, v[2], 0.0], rel=1e-12, abs=1e-12)
+        # F of the discrete map against central differences
+        _, F = ob.transition(v, u, 2.5e-3)  # 3 substeps
+        eps = 1e-6
+        num = np.column_stack([(ob.transition(v + eps * e, u, 2.5e-3)[0] - ob.transition(v - eps * e, u, 2.5e-3)[0])
+                               / (2 * eps) for e in np.eye(5)])
+        assert np.abs(F - num).max() < 1e-6
+
+
+def test_static_correction_matches_the_beam_static_tip_compliance():
+    p = Physical()
+    m, scale = corrected_model(p, True)
+    assert m.phi1e**2 / m.omega1**2 == pytest.approx(p.l**3 / (3 * p.EI), rel=1e-12)
+    assert 0.96 < scale < 0.98  # the one-mode model is 2.9 % too stiff at the tip
+    # at rest under a tip force, with the motor holding the hub (theta'' = alpha'' = 0), the
+    # corrected model deflects by alpha = (l^3/(3 EI)) f / l, as the beam (and the 3-mode plant)
+    z = m.zeta
+    u, alpha = np.linalg.solve([[z[1], z[2]], [z[5], z[6]]], [-z[11], -z[12]])
+    assert alpha == pytest.approx(p.l**2 / (3 * p.EI), rel=1e-9)
+    assert u == pytest.approx(-p.l / p.kappa_1, rel=1e-9)  # the motor balances l f
+    assert modal_model(p, 3).static_tip_compliance() == pytest.approx(p.l**3 / (3 * p.EI), rel=2e-3)
 
 
 # -- the FMU ------------------------------------------------------------------------------

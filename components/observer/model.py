@@ -85,13 +85,17 @@ def corrected_model(p: Physical, static_correction: bool) -> tuple[OneMode, floa
 
 
 class _OneModeEKF(ExtendedKalmanFilter):
-    """filterpy's EKF with the prediction replaced by our RK4 map; ``transition``
-    returns ``(x_next, F)`` and is set per step by :class:`ObserverModel`."""
+    """filterpy's EKF with the prediction replaced by our RK4 map.
 
-    transition = None
+    ``transition(v, u, h)`` returns ``(v_next, F)``; ``predict`` is called with
+    ``u = (voltage, h)`` because filterpy hands only ``u`` on to ``predict_x``."""
 
-    def predict_x(self, u=0):
-        x, F = self.transition(self.x[:, 0], u)
+    def __init__(self, transition, dim_x: int, dim_z: int):
+        super().__init__(dim_x=dim_x, dim_z=dim_z)
+        self.transition = transition
+
+    def predict_x(self, u=(0.0, 0.0)):
+        x, F = self.transition(self.x[:, 0], *u)
         self.x = x.reshape(-1, 1)
         self.F = F  # filterpy propagates P with self.F right after predict_x
 
@@ -147,8 +151,7 @@ class ObserverModel:
         self._Q: dict[float, np.ndarray] = {}
         self.rls_speed = float(rls_speed)
 
-        ekf = _OneModeEKF(dim_x=5, dim_z=2)
-        ekf.transition = None  # instance attribute set below; not part of the state
+        ekf = _OneModeEKF(self.transition, dim_x=5, dim_z=2)
         ekf.x = np.array([[0.0], [theta_0], [0.0], [alpha_0], [0.0]])
         # initial uncertainty: at rest, near the first reading, no force known
         ekf.P = np.diag([0.1**2, r_theta**2, 0.1**2, r_alpha**2, 0.05**2])
@@ -217,9 +220,7 @@ class ObserverModel:
             raise ValueError(f"step size h = {h!r} must be > 0")
         ekf = self.ekf
         ekf.Q = self._process_noise(h)
-        ekf.transition = lambda v, uu: self.transition(v, uu, h)
-        ekf.predict(u=float(u))
-        ekf.transition = None
+        ekf.predict(u=(float(u), h))
         ekf.update(np.array([[theta_meas], [alpha_meas]]), HJacobian=lambda _x: H, Hx=lambda x: H @ x)
         self._environment()
 
