@@ -10,6 +10,10 @@ Layout of a built FMU::
     resources/slfm_<Model>_<hash>/       this ``components`` package, renamed
     resources/pythonfmu/                 pythonfmu's Python side
     resources/slfm_python.txt            interpreter paths for non-Python hosts
+    resources/requirements.txt           run-time packages, for ``pythonfmu deploy``
+
+``build_all`` also builds the native plant, ``fmus/native/FlexibleLinkPlant.fmu``
+(see build_native_plant).
 
 The package is embedded under a name unique to the model and to the source
 hash because every FMU in a process shares one interpreter and one
@@ -116,6 +120,24 @@ def _python_paths() -> str:
     return "\n".join(lines) + "\n"
 
 
+# what the embedded components import at run time; pinned to the build's versions
+_RUNTIME_PACKAGES = ("numpy", "scipy", "filterpy")
+
+
+def _requirements() -> str:
+    """resources/requirements.txt: lets ``pythonfmu deploy`` install the run-time packages
+    into another machine's interpreter (docs/interop.md)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    lines = ["# run-time packages of this FMU, as built; see docs/interop.md"]
+    for name in _RUNTIME_PACKAGES:
+        try:
+            lines.append(f"{name}=={version(name)}")
+        except PackageNotFoundError:
+            continue
+    return "\n".join(lines) + "\n"
+
+
 def _model_description(model: str, module: str, guid: str) -> bytes:
     mod = importlib.import_module(f"components.{module}")
     cls = getattr(mod, model)
@@ -167,6 +189,7 @@ def build_fmu(model: str, dest_dir: Path, loader: Path, digest: str | None = Non
         _add(zf, f"resources/{slave}.py",
              _slave_source(model, pkg, module).encode())
         _add(zf, "resources/slfm_python.txt", _python_paths().encode())
+        _add(zf, "resources/requirements.txt", _requirements().encode())
         for f in sorted(COMPONENTS_DIR.rglob("*.py")):
             if "__pycache__" in f.parts:
                 continue
