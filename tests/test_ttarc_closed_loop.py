@@ -1,0 +1,242 @@
+"""TTARC in closed loop with the plant: no contact, ideal sensing (the plant's
+true states wired into the controller), the paper's square wave.
+
+Most runs use the pure models (PlantModel, TTARCModel) stepped in Python;
+one runs the built FMUs through fmpy and must agree with the pure loop.
+
+Timing of every loop here: at t_k the controller sees the plant's states at
+t_k and the reference at t_k and returns u, which the plant holds over
+[t_k, t_k + h] -- the Gauss-Seidel order TTARC -> Plant of the master.
+"""
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+import zipfile
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from components.params import Physical
+from components.plant.model import PlantModel, Sensors
+from components.trajectory.model import TrajectoryModel
+from components.ttarc.model import PARAM_NAMES, Gains, TTARCModel
+
+H = 1e-3
+T_END = 9.0
+TRANSITIONS = (1.0, 3.0, 5.0, 7.0)
+TRAJ = TrajectoryModel()  # the paper's wave: 0 <-> -40 deg, 80 deg/s, 240 deg/s2, t = 1, 3, 5, 7 s
+MOVE = TRAJ.move_duration  # 0.833 s
+
+# the declared model error of the adaptation tests: the plant carries a
+# 20 g payload the controller does not know of, and the controller's EI is 20 % low
+PLANT_MISMATCHED = Physical(m_p=0.02)
+CTRL_MISMATCHED = Physical(EI=0.8 * Physical().EI)
+
+
+@dataclass
+class Run:
+    t: np.ndarray
+    e: np.ndarray          # y_G - y_r
+    alpha: np.ndarray
+    u: np.ndarray
+    estimates: np.ndarray  # (n, 7), the estimates used for u at each step
+    ctrl: TTARCModel
+
+    def rms(self) -> float:
+        return float(np.sqrt(np.mean(self.e**2)))
+
+    def steady(self) -> list[float]:
+        """|e| 0.5 s after each move has ended."""
+        return [float(abs(self.e[int(round((t0 + MOVE + 0.5) / H))])) for t0 in TRANSITIONS]
+
+    def ringing(self) -> list[float]:
+        """RMS of alpha over the 1 s after each move has ended."""
+        out = []
+        for t0 in TRANSITIONS:
+            k0 = int(round((t0 + MOVE) / H))
+            out.append(float(np.sqrt(np.mean(self.alpha[k0:k0 + int(round(1.0 / H))] ** 2))))
+        return out
+
+
+def closed_loop(gains: Gains = Gains(), plant_phys: Physical = Physical(), ctrl_phys: Physical = Physical(),
+                t_end: float = T_END, n_modes: int = 3) -> Run:
+    plant = PlantModel(plant_phys, n_modes=n_modes, sensors=Sensors(0, 0, 0))
+    ctrl = TTARCModel(ctrl_phys, gains)
+    n = int(round(t_end / H)) + 1
+    t = np.arange(n) * H
+    e, alpha, u = np.zeros(n), np.zeros(n), np.zeros(n)
+    est = np.zeros((n, len(PARAM_NAMES)))
+    for k in range(n):
+        y_r, dy_r, ddy_r = TRAJ.evaluate(t[k])
+        o = ctrl.step(H, y_r, dy_r, ddy_r, plant.theta, plant.dtheta, plant.alpha, plant.dalpha, plant.f_e)
+        e[k], alpha[k], u[k], est[k] = o.e, plant.alpha, o.u, o.estimates
+        plant.step(H, o.u)
+    return Run(t, e, alpha, u, est, ctrl)
+
+
+_RUNS: dict = {}
+
+
+def cached(key, **kwargs) -> Run:
+    if key not in _RUNS:
+        _RUNS[key] = closed_loop(**kwargs)
+    return _RUNS[key]
+
+
+def nominal_run() -> Run:
+    return cached("nominal")
+
+
+# -- tracking ------------------------------------------------------------------------------------
+def test_tracking_paper_trajectory_three_modes():
+    r = nominal_run()
+    rms, steady = r.rms(), r.steady()
+    print(f"\nTTARC defaults, 3-mode plant, ideal sensing: RMS(y_G - y_r) = {rms:.3e} rad, "
+          f"steady |e| 0.5 s after each move = {[f'{x:.2e}' for x in steady]} rad, "
+          f"max |u| = {np.abs(r.u).max():.2f} V")
+    assert rms < 1.2e-3
+    assert max(steady) < 6e-4
+    assert np.abs(r.u).max() < r.ctrl.p.u_max  # no saturation on this trajectory
+
+
+def test_tracking_without_fast_feedback_is_tight():
+    """The slow loop alone (the prototype's 1e-4 rad class)."""
+    r = cached("nofast", gains=Gains(fast_on=0))
+    print(f"\nfast_on = 0: RMS(e) = {r.rms():.3e} rad, steady = {[f'{x:.2e}' for x in r.steady()]} rad")
+    assert r.rms() < 2e-4
+    assert max(r.steady()) < 2e-4
+
+
+# -- vibration suppression ------------------------------------------------------------------------
+def test_fast_feedback_at_least_halves_residual_vibration():
+    on, off = nominal_run().ringing(), cached("nofast", gains=Gains(fast_on=0)).ringing()
+    factors = [b / a for a, b in zip(on, off)]
+    print(f"\nresidual alpha RMS over 1 s after each move: fast_on=1 {[f'{x:.2e}' for x in on]}, "
+          f"fast_on=0 {[f'{x:.2e}' for x in off]} rad; reduction {[f'{f:.1f}' for f in factors]}")
+    assert all(f >= 2.0 for f in factors)
+
+
+# -- adaptation under a declared model error -------------------------------------------------------
+def _mismatched(adapt_on: int, fast_on: int) -> Run:
+    return cached(("mis", adapt_on, fast_on), gains=Gains(adapt_on=adapt_on, fast_on=fast_on),
+                  plant_phys=PLANT_MISMATCHED, ctrl_phys=CTRL_MISMATCHED)
+
+
+def _assert_in_bounds(r: Run) -> None:
+    lo, hi = r.ctrl.lo, r.ctrl.hi
+    assert np.all(r.estimates >= lo) and np.all(r.estimates <= hi)
+    assert np.all(r.ctrl.theta_hat >= lo) and np.all(r.ctrl.theta_hat <= hi)
+
+
+def test_adaptation_reduces_tracking_error_under_model_error():
+    """Slow subsystem alone (fast_on = 0), where the adaptation law's Lyapunov argument lives."""
+    on, off = _mismatched(1, 0), _mismatched(0, 0)
+    print(f"\nplant m_p = 0.02 kg (model 0), model EI 20 % low, fast_on=0: RMS(e) adapt on {on.rms():.3e}, "
+          f"off {off.rms():.3e} rad (x{off.rms() / on.rms():.1f}); final K_u_hat {on.ctrl.theta_hat[0]:.2f} "
+          f"(nominal {on.ctrl.nominal[0]:.2f}), d_hat {on.ctrl.theta_hat[-1]:.3f}")
+    assert on.rms() < 0.4 * off.rms()
+    _assert_in_bounds(on)
+    assert np.array_equal(off.estimates, np.tile(off.ctrl.nominal, (len(off.t), 1)))
+
+
+def test_adaptation_with_fast_feedback_on():
+    on, off = _mismatched(1, 1), _mismatched(0, 1)
+    print(f"\nsame model error, fast_on=1: RMS(e) adapt on {on.rms():.3e}, off {off.rms():.3e} rad; "
+          f"ringing on {np.mean(on.ringing()):.2e}, off {np.mean(off.ringing()):.2e} rad")
+    assert on.rms() < 0.9 * off.rms()
+    _assert_in_bounds(on)
+
+
+def test_estimates_stay_in_bounds_with_fast_adaptation_of_everything():
+    """Every estimate adapted at a high rate on the mismatched plant: the
+    projection must hold them in their bounds at every step (tracking may suffer)."""
+    g = Gains(rates=(1e4, 1e5, 1e3, 1e3, 1e3, 1e3, 2e4), fast_on=0)
+    r = closed_loop(gains=g, plant_phys=PLANT_MISMATCHED, ctrl_phys=CTRL_MISMATCHED, t_end=2.5)
+    _assert_in_bounds(r)
+    assert np.all(np.isfinite(r.e))
+
+
+# -- through the built FMUs -------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def ttarc_fmu():
+    from conftest import fmu_file
+
+    return fmu_file("TTARC")
+
+
+def test_fmu_validates_with_units_on_every_real(ttarc_fmu):
+    from fmpy.validation import validate_fmu
+
+    assert validate_fmu(str(ttarc_fmu)) == []
+    with zipfile.ZipFile(ttarc_fmu) as z:
+        root = ET.fromstring(z.read("modelDescription.xml"))
+    defined = {u.get("name") for u in root.iter("Unit")}
+    reals = [(sv.get("name"), sv.find("Real")) for sv in root.iter("ScalarVariable") if sv.find("Real") is not None]
+    assert reals
+    for name, real in reals:
+        assert real.get("unit") in defined, name
+    names = {sv.get("name"): sv.get("causality") for sv in root.iter("ScalarVariable")}
+    for n in ("y_r", "dy_r", "ddy_r", "theta", "dtheta", "alpha", "dalpha", "f_e"):
+        assert names[n] == "input"
+    for n in ("u", "e_r", "s_r", "u_slow", "u_fast", "y_G", "K_u_hat", "d_hat", "Gamma_star"):
+        assert names[n] == "output"
+
+
+@pytest.mark.parametrize("gamma", [0.9, -0.1])
+def test_fmu_refuses_gamma_outside_range(ttarc_fmu, gamma):
+    from fmpy.fmi1 import FMICallException
+    from fmu_driver import FmuDriver
+
+    d = FmuDriver(ttarc_fmu, "bad_gamma")
+    try:
+        d.set(Gamma=gamma)
+        with pytest.raises(FMICallException):
+            d.initialize()
+        text = d.log_text()
+        assert f"Gamma = {gamma!r}" in text and "Gamma* = 0.879" in text, text
+    finally:
+        d.close()
+
+
+def test_fmu_closed_loop_matches_pure_models(ttarc_fmu, plant_fmu, driver):
+    """TTARC and plant FMUs, Gauss-Seidel TTARC -> Plant, over the first move;
+    the FMU loop must reproduce the pure-model loop, and an FMU state saved
+    mid-move (serialised to bytes and back) must replay bit for bit."""
+    t_end = 2.2
+    ref = closed_loop(t_end=t_end)
+    ctrl = driver(ttarc_fmu, "ttarc")
+    plant = driver(plant_fmu, "plant", theta_resolution=0.0, theta_noise=0.0, alpha_noise=0.0)
+    assert ctrl.get("Gamma_star") == pytest.approx(0.879, abs=5e-4)
+    states = ("theta", "dtheta", "alpha", "dalpha", "f_e")
+    outputs = ("u", "e_r", "s_r", "d_hat", "K_u_hat", "u_fast")
+    n = int(round(t_end / H)) + 1
+    u, e = np.zeros(n), np.zeros(n)
+    k_save, n_replay = int(round(1.4 / H)), 5
+    blob, replay_in, replay_out = None, [], []
+    for k in range(n):
+        t = k * H
+        y_r, dy_r, ddy_r = TRAJ.evaluate(t)
+        inputs = dict(zip(states, plant.get(*states)), y_r=y_r, dy_r=dy_r, ddy_r=ddy_r)
+        if k == k_save:
+            st = ctrl.fmu.getFMUstate()
+            blob = ctrl.fmu.serializeFMUstate(st)
+            ctrl.fmu.freeFMUstate(st)
+        ctrl.set(**inputs)
+        ctrl.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=H)
+        u[k], e[k] = ctrl.get("u", "e_r")
+        if k_save <= k < k_save + n_replay:
+            replay_in.append(inputs)
+            replay_out.append(ctrl.get(*outputs))
+        plant.set(u=u[k])
+        plant.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=H)
+    assert np.max(np.abs(u - ref.u)) < 1e-9
+    assert np.max(np.abs(e - ref.e)) < 1e-12
+    st = ctrl.fmu.deSerializeFMUstate(blob)
+    ctrl.fmu.setFMUstate(st)
+    ctrl.fmu.freeFMUstate(st)
+    for j, inputs in enumerate(replay_in):
+        ctrl.set(**inputs)
+        ctrl.fmu.doStep(currentCommunicationPoint=(k_save + j) * H, communicationStepSize=H)
+        assert ctrl.get(*outputs) == replay_out[j]
