@@ -32,9 +32,11 @@ inside what the random-walk force and the process noise absorb.
 
 Environment estimators
 ----------------------
-0, snapshot (the paper's rule): contact switches on when ``|f_e_hat|`` exceeds
-  ``f_threshold`` and off when it falls below ``f_threshold_off``; at the
-  switch-on instant ``y_e_hat = y_hat``; while in contact
+Contact switches on when ``|f_e_hat|`` exceeds ``f_threshold`` and off when it
+has stayed below ``f_threshold_off`` for ``t_release``.
+
+0, snapshot (the paper's rule): at the switch-on instant ``y_e_hat = y_hat``;
+  while in contact
   ``K_e_hat = -f_e_hat / (l (y_hat - y_e_hat))`` once the tip has moved far
   enough past the snapshot to make the quotient meaningful.  The snapshot is
   taken after the estimated force crossed the threshold, so ``y_e_hat`` lies
@@ -46,11 +48,17 @@ Environment estimators
   on ``[-l (y - y_on), l]`` with parameters ``[K_e, K_e (y_e - y_on)]``, the
   brief's ``[-l y, l]`` / ``[K_e, K_e y_e]`` shifted by the tip angle ``y_on``
   at onset: the same model, better conditioned, and its zero prior mean says
-  "the wall is about where contact was detected".  Samples where the tip moves
-  out of the wall (``f_e_hat y_hat' > 0``) faster than ``rls_speed`` are
-  skipped: the force estimate lags the tip, so while leaving it reads high for
-  the current ``y`` and the regression's slope comes out low; during contact
-  ringing that half of each cycle is what biased ``K_e`` by -7 to -10 %.
+  "the wall is about where contact was detected".
+
+Both skip samples where the tip moves out of the wall (``f_e_hat y_hat' > 0``)
+faster than ``leave_speed``: the force estimate lags the tip, so while leaving it
+reads high for the current ``y``.  For the RLS the slope came out low (during
+contact ringing that half of each cycle biased ``K_e`` by -7 to -10 %); for the
+snapshot the quotient blew up as the tip, on its way out, neared the too-deep
+snapshot.  Entering, the same lag makes the force read low for the current
+``y``, which put the RLS wall 0.4-0.7 deg too deep; the RLS therefore regresses
+on ``y - rls_lag y'``, the tip angle ``rls_lag`` earlier (5 ms at the default
+tuning, from runs of the paper's windows: 3-6 ms all gave < 0.3 deg).
 """
 from __future__ import annotations
 
@@ -103,20 +111,21 @@ class _OneModeEKF(ExtendedKalmanFilter):
 class ObserverModel:
     def __init__(self, p: Physical, static_correction: bool = True,
                  q_f: float = 0.1, sigma_ddtheta: float = 0.3, sigma_ddalpha: float = 3.0,
-                 r_theta: float = 4.5e-4, r_alpha: float = 2e-4,
+                 r_theta: float = 4.5e-4, r_alpha: float = 4e-4,
                  f_threshold: float = 0.07, f_threshold_off: float = 0.035,
                  env_estimator: int = 0, forgetting: float = 0.999, max_substep: float = 1e-3,
-                 theta_0: float = 0.0, alpha_0: float = 0.0, rls_speed: float = 0.05):
+                 theta_0: float = 0.0, alpha_0: float = 0.0, leave_speed: float = 0.05,
+                 t_release: float = 0.05, rls_lag: float = 0.005):
         p.check()
         for name, v in (("q_f", q_f), ("sigma_ddtheta", sigma_ddtheta), ("sigma_ddalpha", sigma_ddalpha),
                         ("r_theta", r_theta), ("r_alpha", r_alpha), ("f_threshold", f_threshold),
                         ("f_threshold_off", f_threshold_off), ("forgetting", forgetting),
                         ("max_substep", max_substep), ("theta_0", theta_0), ("alpha_0", alpha_0),
-                        ("rls_speed", rls_speed)):
+                        ("leave_speed", leave_speed), ("t_release", t_release), ("rls_lag", rls_lag)):
             if not math.isfinite(v):
                 raise ValueError(f"parameter {name} = {v!r} is not finite")
         for name, v in (("q_f", q_f), ("sigma_ddtheta", sigma_ddtheta), ("sigma_ddalpha", sigma_ddalpha),
-                        ("rls_speed", rls_speed)):
+                        ("leave_speed", leave_speed), ("t_release", t_release), ("rls_lag", rls_lag)):
             if v < 0:
                 raise ValueError(f"parameter {name} = {v!r} must be >= 0")
         for name, v in (("r_theta", r_theta), ("r_alpha", r_alpha), ("f_threshold", f_threshold),
@@ -149,7 +158,10 @@ class ObserverModel:
         self.env_estimator = int(env_estimator)
         self.forgetting = float(forgetting)
         self._Q: dict[float, np.ndarray] = {}
-        self.rls_speed = float(rls_speed)
+        self.leave_speed = float(leave_speed)
+        self.t_release = float(t_release)
+        self.rls_lag = float(rls_lag)
+        self.t_below = 0.0
 
         ekf = _OneModeEKF(self.transition, dim_x=5, dim_z=2)
         ekf.x = np.array([[0.0], [theta_0], [0.0], [alpha_0], [0.0]])
@@ -222,22 +234,36 @@ class ObserverModel:
         ekf.Q = self._process_noise(h)
         ekf.predict(u=(float(u), h))
         ekf.update(np.array([[theta_meas], [alpha_meas]]), HJacobian=lambda _x: H, Hx=lambda x: H @ x)
-        self._environment()
+        self._environment(h)
 
-    def _environment(self) -> None:
+    def _environment(self, h: float) -> None:
         f = self.f_e_hat
         y = self.y_hat
         was = self.contact
         if not was and abs(f) > self.f_on:
             self.contact = True
-        elif was and abs(f) < self.f_off:
-            self.contact = False
+            self.t_below = 0.0
+        elif was:
+            # a sudden force step makes the estimate ring for a few tens of ms, briefly below
+            # f_threshold_off: contact ends only after t_release below it without a break
+            self.t_below = self.t_below + h if abs(f) < self.f_off else 0.0
+            if self.t_below >= self.t_release - 1e-12:
+                self.contact = False
         if not self.contact:
             return
         l = self.p.l
+        if self.env_estimator == 0 and not was:
+            self.y_e_hat = y
+        # While the tip pulls out of the wall the lagging force estimate reads high for the
+        # current y: that tilts the regression (K_e 8-10 % low in the paper's windows) and
+        # makes the snapshot quotient blow up as the tip nears the (too deep) snapshot.
+        # Those samples are skipped; entering, the arm decelerates and the lag matters less.
+        leaving = f * self.dy_hat > 0.0 and abs(self.dy_hat) > self.leave_speed
+        # and while the release timer runs the force is at noise level: no information
+        leaving = leaving or abs(f) < self.f_off
         if self.env_estimator == 0:
-            if not was:
-                self.y_e_hat = y
+            if leaving:
+                return
             dy = y - self.y_e_hat
             # the quotient is noise until the tip is clearly past the snapshot, and a
             # spring that pulls (K_e < 0) is not what the model describes
@@ -248,12 +274,10 @@ class ObserverModel:
             self.y_on = y
             self.rls_theta = np.zeros(2)
             self.rls_P = self.rls_P0.copy()
-        # While the tip pulls out of the wall the lagging force estimate reads high for the
-        # current y, which tilts the regression (K_e 8-10 % low in the paper's windows);
-        # that data is skipped.  Entering, the arm decelerates and the lag matters less.
-        if f * self.dy_hat > 0.0 and abs(self.dy_hat) > self.rls_speed:
+        if leaving:
             return
-        phi = np.array([-l * (y - self.y_on), l])
+        # f_e_hat trails f_e by about rls_lag: f_e_hat(t) ~ K_e l (y_e - y(t - rls_lag))
+        phi = np.array([-l * (y - self.rls_lag * self.dy_hat - self.y_on), l])
         P = self.rls_P
         Pphi = P @ phi
         gain = Pphi / (self.forgetting + phi @ Pphi)
@@ -295,12 +319,14 @@ class ObserverModel:
     def get_state(self) -> dict:
         ekf = {k: np.copy(getattr(self.ekf, k)) for k in _EKF_STATE}
         return {"ekf": ekf, "contact": self.contact, "y_e_hat": self.y_e_hat, "K_e_hat": self.K_e_hat,
-                "y_on": self.y_on, "rls_theta": self.rls_theta.copy(), "rls_P": self.rls_P.copy()}
+                "y_on": self.y_on, "rls_theta": self.rls_theta.copy(), "rls_P": self.rls_P.copy(),
+                "t_below": self.t_below}
 
     def set_state(self, st: dict) -> None:
         for k in _EKF_STATE:
             setattr(self.ekf, k, np.copy(st["ekf"][k]))
         self.contact = bool(st["contact"])
         self.y_e_hat, self.K_e_hat, self.y_on = float(st["y_e_hat"]), float(st["K_e_hat"]), float(st["y_on"])
+        self.t_below = float(st["t_below"])
         self.rls_theta = np.array(st["rls_theta"], dtype=float)
         self.rls_P = np.array(st["rls_P"], dtype=float)
