@@ -35,9 +35,9 @@ def fig4(data: np.ndarray, path: Path, title: str) -> Path:
     ax.set_ylabel("tip angle [deg]")
     ax.legend(loc="lower left", ncol=4, fontsize=8)
     ax = axes[1]
-    ax.plot(t, col(data, "plant.f_e"), "C0", lw=1.2, label="$f_e$ (true)")
     if "obs.f_e_hat" in data.dtype.names:
-        ax.plot(t, col(data, "obs.f_e_hat"), "C1", lw=0.8, label=r"$\hat f_e$ (EKF)")
+        ax.plot(t, col(data, "obs.f_e_hat"), "C1", lw=0.6, alpha=0.8, label=r"$\hat f_e$ (EKF)")
+    ax.plot(t, col(data, "plant.f_e"), "C0", lw=1.4, label="$f_e$ (true)")
     ax.set_ylabel("contact force [N]")
     ax.legend(loc="upper left", fontsize=8)
     ax = axes[2]

@@ -12,7 +12,11 @@ import numpy as np
 from components.beam import modal_model
 from components.params import Physical
 
-STEADY_WINDOW = 0.3  # s: steady force is the mean over the last 0.3 s of a contact window
+# Steady force: the mean over the last 0.3 s of a contact window -- of its part
+# before the reference moves again.  The paper's windows (5.5-7.4 s, 9.415-11.4 s)
+# outlast the next transition of the square wave (7 s, 11 s), after which the
+# arm is pulled off the wall and nothing is steady.
+STEADY_WINDOW = 0.3
 
 
 def analytic_steady_force(K_e: float, K_d: float, y_e: float, y_d: float, gamma: float,
@@ -52,6 +56,7 @@ def contact_windows(data: np.ndarray, k_col: str = "plant.env_K_e") -> list[tupl
 @dataclass
 class ContactMetrics:
     window: tuple[float, float]
+    steady: tuple[float, float]   # the interval the steady force is averaged over
     y_e: float
     K_e: float
     steady_force: float
@@ -72,9 +77,11 @@ def contact_metrics(data: np.ndarray, K_d: float | None = None, gamma: float | N
     f = col(data, "plant.f_e")
     y = col(data, "plant.y")
     out = []
+    moves = transitions(data) if "traj.dy_d" in data.dtype.names else []
     for (t0, t1) in contact_windows(data):
         inw = (t >= t0) & (t <= t1)
-        steady = inw & (t >= t1 - STEADY_WINDOW)
+        t_end = min([t1] + [a for a, _ in moves if t0 < a < t1])
+        steady = inw & (t >= t_end - STEADY_WINDOW) & (t < t_end)
         K_e = float(np.median(col(data, "plant.env_K_e")[inw]))
         y_e = float(np.median(col(data, "plant.env_y_e")[inw]))
         f_ss = float(np.mean(f[steady]))
@@ -94,7 +101,7 @@ def contact_metrics(data: np.ndarray, K_d: float | None = None, gamma: float | N
         if f"{observer}.f_e_hat" in data.dtype.names and touching.size:
             rms = float(np.sqrt(np.mean((col(data, f"{observer}.f_e_hat")[touching] - f[touching]) ** 2)))
         out.append(ContactMetrics(
-            window=(float(t0), float(t1)), y_e=y_e, K_e=K_e, steady_force=f_ss, analytic_force=analytic,
+            window=(float(t0), float(t1)), steady=(float(t_end - STEADY_WINDOW), float(t_end)), y_e=y_e, K_e=K_e, steady_force=f_ss, analytic_force=analytic,
             error_pct=err, penetration=float(np.mean(y_e - y[steady])), peak_force=peak,
             overshoot_pct=100.0 * (peak - f_ss) / f_ss if f_ss > 0 else math.nan,
             true_onset=true_onset, detected_onset=detected, force_estimate_rms=rms))
@@ -122,6 +129,7 @@ class FreeMotionMetrics:
     tip_rms: float              # RMS(y - y_d) over the run [rad]
     steady_errors: list[float]  # |y - y_d| 0.5 s after each transition ends [rad]
     residual_vibration: float   # RMS of alpha over 0.1..1.0 s after each move ends [rad]
+    # transitions within reach of a contact window are left out of both
 
 
 def free_motion_metrics(data: np.ndarray, settle: float = 0.5, window: tuple[float, float] = (0.1, 1.0)
@@ -130,7 +138,10 @@ def free_motion_metrics(data: np.ndarray, settle: float = 0.5, window: tuple[flo
     y, yd, alpha = col(data, "plant.y"), col(data, "traj.y_d"), col(data, "plant.alpha")
     e_r = col(data, "ttarc.e_r") if "ttarc.e_r" in data.dtype.names else y - yd
     steady, resid = [], []
-    for _, end in transitions(data):
+    windows = contact_windows(data) if "plant.env_K_e" in data.dtype.names else []
+    for start, end in transitions(data):
+        if any(w0 < end + window[1] and start < w1 for w0, w1 in windows):
+            continue  # the deflection there is the contact's, not residual vibration
         k = int(np.searchsorted(t, end + settle))
         if k < len(t):
             steady.append(float(abs(y[k] - yd[k])))

@@ -28,6 +28,7 @@ def contact_table(name: str, result) -> list[str]:
     lines = ["| window [s] | y_e [deg] | K_e [N/m] | steady f_e [N] | analytic [N] | error | paper [N] | "
              "penetration y_e-y [deg] | peak [N] | overshoot | onset true / detected [s] | RMS f_e_hat-f_e [N] |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    notes = []
     for m in rows:
         onset = (f"{m.true_onset:.3f} / {m.detected_onset:.3f}" if m.true_onset is not None and
                  m.detected_onset is not None else f"{m.true_onset} / {m.detected_onset}")
@@ -36,7 +37,9 @@ def contact_table(name: str, result) -> list[str]:
             f"{m.analytic_force:.4f} | {m.error_pct:+.2f} % | {PAPER_FORCE.get(name, '-')} | "
             f"{m.penetration * DEG:.3f} | {m.peak_force:.4f} | {m.overshoot_pct:.1f} % | {onset} | "
             f"{m.force_estimate_rms if m.force_estimate_rms is None else format(m.force_estimate_rms, '.4f')} |")
-    return lines
+        notes.append(f"window {m.window[0]:.3f}-{m.window[1]:.3f} s: steady force averaged over "
+                     f"{m.steady[0]:.3f}-{m.steady[1]:.3f} s")
+    return lines + [""] + [f"- {n}" for n in notes]
 
 
 def write(name: str, result, out: Path) -> list[Path]:
