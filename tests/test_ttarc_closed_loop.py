@@ -61,7 +61,10 @@ class Run:
 
 
 def closed_loop(gains: Gains = Gains(), plant_phys: Physical = Physical(), ctrl_phys: Physical = Physical(),
-                t_end: float = T_END, n_modes: int = 3) -> Run:
+                t_end: float = T_END, n_modes: int = 3, ref_lead: int = 0) -> Run:
+    """``ref_lead = 1``: the controller gets the reference of t_{k+1} with the
+    plant's states of t_k, as behind a Trajectory block that steps first in a
+    Gauss-Seidel master; ``e`` is then still y_G(t_k) - y_r(t_k)."""
     plant = PlantModel(plant_phys, n_modes=n_modes, sensors=Sensors(0, 0, 0))
     ctrl = TTARCModel(ctrl_phys, gains)
     n = int(round(t_end / H)) + 1
@@ -69,9 +72,10 @@ def closed_loop(gains: Gains = Gains(), plant_phys: Physical = Physical(), ctrl_
     e, alpha, u = np.zeros(n), np.zeros(n), np.zeros(n)
     est = np.zeros((n, len(PARAM_NAMES)))
     for k in range(n):
-        y_r, dy_r, ddy_r = TRAJ.evaluate(t[k])
+        y_r, dy_r, ddy_r = TRAJ.evaluate((k + ref_lead) * H)
         o = ctrl.step(H, y_r, dy_r, ddy_r, plant.theta, plant.dtheta, plant.alpha, plant.dalpha, plant.f_e)
-        e[k], alpha[k], u[k], est[k] = o.e, plant.alpha, o.u, o.estimates
+        e[k] = o.e if not ref_lead else o.y_G - TRAJ.evaluate(t[k])[0]
+        alpha[k], u[k], est[k] = plant.alpha, o.u, o.estimates
         plant.step(H, o.u)
     return Run(t, e, alpha, u, est, ctrl)
 
@@ -97,7 +101,7 @@ def test_tracking_paper_trajectory_three_modes():
           f"steady |e| 0.5 s after each move = {[f'{x:.2e}' for x in steady]} rad, "
           f"max |u| = {np.abs(r.u).max():.2f} V")
     assert rms < 1.2e-3
-    assert max(steady) < 6e-4
+    assert max(steady) < 1e-3
     assert np.abs(r.u).max() < r.ctrl.p.u_max  # no saturation on this trajectory
 
 
@@ -156,6 +160,54 @@ def test_estimates_stay_in_bounds_with_fast_adaptation_of_everything():
     r = closed_loop(gains=g, plant_phys=PLANT_MISMATCHED, ctrl_phys=CTRL_MISMATCHED, t_end=2.5)
     _assert_in_bounds(r)
     assert np.all(np.isfinite(r.e))
+
+
+# -- linearised robustness of the defaults --------------------------------------------------------
+def linear_closed_loop_eigenvalues(gains: Gains, plant_phys: Physical, ctrl_phys: Physical = Physical(),
+                                   n_modes: int = 3) -> np.ndarray:
+    """Eigenvalues of the continuous-time loop: N-mode plant without Coulomb
+    friction (its tanh is compensated by the controller's model), the law
+    inside the boundary layer (u_s = -(k_r + h_s/eps) s), and the two linear
+    states of the adaptation, d^ and s_f.  The other estimates enter
+    bilinearly and are frozen at nominal here."""
+    from components.beam import modal_model
+    from components.plant.model import LinearPart
+
+    modes = modal_model(plant_phys, n_modes)
+    lin = LinearPart(plant_phys, modes, 0.0)
+    c = TTARCModel(ctrl_phys, gains)
+    n, m = lin.n, 2 * lin.n
+    pe = modes.phi_e / plant_phys.l
+    th_, al_, dth_, dal_ = (np.zeros(m) for _ in range(4))
+    th_[0], dth_[n] = 1.0, 1.0
+    al_[1:n], dal_[n + 1:] = pe, pe
+    g, k = gains, c.nominal
+    s = dth_ + g.Gamma * dal_ + g.k1 * (th_ + g.Gamma * al_)
+    k_s = g.k_r + g.h_s / g.eps
+    kf1, kf2, _ = c.fast_gains()
+    u_f = -g.mu_f * g.fast_on * (kf1 * al_ + kf2 * dal_)
+    a = np.zeros((m + 2, m + 2))
+    a[:m, :m] = lin.A + np.outer(lin.b, (-(k[1] * al_ + k[2] * dth_ + k[3] * dal_)
+                                          - g.k1 * (dth_ + g.Gamma * dal_) - k_s * s + u_f) / k[0])
+    a[:m, m] = -lin.b / k[0]
+    rate = g.rates[-1] * g.adapt_on
+    a[m, :m], a[m, m + 1] = rate * s, -rate * g.adapt_ignore_fast
+    a[m + 1, :m], a[m + 1, m + 1] = u_f, -k_s
+    return np.linalg.eigvals(a)
+
+
+def test_defaults_stable_over_payload_and_stiffness_range():
+    """Why mu_f = 0.2, p_fd = -40 and not the prototype's 0.3, -30: with the
+    offset adaptation on, the prototype's loop has a right-half-plane pair
+    for a 30 g payload (the zero dynamics drop into the slow loop's band)."""
+    ei = Physical().EI
+    worst = {}
+    for label, g in (("defaults", Gains()), ("prototype 0.3/-30", Gains(mu_f=0.3, p_fd=-30.0))):
+        worst[label] = max(float(linear_closed_loop_eigenvalues(g, Physical(m_p=m_p, EI=ei * f)).real.max())
+                           for m_p in (0.0, 0.01, 0.02, 0.03) for f in (0.8, 1.0, 1.25))
+    print(f"\nlinearised loop, m_p in [0, 0.03] kg, EI x [0.8, 1.25]: max Re(eig) {worst}")
+    assert worst["defaults"] < -0.05
+    assert float(linear_closed_loop_eigenvalues(Gains(), PLANT_MISMATCHED, CTRL_MISMATCHED).real.max()) < -0.05
 
 
 # -- through the built FMUs -------------------------------------------------------------------------

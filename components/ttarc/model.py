@@ -70,15 +70,15 @@ class Gains:
     k_r: float = 30.0           # linear robust gain [1/s]
     h_s: float = 0.5            # smooth switching robust gain [rad/s2]
     eps: float = 0.05           # boundary layer of sat(s/eps) [rad/s]
-    mu_f: float = 0.3           # scaling of the fast (vibration) feedback
-    p_fd: float = -30.0         # desired double pole of the fast subsystem [1/s]
+    mu_f: float = 0.2           # scaling of the fast (vibration) feedback
+    p_fd: float = -40.0         # desired double pole of the fast subsystem [1/s]
     fast_on: int = 1
     adapt_on: int = 1
     theta_uncertainty: float = 0.5  # relative half-width of the parameter bounds
     d_max: float = 20.0         # bound of |d^| [rad/s2] (nominal d is 0)
     # adaptation rates, one per PARAM_NAMES entry; 0 freezes that estimate.
     # Units: [estimate] / ([regressor] rad/s).  K_u: 1/(s2 V2); d: 1/s2.
-    rates: tuple = (1000.0, 0.0, 0.0, 0.0, 0.0, 0.0, 2000.0)
+    rates: tuple = (1000.0, 0.0, 1000.0, 0.0, 200.0, 0.0, 2000.0)
     # 1: drive the adaptation with s - s_f, s_f the modelled response of s to u_f
     adapt_ignore_fast: int = 1
 
