@@ -36,25 +36,27 @@ OUTPUTS = ("theta_hat", "dtheta_hat", "alpha_hat", "dalpha_hat", "f_e_hat", "con
 MEASURED: dict[str, float] = {}
 
 
-def simulate_plant(K_e: float) -> dict[str, np.ndarray]:
-    d = FmuDriver(fmu_file("FlexibleLinkPlant"), f"plant{K_e:g}", t0=T0)
+def simulate_plant(K_e: float, seed: int = 0, t0: float = T0, t1: float = T1, wall=WALL,
+                   y_e: float = Y_E) -> dict[str, np.ndarray]:
+    d = FmuDriver(fmu_file("FlexibleLinkPlant"), f"plant{K_e:g}", t0=t0)
     try:
+        d.set(seed=seed)
         d.initialize()
         traj = TrajectoryModel()
-        n = int(round((T1 - T0) / H))
+        n = int(round((t1 - t0) / H))
         names = ("theta", "dtheta", "dalpha", "y", "f_e", "theta_meas", "alpha_meas", "u_applied")
         rec = np.zeros((n + 1, len(names)))
         rec[0] = d.get(*names)
         for k in range(n):
-            t = T0 + k * H
+            t = t0 + k * H
             th, dth, dal = rec[k, :3]
             y_d, dy_d, _ = traj.evaluate(t)
             u = 30.0 * (y_d - th) + 1.5 * (dy_d - dth) - 1.0 * dal
             d.t = t
-            d.step(H, u=u, env_K_e=K_e if WALL[0] <= t < WALL[1] else 0.0, env_y_e=Y_E)
+            d.step(H, u=u, env_K_e=K_e if wall[0] <= t < wall[1] else 0.0, env_y_e=y_e)
             rec[k + 1] = d.get(*names)
         out = {name: rec[:, i] for i, name in enumerate(names)}
-        out["t"] = T0 + np.arange(n + 1) * H
+        out["t"] = t0 + np.arange(n + 1) * H
         return out
     finally:
         d.close()
@@ -69,8 +71,9 @@ def observe(rec, n=None, d=None, **params):
     """Observer outputs on the plant's grid; inputs of step k are the voltage applied over it
     and the readings at its end."""
     own = d is None
+    t0 = rec["t"][0]
     if own:
-        d = FmuDriver(fmu_file("ForceObserver"), "obs", t0=T0)
+        d = FmuDriver(fmu_file("ForceObserver"), "obs", t0=t0)
         d.set(**params)
         d.set(theta_meas=rec["theta_meas"][0], alpha_meas=rec["alpha_meas"][0])
         d.initialize()
@@ -79,7 +82,7 @@ def observe(rec, n=None, d=None, **params):
         out = np.zeros((n + 1, len(OUTPUTS)))
         out[0] = d.get(*OUTPUTS)
         for k in range(n):
-            d.t = T0 + k * H
+            d.t = t0 + k * H
             d.step(H, u=rec["u_applied"][k + 1], theta_meas=rec["theta_meas"][k + 1],
                    alpha_meas=rec["alpha_meas"][k + 1])
             out[k + 1] = d.get(*OUTPUTS)
@@ -201,10 +204,11 @@ def test_static_correction_removes_most_of_the_high_reading(plant_runs):
 
 
 # -- contact detection ---------------------------------------------------------------------------
-def test_no_false_contact_in_free_motion(plant_runs):
-    rec = plant_runs[0.0]
+@pytest.mark.parametrize("seed", [0, 3])  # 3: the worst of seeds 0..5 in a scan of the model
+def test_no_false_contact_in_free_motion(plant_runs, seed):
+    rec = plant_runs[0.0] if seed == 0 else simulate_plant(0.0, seed=seed)
     est = observe(rec)
-    MEASURED["free motion: peak |f_e_hat| [N]"] = np.abs(est["f_e_hat"]).max()
+    MEASURED[f"free motion, seed {seed}: peak |f_e_hat| [N]"] = np.abs(est["f_e_hat"]).max()
     assert np.all(rec["f_e"] == 0.0)
     assert np.all(est["contact"] == 0.0)
     assert np.abs(est["f_e_hat"]).max() < 0.07  # below f_threshold, with some room
@@ -252,6 +256,25 @@ def test_snapshot_rule_is_biased_by_the_threshold(plant_runs, estimates, K_e):
     MEASURED[f"K_e={K_e:g}: f_threshold/(K_e l) [deg]"] = depth / DEG
     assert -2.5 * depth < y_hat - Y_E < -0.5 * depth
     assert K_hat > 1.2 * K_e
+
+
+@pytest.mark.parametrize("K_e", [2.0, 20.0])
+def test_second_paper_window_sudden_onset_gives_one_contact(K_e):
+    """The paper's second window: the wall at -15 deg appears at 9.415 s with the tip already
+    5 deg inside it, a force step that makes the estimate ring; the contact must still be one
+    detection (the release timer), and the RLS estimate before the wall vanishes (11.4 s,
+    with the arm still pressing) within 10 % / 1 deg (measured: soft wall about 0.5 deg
+    deep, the step onset's ringing biases the first samples)."""
+    y_e = -15 * DEG
+    rec = simulate_plant(K_e, t0=8.5, t1=11.5, wall=(9.415, 11.4), y_e=y_e)
+    est = observe(rec, env_estimator=1)
+    c = est["contact"] == 1.0
+    assert np.count_nonzero(np.diff(c.astype(int)) == 1) == 1
+    i = np.searchsorted(rec["t"], 11.39)
+    MEASURED[f"second window K_e={K_e:g}: RLS K_e error [%]"] = 100 * (est["K_e_hat"][i] / K_e - 1)
+    MEASURED[f"second window K_e={K_e:g}: RLS y_e error [deg]"] = (est["y_e_hat"][i] - y_e) / DEG
+    assert est["K_e_hat"][i] == pytest.approx(K_e, rel=0.10)
+    assert abs(est["y_e_hat"][i] - y_e) < 1.0 * DEG
 
 
 # -- FMU state -----------------------------------------------------------------------------------
