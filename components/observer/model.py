@@ -36,9 +36,8 @@ Contact switches on when ``|f_e_hat|`` exceeds ``f_threshold`` and off when it
 has stayed below ``f_threshold_off`` for ``t_release``.
 
 0, snapshot (the paper's rule): at the switch-on instant ``y_e_hat = y_hat``;
-  while in contact
-  ``K_e_hat = -f_e_hat / (l (y_hat - y_e_hat))`` once the tip has moved far
-  enough past the snapshot to make the quotient meaningful.  The snapshot is
+  while in contact ``K_e_hat = -f_e_hat / (l (y_hat - y_e_hat))`` once the tip
+  has moved far enough past the snapshot to make the quotient meaningful.  The snapshot is
   taken after the estimated force crossed the threshold, so ``y_e_hat`` lies
   inside the wall by about ``f_threshold/(K_e l)`` plus the observer's lag,
   and ``K_e_hat`` inherits that error.
@@ -50,9 +49,10 @@ has stayed below ``f_threshold_off`` for ``t_release``.
   at onset: the same model, better conditioned, and its zero prior mean says
   "the wall is about where contact was detected".
 
-Both skip samples where the tip moves out of the wall (``f_e_hat y_hat' > 0``)
-faster than ``leave_speed``: the force estimate lags the tip, so while leaving it
-reads high for the current ``y``.  For the RLS the slope came out low (during
+Both skip samples where ``|f_e_hat| < f_threshold_off`` (the release timer is
+running: the force is at noise level) and where the tip moves out of the wall
+(``f_e_hat y_hat' > 0``) faster than ``leave_speed``: the force estimate lags
+the tip, so while leaving it reads high for the current ``y``.  For the RLS the slope came out low (during
 contact ringing that half of each cycle biased ``K_e`` by -7 to -10 %); for the
 snapshot the quotient blew up as the tip, on its way out, neared the too-deep
 snapshot.  Entering, the same lag makes the force read low for the current
@@ -252,29 +252,23 @@ class ObserverModel:
         if not self.contact:
             return
         l = self.p.l
-        if self.env_estimator == 0 and not was:
-            self.y_e_hat = y
-        # While the tip pulls out of the wall the lagging force estimate reads high for the
-        # current y: that tilts the regression (K_e 8-10 % low in the paper's windows) and
-        # makes the snapshot quotient blow up as the tip nears the (too deep) snapshot.
-        # Those samples are skipped; entering, the arm decelerates and the lag matters less.
-        leaving = f * self.dy_hat > 0.0 and abs(self.dy_hat) > self.leave_speed
-        # and while the release timer runs the force is at noise level: no information
-        leaving = leaving or abs(f) < self.f_off
+        if not was:  # onset
+            if self.env_estimator == 0:
+                self.y_e_hat = y
+            self.y_on = y
+            self.rls_theta = np.zeros(2)
+            self.rls_P = self.rls_P0.copy()
+        # Samples the estimators do not use (see the module doc): the tip pulling out of the
+        # wall, where the lagging force estimate reads high for the current y, and a force
+        # at noise level while the release timer runs.
+        if (f * self.dy_hat > 0.0 and abs(self.dy_hat) > self.leave_speed) or abs(f) < self.f_off:
+            return
         if self.env_estimator == 0:
-            if leaving:
-                return
             dy = y - self.y_e_hat
             # the quotient is noise until the tip is clearly past the snapshot, and a
             # spring that pulls (K_e < 0) is not what the model describes
             if abs(dy) > 1e-3 and -f / (l * dy) > 0.0:
                 self.K_e_hat = -f / (l * dy)
-            return
-        if not was:
-            self.y_on = y
-            self.rls_theta = np.zeros(2)
-            self.rls_P = self.rls_P0.copy()
-        if leaving:
             return
         # f_e_hat trails f_e by about rls_lag: f_e_hat(t) ~ K_e l (y_e - y(t - rls_lag))
         phi = np.array([-l * (y - self.rls_lag * self.dy_hat - self.y_on), l])
