@@ -98,6 +98,7 @@ class SlfmSlave(Fmi2Slave):
         for v in self.variables:
             setattr(self, v.name, v.type(v.start))
             self.register_variable(self._fmi_variable(v))
+        self._real_names = {vr: sv.name for vr, sv in self.vars.items() if isinstance(sv, Real)}
         self.model: Any = None
 
     # -- variables -----------------------------------------------------------------
@@ -161,11 +162,25 @@ class SlfmSlave(Fmi2Slave):
             return False
         return True
 
+    # pythonfmu calls these once per FMI call with the whole value-reference
+    # list; its own versions go through a type check and a getter lambda per
+    # variable.  A name lookup per value reference is several times cheaper,
+    # and these run a few times per communication step in every FMU.
+    def get_real(self, vrs):
+        try:
+            names = self._real_names
+            return [float(getattr(self, names[vr])) for vr in vrs]
+        except Exception as exc:  # noqa: BLE001
+            self._fail("in fmi2GetReal", KeyError(f"no Real variable with value reference {exc}"))
+            return [0.0] * len(vrs)
+
     def set_real(self, vrs, values):
         try:
-            super().set_real(vrs, values)
+            names = self._real_names
+            for vr, value in zip(vrs, values):
+                setattr(self, names[vr], value)
         except Exception as exc:  # noqa: BLE001
-            self._fail("in fmi2SetReal", exc)
+            self._fail("in fmi2SetReal", KeyError(f"no Real variable with value reference {exc}"))
 
     def set_integer(self, vrs, values):
         try:
