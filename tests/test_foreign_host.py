@@ -43,7 +43,7 @@ def host(tmp_path_factory) -> Path:
     # -ffp-contract=off: the PD law must round exactly as Python's does
     cmd = [cc, "-O2", "-Wall", "-Wextra", "-Wno-unused-parameter", "-Wno-format-truncation",
            "-ffp-contract=off", f"-I{Path(fmpy.__file__).parent / 'c-code'}", str(src), "-o", str(exe), "-ldl"]
-    r = subprocess.run(cmd, capture_output=True, text=True)
+    r = subprocess.run(cmd, capture_output=True, text=True, check=False)
     assert r.returncode == 0, r.stderr
     assert "warning" not in r.stderr, r.stderr
     return exe
@@ -102,7 +102,7 @@ class Setup:
         script = workdir / "script.txt"
         script.write_text(self.script(n, csv))
         r = subprocess.run([str(host), str(script)], capture_output=True, text=True, env=env, cwd=workdir,
-                           timeout=300)
+                           timeout=300, check=False)
         statuses = {}
         for line in r.stdout.splitlines():
             _, call, name, code = line.split()
@@ -228,7 +228,7 @@ def test_every_fmu_in_one_host(host, tmp_path):
 
 
 def test_fmu_error_is_fmi2error_and_host_exits_cleanly(host, tmp_path):
-    setup, plant = _plant_setup(tmp_path, l=-1.0)
+    setup, _ = _plant_setup(tmp_path, l=-1.0)
     r, statuses, data = setup.run_host(host, 100, tmp_path)
     assert r.returncode == 0, _ok(r)
     assert statuses[("exit_init", "plant")] == 3, _ok(r)  # fmi2Error, not fmi2Fatal (4)
@@ -240,8 +240,8 @@ def test_fmu_error_is_fmi2error_and_host_exits_cleanly(host, tmp_path):
 def test_input_error_mid_run_is_fmi2error(host, tmp_path):
     """A bad input (a negative environment stiffness) stops the host loop with
     fmi2Error from fmi2DoStep; terminate and free still work."""
-    setup, plant = _plant_setup(tmp_path, env_K_e=-1.0)  # env_K_e < 0 is refused at the first step
-    r, statuses, data = setup.run_host(host, 100, tmp_path)
+    setup, _ = _plant_setup(tmp_path, env_K_e=-1.0)  # env_K_e < 0 is refused at the first step
+    r, statuses, _ = setup.run_host(host, 100, tmp_path)
     assert r.returncode == 0, _ok(r)
     assert statuses[("do_step", "plant")] == 3, _ok(r)
     assert ("free", "plant") in statuses, _ok(r)

@@ -23,7 +23,7 @@ from fmu_driver import FmuDriver
 from components.fmi.build import NATIVE_PLANT_DIR, build_native_plant
 
 H = 1e-3
-NO_NOISE = dict(theta_resolution=0.0, theta_noise=0.0, alpha_noise=0.0)
+NO_NOISE = {"theta_resolution": 0.0, "theta_noise": 0.0, "alpha_noise": 0.0}
 TOL = 1e-9
 COMPARED = ("theta", "alpha", "y", "dtheta", "dalpha", "f_e", "theta_meas", "alpha_meas", "u_applied", "energy")
 
@@ -239,7 +239,7 @@ def model_lib(tmp_path_factory):
         pytest.skip("no C compiler")
     so = tmp_path_factory.mktemp("model") / "model.so"
     r = subprocess.run([cc, "-shared", "-fPIC", "-O2", "-ffp-contract=off", str(NATIVE_PLANT_DIR / "model.c"),
-                        "-o", str(so), "-lm"], capture_output=True, text=True)
+                        "-o", str(so), "-lm"], capture_output=True, text=True, check=False)
     assert r.returncode == 0, r.stderr
     lib = ctypes.CDLL(str(so))
     lib.pm_standard_normal.restype = ctypes.c_double

@@ -283,7 +283,7 @@ def build_native_plant(dest_dir: Path) -> Path:
         cmd = [cc, "-shared", "-fPIC", "-O2", "-std=gnu11", "-fvisibility=hidden", "-ffp-contract=off",
                "-Wall", "-Wextra", "-Wno-unused-parameter", f"-I{_fmi_headers()}", f"-I{gen}",
                *[str(f) for f in sources if f.suffix == ".c"], "-o", str(so), "-lm"]
-        r = subprocess.run(cmd, capture_output=True, text=True)
+        r = subprocess.run(cmd, capture_output=True, text=True, check=False)
         if r.returncode != 0:
             raise BuildError(f"compiling the native plant failed:\n{' '.join(cmd)}\n{r.stderr}")
         tmp = target.with_name(f".FlexibleLinkPlant.{os.getpid()}.tmp")
