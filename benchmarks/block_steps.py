@@ -3,7 +3,10 @@
 Two numbers per block: the FMU through fmpy (what a master pays: fmi2SetReal, fmi2DoStep,
 fmi2GetReal) and the plain Python model alone.  Usage::
 
-    PYTHONPATH=. .venv/bin/python benchmarks/block_steps.py [n_steps]
+    PYTHONPATH=. .venv/bin/python benchmarks/block_steps.py [n_steps] [repeats]
+
+Each figure is the best of ``repeats`` runs: the machine is shared, and the minimum is the
+least disturbed estimate of the block's own cost.
 """
 from __future__ import annotations
 
@@ -81,13 +84,16 @@ def time_models(n: int) -> dict[str, float]:
 
 def main() -> None:
     n = int(sys.argv[1]) if len(sys.argv) > 1 else 5000
-    print(f"{n} steps of {H * 1e3:g} ms; microseconds per step")
-    for name, dt in time_models(n).items():
-        print(f"  model  {name:45s} {dt * 1e6:8.1f}")
+    repeats = int(sys.argv[2]) if len(sys.argv) > 2 else 3
+    print(f"{n} steps of {H * 1e3:g} ms, best of {repeats}; microseconds per step")
+    runs = [time_models(n) for _ in range(repeats)]
+    for name in runs[0]:
+        print(f"  model  {name:45s} {min(r[name] for r in runs) * 1e6:8.1f}")
     for model, params in (("Trajectory", {}), ("Impedance", {}), ("ForceObserver", {}),
                           ("ForceObserver", {"env_estimator": 1, "f_threshold": 1e-3, "f_threshold_off": 0.0})):
         label = model + (" (env_estimator=1, in contact)" if params else "")
-        print(f"  FMU    {label:45s} {time_fmu(model, n, **params) * 1e6:8.1f}")
+        best = min(time_fmu(model, n, **params) for _ in range(repeats))
+        print(f"  FMU    {label:45s} {best * 1e6:8.1f}")
 
 
 if __name__ == "__main__":
