@@ -78,7 +78,7 @@ class Gains:
     d_max: float = 20.0         # bound of |d^| [rad/s2] (nominal d is 0)
     # adaptation rates, one per PARAM_NAMES entry; 0 freezes that estimate.
     # Units: [estimate] / ([regressor] rad/s).  K_u: 1/(s2 V2); d: 1/s2.
-    rates: tuple = (1000.0, 0.0, 1000.0, 0.0, 200.0, 0.0, 2000.0)
+    rates: tuple = (1000.0, 0.0, 1000.0, 0.0, 200.0, 0.0, 5000.0)
     # 1: drive the adaptation with s - s_f, s_f the modelled response of s to u_f
     adapt_ignore_fast: int = 1
 
