@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import fmu_file
+from conftest import FMU_DIR, fmu_file
 from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave
 
@@ -217,10 +217,15 @@ def test_every_fmu_in_one_host(host, tmp_path):
 
     Unloading each library right after its instance is freed is what tools
     that manage FMUs separately do; the interpreter must survive until the
-    last one is gone and be finalised at exit."""
+    last one is gone and be finalised at exit.  The native plant shares the
+    process with the Python FMUs."""
     setup = Setup()
-    for model in available_models():
-        f = Unzipped(fmu_file(model), tmp_path, model)
+    paths = [(model, fmu_file(model)) for model in available_models()]
+    native = FMU_DIR / "native" / "FlexibleLinkPlant.fmu"  # built by build_all with the others
+    if native.is_file():
+        paths.append(("NativePlant", native))
+    for name, path in paths:
+        f = Unzipped(path, tmp_path, name)
         setup.fmus.append(f)
         setup.records += [(f, v) for v in f.outputs()]
     setup.unload_each = True
