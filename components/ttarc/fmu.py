@@ -29,7 +29,7 @@ for _name, _spec in _EXTRA_UNITS.items():
 
 _G = Gains()
 
-# name in PARAM_NAMES: (unit of the estimate, unit of its rate, default rate, description)
+# name in PARAM_NAMES: (unit of the estimate, unit of its rate, description)
 ESTIMATES = {
     "K_u": ("rad/(s2.V)", "1/(s2.V2)", "input gain zeta1 + Gamma zeta5 of y_G''"),
     "c_alpha": ("1/s2", "1/(s2.rad2)", "coefficient zeta2 + Gamma zeta6 of alpha in y_G''"),

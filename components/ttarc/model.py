@@ -16,8 +16,8 @@ Estimated parameters (``PARAM_NAMES``) and their regressor ``phi``:
     phi = [u, alpha, theta', alpha', tanh(lambda_v theta'), f_e, 1]
     y_G'' = phi^T th  (+ what the one-mode model misses)
 
-Sign of the adaptation (derived here because the brief and the paper's typos
-disagree): writing ``K_u u = K_u^ u - (K_u^ - K_u) u`` and substituting u,
+Sign of the adaptation (derived here because it hinges on the convention for
+th~ and is easy to get backwards): writing ``K_u u = K_u^ u - (K_u^ - K_u) u`` and substituting u,
 
     s' = y_G'' - x2eq' = u_s + u_f - phi^T th~ + d~,     th~ = th^ - th.
 
