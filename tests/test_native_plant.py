@@ -289,3 +289,10 @@ def test_noise_generator_matches_python(model_lib, seed):
     c = [model_lib.pm_standard_normal(s) for _ in range(1000)]
     p = [r.standard_normal() for _ in range(1000)]
     assert c == p and tuple(s) == r.state
+
+
+def test_build_is_reproducible(tmp_path):
+    """Same sources, same bytes: the GUID is a hash of the sources and the modelDescription."""
+    a = build_native_plant(tmp_path / "a").read_bytes()
+    b = build_native_plant(tmp_path / "b").read_bytes()
+    assert a == b

@@ -263,6 +263,7 @@ def build_native_plant(dest_dir: Path) -> Path:
     xml, specs = _native_plant_xml()
     xml.set("generationTool", "slfm native build (components/native/plant)")
     xml.set("description", xml.get("description", "") + " (native C implementation)")
+    xml.set("guid", "")  # pythonfmu's is random per instance; ours is a hash of what defines the FMU
     sources = sorted(NATIVE_PLANT_DIR.glob("*.[ch]"))
     h = hashlib.sha256()
     for f in sources:
