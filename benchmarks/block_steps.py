@@ -18,12 +18,13 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 
-from components.impedance.model import ImpedanceModel  # noqa: E402
-from components.observer.model import ObserverModel  # noqa: E402
-from components.params import Physical  # noqa: E402
-from components.trajectory.model import TrajectoryModel  # noqa: E402
-from conftest import fmu_file  # noqa: E402
-from fmu_driver import FmuDriver  # noqa: E402
+from conftest import fmu_file
+from fmu_driver import FmuDriver
+
+from components.impedance.model import ImpedanceModel
+from components.observer.model import ObserverModel
+from components.params import Physical
+from components.trajectory.model import TrajectoryModel
 
 H = 1e-3
 

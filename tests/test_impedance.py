@@ -6,14 +6,14 @@ import math
 
 import numpy as np
 import pytest
+from conftest import fmu_file
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
+from fmu_driver import FmuDriver
 
 from components.beam import modal_model
 from components.params import Physical
-from conftest import fmu_file
-from fmu_driver import FmuDriver
 
 L = 0.381
 DEG = math.pi / 180
@@ -78,9 +78,9 @@ def closed_form(t, F, M, B, K, l):
 def test_step_response_matches_the_closed_form(driver, path, B_d, h):
     F, M, K = 0.3, 0.05, 5.0
     d = driver(path, B_d=B_d)
-    n = int(round(1.0 / h))
+    n = round(1.0 / h)
     # a moving y_d must not change the deviation: the filter acts on e = y_r - y_d only
-    traj = lambda t: (0.2 * math.sin(3 * t), 0.6 * math.cos(3 * t), -1.8 * math.sin(3 * t))  # noqa: E731
+    traj = lambda t: (0.2 * math.sin(3 * t), 0.6 * math.cos(3 * t), -1.8 * math.sin(3 * t))
     out = run(d, n, h, y_d=traj, f_e=lambda t, y: F)
     t = np.arange(n + 1) * h
     ref = np.array([traj(tt) for tt in t])
@@ -121,7 +121,7 @@ def test_signs_agree_with_the_steady_contact_oracle(driver, path, K_e, K_d):
 
 def test_fmu_state_restore_is_bit_identical(driver, path):
     d = driver(path, B_d=0.3)
-    force = lambda t, y: 0.2 + 0.1 * math.sin(20 * t)  # noqa: E731
+    force = lambda t, y: 0.2 + 0.1 * math.sin(20 * t)
     run(d, 100, 1e-3, f_e=force)
     s = d.fmu.getFMUstate()
     blob = d.fmu.serializeFMUstate(s)

@@ -13,16 +13,16 @@ import math
 
 import numpy as np
 import pytest
+from conftest import fmu_file
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
+from fmu_driver import FmuDriver
 
 from components.beam import modal_model
 from components.observer.model import ObserverModel, corrected_model
 from components.params import Physical
 from components.trajectory.model import TrajectoryModel
-from conftest import fmu_file
-from fmu_driver import FmuDriver
 
 H = 1e-3
 DEG = math.pi / 180
@@ -43,7 +43,7 @@ def simulate_plant(K_e: float, seed: int = 0, t0: float = T0, t1: float = T1, wa
         d.set(seed=seed)
         d.initialize()
         traj = TrajectoryModel()
-        n = int(round((t1 - t0) / H))
+        n = round((t1 - t0) / H)
         names = ("theta", "dtheta", "dalpha", "y", "f_e", "theta_meas", "alpha_meas", "u_applied")
         rec = np.zeros((n + 1, len(names)))
         rec[0] = d.get(*names)
@@ -287,7 +287,7 @@ def test_fmu_state_restore_is_bit_identical(plant_runs, env_estimator):
     try:
         d.set(env_estimator=env_estimator, theta_meas=rec["theta_meas"][0], alpha_meas=rec["alpha_meas"][0])
         d.initialize()
-        k0 = int(round((5.6 - T0) / H))
+        k0 = round((5.6 - T0) / H)
         observe(rec, n=k0, d=d)
         assert d.get("contact") == 1.0
         s = d.fmu.getFMUstate()

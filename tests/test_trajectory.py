@@ -5,11 +5,10 @@ import math
 
 import numpy as np
 import pytest
+from conftest import fmu_file
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
-
-from conftest import fmu_file
 from fmu_driver import FmuDriver
 
 H = 1e-3
@@ -24,7 +23,7 @@ def path():
 def record(driver, path, t_end, h=H, **params):
     """``t, y_d, dy_d, ddy_d`` on the grid ``k h``, including t = 0 (from setup)."""
     d = driver(path, **params)
-    n = int(round(t_end / h))
+    n = round(t_end / h)
     out = np.zeros((n + 1, 3))
     out[0] = d.get("y_d", "dy_d", "ddy_d")
     for k in range(n):
@@ -72,7 +71,7 @@ def test_levels_of_the_paper_wave(paper_wave):
 
 
 def test_limits_are_never_exceeded_and_are_reached(paper_wave):
-    t, y, dy, ddy = paper_wave
+    _, _, dy, ddy = paper_wave
     assert np.abs(dy).max() <= 80 * DEG * (1 + 1e-12)
     assert np.abs(ddy).max() <= 240 * DEG * (1 + 1e-12)
     assert np.abs(dy).max() == pytest.approx(80 * DEG, rel=1e-12)
@@ -83,10 +82,10 @@ def test_outputs_are_consistent_derivatives(paper_wave):
     """Within each move, trapezoidal integration of ddy_d from the move's start gives dy_d, and
     of dy_d gives y_d, to the rule's accuracy: exact on the polynomial pieces, at most a h/2 in
     speed per acceleration jump (4 per move) and a h^2/8 in position per kink of dy_d."""
-    t, y, dy, ddy = paper_wave
+    _, y, dy, ddy = paper_wave
     a = 240 * DEG
     for start in (1.0, 3.0, 5.0, 7.0, 9.0, 11.0):
-        i0 = int(round(start / H)) - 1
+        i0 = round(start / H) - 1
         i1 = i0 + 900
         v_int = dy[i0] + np.concatenate([[0.0], np.cumsum(0.5 * H * (ddy[i0 + 1:i1] + ddy[i0:i1 - 1]))])
         y_int = y[i0] + np.concatenate([[0.0], np.cumsum(0.5 * H * (dy[i0 + 1:i1] + dy[i0:i1 - 1]))])
@@ -99,7 +98,7 @@ def test_outputs_are_consistent_derivatives(paper_wave):
 
 
 def test_timing_of_the_paper_wave(paper_wave):
-    t, y, dy, ddy = paper_wave
+    t, y, dy, _ = paper_wave
     moving = dy != 0.0
     starts = t[1:][moving[1:] & ~moving[:-1]] - H  # last still sample, i.e. the start to within h
     assert starts == pytest.approx([1.0, 3.0, 5.0, 7.0, 9.0, 11.0], abs=1.01 * H)

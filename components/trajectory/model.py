@@ -37,7 +37,7 @@ class Profile:
         return self.t_c == 0.0
 
     @classmethod
-    def make(cls, D: float, v_max: float, a_max: float) -> "Profile":
+    def make(cls, D: float, v_max: float, a_max: float) -> Profile:
         if D * a_max >= v_max * v_max:  # long enough to reach v_max
             t_a = v_max / a_max
             return cls(D, a_max, v_max, t_a, D / v_max - t_a)
