@@ -20,7 +20,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 from fmu_driver import FmuDriver
 
-from components.fmi.build import NATIVE_PLANT_DIR, build_native_plant
+from components.fmi.build import NATIVE_PLANT_DIR, build_native_plant, native_plant_defines
 
 H = 1e-3
 NO_NOISE = {"theta_resolution": 0.0, "theta_noise": 0.0, "alpha_noise": 0.0}
@@ -238,8 +238,9 @@ def model_lib(tmp_path_factory):
     if cc is None:
         pytest.skip("no C compiler")
     so = tmp_path_factory.mktemp("model") / "model.so"
-    r = subprocess.run([cc, "-shared", "-fPIC", "-O2", "-ffp-contract=off", str(NATIVE_PLANT_DIR / "model.c"),
-                        "-o", str(so), "-lm"], capture_output=True, text=True, check=False)
+    r = subprocess.run([cc, "-shared", "-fPIC", "-O2", "-ffp-contract=off", *native_plant_defines(),
+                        str(NATIVE_PLANT_DIR / "model.c"), "-o", str(so), "-lm"],
+                       capture_output=True, text=True, check=False)
     assert r.returncode == 0, r.stderr
     lib = ctypes.CDLL(str(so))
     lib.pm_standard_normal.restype = ctypes.c_double

@@ -12,7 +12,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-static const double FRICTION_SLOPES[PM_N_SLOPES] = {1.0, 0.6, 0.3, 0.1, 0.0};
+static const double FRICTION_SLOPES[PM_N_SLOPES] = PM_FRICTION_SLOPES;
 #define GAUSS_N 96
 
 /* ---- formatting as Python's repr(float), for messages that match the Python plant's ---- */

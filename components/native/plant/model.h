@@ -12,8 +12,13 @@
 #define PM_MAX_MODES 5
 #define PM_MAX_N (PM_MAX_MODES + 1)   /* generalised coordinates: theta, q_1..q_N */
 #define PM_MAX_DIM (2 * PM_MAX_N)     /* state: coordinates and their rates */
-#define PM_N_SLOPES 5                 /* FRICTION_SLOPES */
-#define PM_MAX_REFINE 4               /* MAX_REFINE */
+/* PM_FRICTION_SLOPES, PM_N_SLOPES and PM_MAX_REFINE are FRICTION_SLOPES and
+ * MAX_REFINE of components/plant/model.py, passed by the build as -D flags
+ * (components/fmi/build.py: native_plant_defines), so that the two plants
+ * cannot drift apart in how they integrate */
+#if !defined(PM_FRICTION_SLOPES) || !defined(PM_N_SLOPES) || !defined(PM_MAX_REFINE)
+#error "compile with the flags of components.fmi.build.native_plant_defines()"
+#endif
 #define PM_CACHE 48                   /* schemes kept per instance */
 
 typedef struct {
