@@ -292,3 +292,29 @@ def test_fmu_closed_loop_matches_pure_models(ttarc_fmu, plant_fmu, driver):
         ctrl.set(**inputs)
         ctrl.fmu.doStep(currentCommunicationPoint=(k_save + j) * H, communicationStepSize=H)
         assert ctrl.get(*outputs) == replay_out[j]
+
+
+def test_fmu_parameters_reach_the_model(ttarc_fmu, driver):
+    """Every parameter of the facade, set to a non-default value, must give the
+    pure model's outputs bit for bit on an arbitrary input sequence."""
+    phys = dict(EI=0.09, m_p=0.01, kappa_1=0.12, b_v=0.01, A_f=0.02, u_max=6.0)
+    gains = Gains(Gamma=0.3, k1=15.0, k_r=25.0, h_s=1.0, eps=0.1, mu_f=0.4, p_fd=-50.0, fast_on=1,
+                  adapt_on=1, adapt_ignore_fast=0, theta_uncertainty=0.3, d_max=5.0,
+                  rates=(50.0, 300.0, 20.0, 10.0, 5.0, 2.0, 800.0))
+    params = dict(phys, Gamma=gains.Gamma, k1=gains.k1, k_r=gains.k_r, h_s=gains.h_s, eps=gains.eps,
+                  mu_f=gains.mu_f, p_fd=gains.p_fd, fast_on=gains.fast_on, adapt_on=gains.adapt_on,
+                  adapt_ignore_fast=gains.adapt_ignore_fast, theta_uncertainty=gains.theta_uncertainty,
+                  d_max=gains.d_max, **{f"gamma_{n}": r for n, r in zip(PARAM_NAMES, gains.rates)})
+    d = driver(ttarc_fmu, "params", **params)
+    m = TTARCModel(Physical(**phys), gains)
+    names = ("y_r", "dy_r", "ddy_r", "theta", "dtheta", "alpha", "dalpha", "f_e")
+    rng = np.random.default_rng(3)
+    x = np.zeros(8)
+    for k in range(300):
+        x = 0.97 * x + rng.normal(0, [0.01, 0.05, 0.3, 0.01, 0.05, 0.002, 0.03, 0.02])
+        d.step(H, **dict(zip(names, x)))
+        o = m.step(H, *x)
+        got = d.get("u", "e_r", "s_r", "u_slow", "u_fast", "y_G", "s_adapt", *[f"{n}_hat" for n in PARAM_NAMES])
+        assert got == [o.u, o.e, o.s, o.u_slow, o.u_fast, o.y_G, o.s_adapt, *o.estimates.tolist()]
+    assert d.get("Gamma_star") == m.gamma_star
+    assert d.get("K_f1", "K_f2") == list(m.fast_gains(float(o.estimates[0]))[:2])
