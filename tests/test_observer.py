@@ -37,12 +37,12 @@ MEASURED: dict[str, float] = {}
 
 
 def simulate_plant(K_e: float, seed: int = 0, t0: float = T0, t1: float = T1, wall=WALL,
-                   y_e: float = Y_E) -> dict[str, np.ndarray]:
+                   y_e: float = Y_E, env_dir: int = -1) -> dict[str, np.ndarray]:
     d = FmuDriver(fmu_file("FlexibleLinkPlant"), f"plant{K_e:g}", t0=t0)
     try:
-        d.set(seed=seed)
+        d.set(seed=seed, env_dir=env_dir)
         d.initialize()
-        traj = TrajectoryModel()
+        traj = TrajectoryModel(y_high=env_dir * 40 * DEG)  # toward the wall
         n = round((t1 - t0) / H)
         names = ("theta", "dtheta", "dalpha", "y", "f_e", "theta_meas", "alpha_meas", "u_applied")
         rec = np.zeros((n + 1, len(names)))
@@ -275,6 +275,20 @@ def test_second_paper_window_sudden_onset_gives_one_contact(K_e):
     MEASURED[f"second window K_e={K_e:g}: RLS y_e error [deg]"] = (est["y_e_hat"][i] - y_e) / DEG
     assert est["K_e_hat"][i] == pytest.approx(K_e, rel=0.10)
     assert abs(est["y_e_hat"][i] - y_e) < 1.0 * DEG
+
+
+def test_wall_on_the_positive_side_is_the_mirror_image():
+    """env_dir = +1: the wave goes to +40 deg, the wall at +25 deg pulls f_e negative; nothing
+    in the observer assumes a side."""
+    rec = simulate_plant(20.0, y_e=25 * DEG, env_dir=1)
+    est = observe(rec, env_estimator=1)
+    t = rec["t"]
+    m = (t >= STEADY[0]) & (t < STEADY[1])
+    f_true = rec["f_e"][m].mean()
+    assert f_true < -0.3
+    assert est["f_e_hat"][m].mean() == pytest.approx(f_true, rel=0.05)
+    assert est["K_e_hat"][-1] == pytest.approx(20.0, rel=0.10)
+    assert abs(est["y_e_hat"][-1] - 25 * DEG) < 0.5 * DEG
 
 
 # -- FMU state -----------------------------------------------------------------------------------
