@@ -257,13 +257,14 @@ def _native_vars_header(xml, specs: dict, guid: str) -> str:
 
 def native_plant_defines() -> list[str]:
     """Compiler flags carrying the Python plant's integrator constants into the C plant."""
+    from components import beam
     from components.plant import model
 
     slopes = [float(c) for c in model.FRICTION_SLOPES]
     if slopes != sorted(slopes, reverse=True) or len(set(slopes)) != len(slopes):
         raise BuildError("FRICTION_SLOPES must be strictly decreasing (both plants bisect its midpoints)")
     refine = int(model.MAX_REFINE)
-    return [f"-DPM_N_SLOPES={len(slopes)}", f"-DPM_MAX_REFINE={refine}",
+    return [f"-DPM_N_SLOPES={len(slopes)}", f"-DPM_MAX_REFINE={refine}", f"-DPM_GAUSS_N={len(beam._GAUSS_X)}",
             "-DPM_FRICTION_SLOPES={" + ",".join(repr(c) for c in slopes) + "}"]
 
 

@@ -13,7 +13,7 @@
 #include <string.h>
 
 static const double FRICTION_SLOPES[PM_N_SLOPES] = PM_FRICTION_SLOPES;
-#define GAUSS_N 96
+#define GAUSS_N PM_GAUSS_N /* beam.py's quadrature order, from the build */
 
 /* ---- formatting as Python's repr(float), for messages that match the Python plant's ---- */
 void pm_repr(double v, char *buf, size_t n)

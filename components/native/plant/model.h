@@ -13,13 +13,15 @@
 #define PM_MAX_N (PM_MAX_MODES + 1)   /* generalised coordinates: theta, q_1..q_N */
 #define PM_MAX_DIM (2 * PM_MAX_N)     /* state: coordinates and their rates */
 /* PM_FRICTION_SLOPES, PM_N_SLOPES and PM_MAX_REFINE are FRICTION_SLOPES and
- * MAX_REFINE of components/plant/model.py, passed by the build as -D flags
+ * MAX_REFINE of components/plant/model.py (and PM_GAUSS_N, the number of
+ * Gauss-Legendre nodes of components/beam.py), passed by the build as -D flags
  * (components/fmi/build.py: native_plant_defines), so that the two plants
  * cannot drift apart in how they integrate */
-#if !defined(PM_FRICTION_SLOPES) || !defined(PM_N_SLOPES) || !defined(PM_MAX_REFINE)
+#if !defined(PM_FRICTION_SLOPES) || !defined(PM_N_SLOPES) || !defined(PM_MAX_REFINE) || !defined(PM_GAUSS_N)
 #error "compile with the flags of components.fmi.build.native_plant_defines()"
 #endif
-#define PM_CACHE 48                   /* schemes kept per instance */
+/* schemes kept per instance: every slope at every halving depth, for two step sizes */
+#define PM_CACHE (2 * PM_N_SLOPES * (PM_MAX_REFINE + 1))
 
 typedef struct {
     double l, EI, rho_A, J_h, m_p, kappa_1, kappa_2, b_v, A_f, lambda_v, xi, u_max;
