@@ -297,3 +297,25 @@ def test_build_is_reproducible(tmp_path):
     a = build_native_plant(tmp_path / "a").read_bytes()
     b = build_native_plant(tmp_path / "b").read_bytes()
     assert a == b
+
+
+@pytest.mark.parametrize("which", [
+    "native",
+    pytest.param("python", marks=pytest.mark.xfail(
+        reason="base.SlfmSlave._set_fmu_state restores `failed` but not the loader's error flag", strict=True)),
+])
+def test_rollback_to_a_state_before_an_error_recovers(python_fmu, native_fmu, which):
+    d = FmuDriver(native_fmu if which == "native" else python_fmu, "rollback")
+    try:
+        d.initialize()
+        for _ in range(3):
+            d.step(H, u=0.5)
+        state = d.fmu.getFMUstate()
+        with pytest.raises(FMICallException):
+            d.step(H, u=float("nan"))
+        d.fmu.setFMUstate(state)
+        d.t = 3 * H
+        d.step(H, u=0.5)  # the error happened after the state was taken
+        d.fmu.freeFMUstate(state)
+    finally:
+        d.close()
