@@ -8,24 +8,8 @@ hold over [t, t+h], and the estimates then advance by one Euler step.
 from __future__ import annotations
 
 from ..fmi.base import SlfmSlave, inp, out, param
-from ..fmi.units import UNITS
 from ..params import PHYSICAL, Physical
 from .model import PARAM_NAMES, Gains, TTARCModel
-
-# Units of the estimates and adaptation rates that components/fmi/units.py
-# does not have yet (exponents of kg, m, s, A, rad). Registered before the
-# variables below are declared, because declaring checks the unit.
-_EXTRA_UNITS = {
-    "1/s2": ({"s": -2}, 1.0),
-    "rad/(s2.V)": ({"kg": -1, "m": -2, "s": 1, "A": 1, "rad": 1}, 1.0),
-    "rad/(s2.N)": ({"kg": -1, "m": -1, "rad": 1}, 1.0),
-    "1/(s2.V2)": ({"kg": -2, "m": -4, "s": 4, "A": 2}, 1.0),
-    "1/(s2.rad2)": ({"s": -2, "rad": -2}, 1.0),
-    "1/rad2": ({"rad": -2}, 1.0),
-    "1/(s2.N2)": ({"kg": -2, "m": -2, "s": 2}, 1.0),
-}
-for _name, _spec in _EXTRA_UNITS.items():
-    UNITS.setdefault(_name, _spec)
 
 _G = Gains()
 
