@@ -299,11 +299,7 @@ def test_build_is_reproducible(tmp_path):
     assert a == b
 
 
-@pytest.mark.parametrize("which", [
-    "native",
-    pytest.param("python", marks=pytest.mark.xfail(
-        reason="base.SlfmSlave._set_fmu_state restores `failed` but not the loader's error flag", strict=True)),
-])
+@pytest.mark.parametrize("which", ["native", "python"])
 def test_rollback_to_a_state_before_an_error_recovers(python_fmu, native_fmu, which):
     d = FmuDriver(native_fmu if which == "native" else python_fmu, "rollback")
     try:

@@ -209,6 +209,8 @@ class SlfmSlave(Fmi2Slave):
             for name, value in state["vars"].items():
                 setattr(self, name, value)
             self.failed = state["failed"]
+            if self._error_flag is not None:  # the loader's copy of "failed" follows a rollback
+                self._error_flag[0] = 1 if self.failed else 0
             self.set_state(state["extra"])
         except Exception as exc:  # noqa: BLE001
             self._fail("in fmi2SetFMUstate", exc)

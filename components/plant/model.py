@@ -103,12 +103,15 @@ class ExpRK4:
         # x_new = P @ [x, u, c1..c6] with c the stage-weighted nonlinear terms
         self.P = np.column_stack([E, G, E @ d1, E @ d2, E2 @ d1, E2 @ d2, d1, d2])
         L = lin.L
-        self.LE2 = L @ E2
-        self.LE = L @ E
-        self.LG2 = L @ G2
-        self.LG = L @ G
-        self.LE2d = (L @ (E2 @ d1), L @ (E2 @ d2))
-        self.Ld = (L @ d1, L @ d2)
+        # Stage values need only theta, z and theta' (the rows of L): of x
+        # itself, of E(h/2) x and of E(h) x -- one 9-row product per step.
+        self.M9 = np.vstack([L, L @ E2, L @ E])
+        self.G2 = tuple((L @ G2).tolist())
+        self.G = tuple((L @ G).tolist())
+        self.E2d1 = tuple((L @ (E2 @ d1)).tolist())
+        self.E2d2 = tuple((L @ (E2 @ d2)).tolist())
+        self.d1 = tuple((L @ d1).tolist())
+        self.d2 = tuple((L @ d2).tolist())
 
 
 class PlantModel:
@@ -138,6 +141,10 @@ class PlantModel:
         self.max_substep = max_substep
         self._schemes: dict[tuple[float, int], ExpRK4] = {}
         self.x = np.zeros(2 * self.lin.n)
+        self._buf = np.zeros(2 * self.lin.n + 7)  # [x, u, stage terms] for the final product
+        self._phi_tip = self.modes.phi_e / p.l
+        self._mass = self.modes.mass_matrix()
+        self._omega2 = self.modes.omega**2
         self.x[0] = theta_0
         # a generator the native plant reproduces bit for bit (see noise.py)
         self.rng = Xoshiro256(int(seed))
@@ -200,25 +207,37 @@ class PlantModel:
         return x_new
 
     def _substep(self, s: ExpRK4, damping: float, x: np.ndarray, u: float):
+        """One Lawson-RK4 step; the stages run on plain floats (three
+        functionals each), only the final combination touches the full state."""
         h = s.h
-
-        def g(th, z, dth):
-            return self._g(th, z, dth, damping)
-
-        th, z, dth = float(x[0]), float(self.lin.L[1] @ x), float(x[self.lin.n])
-        f1, c1 = g(th, z, dth)
-        base2 = s.LE2 @ x + s.LG2 * u  # functionals of E(h/2) x + G(h/2) u
-        a1, a2 = s.LE2d
-        v2 = base2 + (0.5 * h) * (f1 * a1 + c1 * a2)
-        f2, c2 = g(v2[0], v2[1], v2[2])
-        dd1, dd2 = s.Ld
-        v3 = base2 + (0.5 * h) * (f2 * dd1 + c2 * dd2)
-        f3, c3 = g(v3[0], v3[1], v3[2])
-        v4 = s.LE @ x + s.LG * u + h * (f3 * a1 + c3 * a2)
-        f4, c4 = g(v4[0], v4[1], v4[2])
+        hh = 0.5 * h
+        A_f, lam = self.p.A_f, self._lambda_v
+        tanh, atan, contact = math.tanh, math.atan, self.contact_force
+        th, z, dth, p0, p1, p2, q0, q1, q2 = (s.M9 @ x).tolist()
+        G2, G, a1, a2, d1, d2 = s.G2, s.G, s.E2d1, s.E2d2, s.d1, s.d2
+        # functionals of E(h/2) x + G(h/2) u and of E(h) x + G(h) u
+        p0 += G2[0] * u
+        p1 += G2[1] * u
+        p2 += G2[2] * u
+        q0 += G[0] * u
+        q1 += G[1] * u
+        q2 += G[2] * u
+        f1 = -A_f * tanh(lam * dth) + damping * dth
+        c1 = contact(th + atan(z))
+        v0, v1, v2 = p0 + hh * (f1 * a1[0] + c1 * a2[0]), p1 + hh * (f1 * a1[1] + c1 * a2[1]), p2 + hh * (f1 * a1[2] + c1 * a2[2])
+        f2 = -A_f * tanh(lam * v2) + damping * v2
+        c2 = contact(v0 + atan(v1))
+        w0, w1, w2 = p0 + hh * (f2 * d1[0] + c2 * d2[0]), p1 + hh * (f2 * d1[1] + c2 * d2[1]), p2 + hh * (f2 * d1[2] + c2 * d2[2])
+        f3 = -A_f * tanh(lam * w2) + damping * w2
+        c3 = contact(w0 + atan(w1))
+        r0, r1, r2 = q0 + h * (f3 * a1[0] + c3 * a2[0]), q1 + h * (f3 * a1[1] + c3 * a2[1]), q2 + h * (f3 * a1[2] + c3 * a2[2])
+        f4 = -A_f * tanh(lam * r2) + damping * r2
+        c4 = contact(r0 + atan(r1))
         w = h / 6.0
-        coeffs = np.concatenate([x, [u, w * f1, w * c1, 2 * w * (f2 + f3), 2 * w * (c2 + c3), w * f4, w * c4]])
-        return s.P @ coeffs, (float(v2[2]), float(v3[2]), float(v4[2]))
+        buf = self._buf
+        buf[:-7] = x
+        buf[-7:] = (u, w * f1, w * c1, 2 * w * (f2 + f3), 2 * w * (c2 + c3), w * f4, w * c4)
+        return s.P @ buf, (v2, w2, r2)
 
     # -- outputs ---------------------------------------------------------------------
     @property
@@ -232,7 +251,7 @@ class PlantModel:
     def tip_z(self) -> tuple[float, float]:
         """``z = sum(phi_e q)/l`` and its rate."""
         n = self.lin.n
-        pe = self.modes.phi_e / self.p.l
+        pe = self._phi_tip
         return float(pe @ self.x[1:n]), float(pe @ self.x[n + 1:])
 
     @property
@@ -257,7 +276,7 @@ class PlantModel:
         n = self.lin.n
         v = self.x[n:]
         q = self.x[1:n]
-        return float(0.5 * v @ self.modes.mass_matrix() @ v + 0.5 * np.sum(self.modes.omega**2 * q**2))
+        return float(0.5 * v @ self._mass @ v + 0.5 * self._omega2 @ (q * q))
 
     def measure(self) -> None:
         s = self.sensors
