@@ -1,0 +1,76 @@
+"""The cheap parts of the Gamma study (orchestrator/analysis/study.py): the linear
+analysis, the figure and the tables' formatting.  The closed-loop runs are not
+run here (about 16 runs of 14 s: `slfm study` runs them)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from orchestrator.analysis import study as S
+from orchestrator.analysis.gamma import gamma_star
+
+
+@pytest.fixture(scope="module")
+def table():
+    return S.gamma_table()
+
+
+def test_gamma_table_has_one_row_per_n_modes(table):
+    gs1, rows = table
+    assert [r.n_modes for r in rows] == list(S.N_MODES)
+    assert gs1 == pytest.approx(0.879, abs=1e-3)
+
+
+def test_one_mode_row_is_the_closed_form(table):
+    gs1, rows = table
+    assert rows[0].gamma_star == pytest.approx(gs1, abs=1e-6)
+    assert math.isinf(rows[0].omega_cross)
+
+
+def test_n_mode_gamma_star_lies_below_the_one_mode_bound(table):
+    gs1, rows = table
+    three = {r.n_modes: r for r in rows}[3]
+    assert three.gamma_star == pytest.approx(0.7228, abs=1e-3)
+    for r in rows[1:]:
+        assert 0.70 < r.gamma_star < gs1
+        assert 50.0 < r.omega_cross < 150.0   # the second pair, near the second mode, crosses
+    # the limit has converged in N: the paper's 0.7 is below it for every N
+    assert max(r.gamma_star for r in rows[1:]) - min(r.gamma_star for r in rows[1:]) < 5e-3
+
+
+def test_zero_curves_stable_below_gamma_star_and_not_beyond():
+    gsn = gamma_star(n_modes=3)
+    c = S.zero_curves([0.0, 0.5, gsn - 0.01, gsn + 0.01], n_modes=3)
+    assert c["real"].shape == (4, 2)
+    assert np.all(c["real"][:3] < 0)
+    assert np.max(c["real"][3]) > 0
+    # input gain: the one-mode model's falls to zero at its Gamma*, faster than the N-mode one
+    assert c["K_u"][0] == pytest.approx(c["K_u_1"][0], rel=0.1)
+    assert np.all(np.diff(c["K_u"]) < 0) and np.all(np.diff(c["K_u_1"]) < 0)
+
+
+def test_figure_is_written_on_a_small_grid(tmp_path):
+    path = S.gamma_figure(tmp_path / "sub" / "gamma.png", gammas=np.linspace(0.0, 0.9, 10))
+    assert path.exists() and path.stat().st_size > 10_000
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def _fake(label, status="ok", contacts=()):
+    return S.RunMetrics(label=label, status=status, error=None if status == "ok" else "boom", t_end=14.0, wall=1.0,
+                        tracking_rms=1e-3, tip_free_rms=2e-3, residual_vibration=3e-4, max_u=4.0, max_alpha=0.01,
+                        contacts=list(contacts))
+
+
+def test_gamma_markdown_lists_every_loop_run(table, tmp_path):
+    gs1, rows = table
+    contact = {"window": (5.5, 7.4), "K_e": 2.0, "y_e": -0.436, "f": 0.19, "analytic": 0.2, "error_pct": -5.0,
+               "K_e_hat": 2.1, "y_e_hat": -0.43, "contact_flag": 1.0}
+    loop = [(0.5, _fake("a", contacts=[contact, contact])), (0.87, _fake("b", status="failed"))]
+    lines = S._gamma_markdown(gs1, rows, loop, tmp_path / "gamma.png")
+    text = "\n".join(lines)
+    assert sum(1 for ln in lines if ln.startswith("| ") and ln[2].isdigit()) == len(rows) + len(loop)
+    assert "0.1900 (-5.00 %)" in text and "**failed** at t = 14.000 s" in text and "boom" in text
+    verdict = " ".join(S._verdict(gs1, rows, loop))
+    assert "Gamma = 0.5" in verdict
