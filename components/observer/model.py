@@ -2,13 +2,36 @@
 
 State ``v = [theta', theta, alpha', alpha, f_e]``.  The transition is the
 one-mode control model of DESIGN.md section 4 (``onemode.one_mode``) with
-``f_e`` a random walk, integrated with classical RK4 over the communication
-step (in substeps of at most ``max_substep``: the tanh friction has a slope
-near ``A_f lambda_v / D`` ~ 460 1/s at the defaults, which bounds the RK4
-step).  ``F`` is the exact Jacobian of that discrete map (chain rule through
-the RK4 stages), so the covariance sees the same linearisation as the state.
-Measurements are ``theta`` and ``alpha``; the filter is
-``filterpy.kalman.ExtendedKalmanFilter`` with its predict step overridden.
+``f_e`` a random walk: ``v' = A v + b u + g tanh(lambda_v theta')``, linear but
+for the tanh friction, which acts along the fixed direction ``g`` and depends on
+the one coordinate ``theta'``.  It is integrated over the communication step (in
+substeps of at most ``max_substep``) with the exponential (Lawson) RK4 scheme the
+plant uses: the linear part and the held voltage exactly, from matrix exponentials
+computed once per step size, and only the scalar friction by RK4.  Near zero hub
+speed the friction is a stiff damper (slope ``A_f lambda_v / D`` ~ 460 1/s at the
+defaults, half the inverse step); so a share ``c`` of its slope, the value of
+``FRICTION_SLOPES`` nearest ``sech^2(lambda_v theta')`` at the substep's start, is
+moved into the exact linear part and the RK4 sees the remainder
+``tanh(lambda_v theta') - c lambda_v theta'`` (slope below 0.2 lambda_v).  Every
+RK4 stage is then one scalar (the stage's ``theta'``), and ``F``, the exact
+Jacobian of the discrete map (chain rule through the stages), is ``E`` plus three
+rank-one terms along ``E g``, ``E_{1/2} g`` and ``g``: the covariance sees the same
+linearisation as the state.
+
+Measurements are ``theta`` and ``alpha`` (``H`` constant, selecting entries 1 and
+3).  The filter is a ``filterpy.kalman.ExtendedKalmanFilter``: it holds ``x``,
+``P``, ``Q``, ``R``, ``F`` and the record of the last update (``K``, ``y``, ``S``,
+``SI``, ``z``, priors and posteriors) exactly as its own ``predict``/``update``
+leave them.  The algebra of one step goes a fast path by default (``reference =
+False``): filterpy's ``update`` alone costs about 18 us per call (a general
+``scipy.linalg.inv`` for the 2x2 ``S``, a ``deepcopy`` of ``z``, the Joseph form
+as four 5x5 products, the callables for ``H`` and ``h(x)``), which is the whole
+step budget of the closed loop.  The fast path exploits the constant ``H``:
+``P H^T`` and ``H P H^T`` are slices of ``P``, ``S`` is inverted in closed form,
+and the covariance update is ``P - K (P H^T)^T``, symmetrised (the Joseph form's
+value for the optimal gain, which ``K`` is).  ``reference = True`` runs
+filterpy's own ``predict`` and ``update`` on the same transition; the tests check
+that the two agree to rounding over a paper-window run.
 
 Timing convention of one ``step(h, u, theta_meas, alpha_meas)``: ``u`` is the
 voltage actually applied over the step (the plant's ``u_applied``) and the
@@ -62,19 +85,25 @@ tuning, from runs of the paper's windows: 3-6 ms all gave < 0.3 deg).
 """
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import math
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
+from scipy.linalg import expm
 
 from ..onemode import OneMode, one_mode
 from ..params import Physical
 
-# measurement matrix: theta and alpha
+# measurement matrix: theta and alpha (the fast path uses it as the slice [1::2])
 H = np.array([[0.0, 1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0, 0.0]])
 # attributes of filterpy's EKF that together are its whole state
 _EKF_STATE = ("x", "P", "F", "Q", "R", "K", "y", "S", "SI", "z", "x_prior", "P_prior", "x_post", "P_post")
+# shares of the friction slope lambda_v sech^2 moved into the exact linear part (module doc)
+FRICTION_SLOPES = (1.0, 0.6, 0.3, 0.1, 0.0)
+# FRICTION_SLOPES is decreasing; bisecting its negated midpoints finds the closest share
+_SLOPE_MIDPOINTS = [-(a + b) / 2 for a, b in zip(FRICTION_SLOPES, FRICTION_SLOPES[1:])]
 
 
 def corrected_model(p: Physical, static_correction: bool) -> tuple[OneMode, float]:
@@ -92,8 +121,83 @@ def corrected_model(p: Physical, static_correction: bool) -> tuple[OneMode, floa
     return dataclasses.replace(m, zeta=zeta, omega1=m.omega1 * math.sqrt(scale)), scale
 
 
+class _Lawson:
+    """One Lawson-RK4 substep of length ``h`` with the share ``c`` of the friction
+    slope in the linear part: everything that does not depend on the state, precomputed.
+
+    With ``E = exp(A_c h)``, ``E2 = exp(A_c h/2)``, ``G``, ``G2`` their responses to a
+    held unit voltage and ``rho(s) = tanh(lambda s) - c lambda s`` the friction
+    remainder, the stages are the scalars (``theta'`` at the stage points)::
+
+        s1 = v_0
+        s2 = (E2 v + G2 u)_0 + h/2 (E2 g)_0 rho(s1)
+        s3 = (E2 v + G2 u)_0 + h/2 g_0 rho(s2)
+        s4 = (E v + G u)_0 + h (E2 g)_0 rho(s3)
+        v+ = E v + G u + h/6 (rho(s1) E g + 2 (rho(s2) + rho(s3)) E2 g + rho(s4) g)
+    """
+
+    def __init__(self, A: np.ndarray, b: np.ndarray, g: np.ndarray, lam: float, c: float, h: float):
+        Ac = A.copy()
+        Ac[:, 0] += c * lam * g
+        aug = np.zeros((6, 6))  # [[A_c, b], [0, 0]]: exact response to the held voltage too
+        aug[:5, :5] = Ac
+        aug[:5, 5] = b
+        full, half = expm(aug * h), expm(aug * (h / 2))
+        E, G, E2, G2 = full[:5, :5], full[:5, 5], half[:5, :5], half[:5, 5]
+        Eg, E2g = E @ g, E2 @ g
+        self.h, self.lam, self.cl = h, lam, c * lam
+        # v+ = M @ [v, u, h/6 rho1, h/3 (rho2 + rho3), h/6 rho4]
+        self.M = np.column_stack([E, G, Eg, E2g, g])
+        # rows giving the stage speeds: theta' of E2 v + G2 u and of E v + G u
+        self.p = tuple(float(a) for a in E2[0]) + (float(G2[0]),)
+        self.q = tuple(float(a) for a in E[0]) + (float(G[0]),)
+        self.beta, self.gamma = float(E2g[0]), float(g[0])
+        # F = E + sum of coef_k * (column (x) row) over these pairs, flattened: F = coef @ T
+        e0 = np.eye(5)[0]
+        pairs = ((Eg, e0), (E2g, e0), (E2g, E2[0]), (g, e0), (g, E2[0]), (g, E[0]))
+        self.T = np.vstack([E.ravel()] + [np.outer(col, row).ravel() for col, row in pairs])
+
+    def __call__(self, v: list[float], u: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(v+, F)`` from the state as 5 floats."""
+        tanh, lam, cl, h = math.tanh, self.lam, self.cl, self.h
+        v0, v1, v2, v3, v4 = v
+        p, q = self.p, self.q
+        a = p[0] * v0 + p[1] * v1 + p[2] * v2 + p[3] * v3 + p[4] * v4 + p[5] * u
+        b = q[0] * v0 + q[1] * v1 + q[2] * v2 + q[3] * v3 + q[4] * v4 + q[5] * u
+        hb, hg = h * self.beta, h * self.gamma
+        t = tanh(lam * v0)
+        r1, d1 = t - cl * v0, lam * (1.0 - t * t) - cl      # rho and rho' of each stage
+        s = a + 0.5 * hb * r1
+        t = tanh(lam * s)
+        r2, d2 = t - cl * s, lam * (1.0 - t * t) - cl
+        s = a + 0.5 * hg * r2
+        t = tanh(lam * s)
+        r3, d3 = t - cl * s, lam * (1.0 - t * t) - cl
+        s = b + hb * r3
+        t = tanh(lam * s)
+        r4, d4 = t - cl * s, lam * (1.0 - t * t) - cl
+        h6, h3 = h / 6.0, h / 3.0
+        v_new = self.M @ np.array([v0, v1, v2, v3, v4, u, h6 * r1, h3 * (r2 + r3), h6 * r4])
+        # d s_k / d v as combinations of e0, E2[0], E[0]:
+        #   ds2 = a2 e0 + E2[0],  ds3 = a3 e0 + b3 E2[0],  ds4 = m a3 e0 + m b3 E2[0] + E[0]
+        a2 = 0.5 * hb * d1
+        k = 0.5 * hg * d2
+        a3, b3 = k * a2, 1.0 + k
+        m = hb * d3
+        w = h6 * d4
+        coef = np.array([1.0, h6 * d1, h3 * (d2 * a2 + d3 * a3), h3 * (d2 + d3 * b3), w * m * a3, w * m * b3, w])
+        return v_new, (coef @ self.T).reshape(5, 5)
+
+
+class _Plan:
+    """What a step of length ``h`` needs: the substeps (one scheme per friction share) and Q."""
+
+    def __init__(self, n: int, schemes: list[_Lawson], Q: np.ndarray):
+        self.n, self.schemes, self.Q = n, schemes, Q
+
+
 class _OneModeEKF(ExtendedKalmanFilter):
-    """filterpy's EKF with the prediction replaced by our RK4 map.
+    """filterpy's EKF with the prediction replaced by our Lawson map (``reference`` path).
 
     ``transition(v, u, h)`` returns ``(v_next, F)``; ``predict`` is called with
     ``u = (voltage, h)`` because filterpy hands only ``u`` on to ``predict_x``."""
@@ -115,7 +219,7 @@ class ObserverModel:
                  f_threshold: float = 0.07, f_threshold_off: float = 0.035,
                  env_estimator: int = 0, forgetting: float = 0.999, max_substep: float = 1e-3,
                  theta_0: float = 0.0, alpha_0: float = 0.0, leave_speed: float = 0.05,
-                 t_release: float = 0.05, rls_lag: float = 0.005):
+                 t_release: float = 0.05, rls_lag: float = 0.005, reference: bool = False):
         p.check()
         for name, v in (("q_f", q_f), ("sigma_ddtheta", sigma_ddtheta), ("sigma_ddalpha", sigma_ddalpha),
                         ("r_theta", r_theta), ("r_alpha", r_alpha), ("f_threshold", f_threshold),
@@ -140,6 +244,7 @@ class ObserverModel:
         if not 0 < forgetting <= 1:
             raise ValueError(f"parameter forgetting = {forgetting!r} must be in (0, 1]")
         self.p = p
+        self.l = float(p.l)
         self.model, self.stiffness_scale = corrected_model(p, bool(static_correction))
         z = self.model.zeta
         # v' = A v + b u + g tanh(lambda_v theta'), v = [theta', theta, alpha', alpha, f_e]
@@ -151,16 +256,19 @@ class ObserverModel:
         self.A = A
         self.b = np.array([z[1], 0.0, z[5], 0.0, 0.0])
         self.g = np.array([z[9], 0.0, z[10], 0.0, 0.0])
-        self.lam = p.lambda_v
+        self.lam = float(p.lambda_v)
+        self._has_friction = bool(np.any(self.g != 0.0)) and self.lam != 0.0
         self.q = (float(sigma_ddtheta), float(sigma_ddalpha), float(q_f))
         self.max_substep = float(max_substep)
         self.f_on, self.f_off = float(f_threshold), float(f_threshold_off)
         self.env_estimator = int(env_estimator)
         self.forgetting = float(forgetting)
-        self._Q: dict[float, np.ndarray] = {}
+        self._plans: dict[float, _Plan] = {}
+        self._substeps: dict[float, list[_Lawson]] = {}
         self.leave_speed = float(leave_speed)
         self.t_release = float(t_release)
         self.rls_lag = float(rls_lag)
+        self.reference = bool(reference)
         self.t_below = 0.0
 
         ekf = _OneModeEKF(self.transition, dim_x=5, dim_z=2)
@@ -174,71 +282,110 @@ class ObserverModel:
         self.y_e_hat = 0.0
         self.K_e_hat = 0.0
         self.y_on = 0.0
-        self.rls_theta = np.zeros(2)
-        self.rls_P = np.eye(2)
+        # RLS parameters [K_e, K_e (y_e - y_on)] and their covariance (p00, p01, p11), as floats
+        self.rls_theta = (0.0, 0.0)
         # an RLS restart forgets what it knew: wide prior on K_e [N/m] and on K_e (y_e - y_on) [N/m rad]
-        self.rls_P0 = np.diag([100.0**2, 10.0**2])
+        self.rls_P0 = (100.0**2, 0.0, 10.0**2)
+        self.rls_P = (1.0, 0.0, 1.0)
 
     # -- transition -------------------------------------------------------------
     def _rhs(self, v: np.ndarray, u: float) -> tuple[np.ndarray, np.ndarray]:
-        """``v'`` and its Jacobian."""
+        """``v'`` and its Jacobian (the continuous model; the discrete map is ``transition``)."""
         th = math.tanh(self.lam * v[0])
         dv = self.A @ v + self.b * u + self.g * th
         J = self.A.copy()
         J[:, 0] += self.g * (self.lam * (1.0 - th * th))
         return dv, J
 
-    def _rk4(self, v: np.ndarray, u: float, h: float) -> tuple[np.ndarray, np.ndarray]:
-        I = np.eye(5)
-        k1, J1 = self._rhs(v, u)
-        k2, J2 = self._rhs(v + 0.5 * h * k1, u)
-        D2 = J2 @ (I + 0.5 * h * J1)
-        k3, J3 = self._rhs(v + 0.5 * h * k2, u)
-        D3 = J3 @ (I + 0.5 * h * D2)
-        k4, J4 = self._rhs(v + h * k3, u)
-        D4 = J4 @ (I + h * D3)
-        w = h / 6.0
-        return v + w * (k1 + 2.0 * k2 + 2.0 * k3 + k4), I + w * (J1 + 2.0 * D2 + 2.0 * D3 + D4)
+    def _schemes(self, hs: float) -> list[_Lawson]:
+        s = self._substeps.get(hs)
+        if s is None:
+            if len(self._substeps) > 16:
+                self._substeps.clear()
+            s = self._substeps[hs] = [_Lawson(self.A, self.b, self.g, self.lam, c, hs) for c in FRICTION_SLOPES]
+        return s
+
+    def _plan(self, h: float) -> _Plan:
+        plan = self._plans.get(h)
+        if plan is None:
+            n = max(1, math.ceil(h / self.max_substep - 1e-9))
+            if len(self._plans) > 16:
+                self._plans.clear()
+            plan = self._plans[h] = _Plan(n, self._schemes(h / n), self._process_noise(h))
+        return plan
+
+    def _propagate(self, v: list[float], u: float, plan: _Plan) -> tuple[np.ndarray, np.ndarray]:
+        F = None
+        for i in range(plan.n):
+            if i:
+                v = v_new.tolist()
+            if self._has_friction:  # the share nearest sech^2(lambda_v theta')
+                t = math.tanh(self.lam * v[0])
+                scheme = plan.schemes[bisect.bisect_left(_SLOPE_MIDPOINTS, t * t - 1.0)]
+            else:
+                scheme = plan.schemes[-1]
+            v_new, Fs = scheme(v, u)
+            F = Fs if F is None else Fs @ F
+        return v_new, F
 
     def transition(self, v: np.ndarray, u: float, h: float) -> tuple[np.ndarray, np.ndarray]:
-        n = max(1, math.ceil(h / self.max_substep - 1e-9))
-        hs = h / n
-        F = None
-        for _ in range(n):
-            v, Fs = self._rk4(v, u, hs)
-            F = Fs if F is None else Fs @ F
-        return v, F
+        """The discrete map over ``h`` and its Jacobian ``F``."""
+        return self._propagate([float(a) for a in v], float(u), self._plan(h))
 
     def _process_noise(self, h: float) -> np.ndarray:
-        Q = self._Q.get(h)
-        if Q is None:
-            s_th, s_al, q_f = self.q
-            # the accelerations get a random value held over each step (the
-            # "discrete white noise acceleration" model): effect on [rate, angle]
-            gam = np.array([h, 0.5 * h * h])
-            pair = np.outer(gam, gam)
-            Q = np.zeros((5, 5))
-            Q[0:2, 0:2] = s_th**2 * pair
-            Q[2:4, 2:4] = s_al**2 * pair
-            Q[4, 4] = q_f * h  # continuous random walk of the force
-            if len(self._Q) > 16:
-                self._Q.clear()
-            self._Q[h] = Q
+        s_th, s_al, q_f = self.q
+        # the accelerations get a random value held over each step (the
+        # "discrete white noise acceleration" model): effect on [rate, angle]
+        gam = np.array([h, 0.5 * h * h])
+        pair = np.outer(gam, gam)
+        Q = np.zeros((5, 5))
+        Q[0:2, 0:2] = s_th**2 * pair
+        Q[2:4, 2:4] = s_al**2 * pair
+        Q[4, 4] = q_f * h  # continuous random walk of the force
         return Q
 
     # -- one step ---------------------------------------------------------------
     def step(self, h: float, u: float, theta_meas: float, alpha_meas: float) -> None:
         if not h > 0:
             raise ValueError(f"step size h = {h!r} must be > 0")
+        plan = self._plans.get(h) or self._plan(h)
         ekf = self.ekf
-        ekf.Q = self._process_noise(h)
-        ekf.predict(u=(float(u), h))
-        ekf.update(np.array([[theta_meas], [alpha_meas]]), HJacobian=lambda _x: H, Hx=lambda x: H @ x)
-        self._environment(h)
+        ekf.Q = plan.Q
+        if self.reference:
+            ekf.predict(u=(float(u), h))
+            ekf.update(np.array([[theta_meas], [alpha_meas]]), HJacobian=lambda _x: H, Hx=lambda x: H @ x)
+        else:
+            self._fast_predict_update(plan, float(u), float(theta_meas), float(alpha_meas))
+        self._environment(h, ekf.x.ravel().tolist())
 
-    def _environment(self, h: float) -> None:
-        f = self.f_e_hat
-        y = self.y_hat
+    def _fast_predict_update(self, plan: _Plan, u: float, z0: float, z1: float) -> None:
+        """filterpy's ``predict()`` then ``update(z, H)`` for our constant ``H``, leaving the
+        filter's attributes as those would (module doc: why, and what differs)."""
+        ekf = self.ekf
+        v, F = self._propagate(ekf.x.ravel().tolist(), u, plan)
+        x = v.reshape(5, 1)
+        P = F @ ekf.P @ F.T + plan.Q
+        ekf.F, ekf.x_prior, ekf.P_prior = F, x, P
+        S = P[1::2, 1::2] + ekf.R          # H P H^T + R
+        s00, s01, s10, s11 = S.ravel().tolist()
+        det = s00 * s11 - s01 * s10
+        SI = np.array([[s11 / det, -s01 / det], [-s10 / det, s00 / det]])
+        PHT = P[:, 1::2]                   # P H^T
+        K = PHT @ SI
+        z = np.array([[z0], [z1]])
+        y = z - x[1::2]                    # z - H x
+        x = x + K @ y
+        P = P - K @ PHT.T                  # (I - K H) P, = Joseph form for the optimal K
+        P = 0.5 * (P + P.T)
+        ekf.S, ekf.SI, ekf.K, ekf.y, ekf.z = S, SI, K, y, z
+        ekf.x = ekf.x_post = x
+        ekf.P = ekf.P_post = P
+        ekf._log_likelihood = ekf._likelihood = ekf._mahalanobis = None
+
+    def _environment(self, h: float, x: list[float]) -> None:
+        f = x[4]
+        y = x[1] + x[3]
+        dy = x[0] + x[2]
         was = self.contact
         if not was and abs(f) > self.f_on:
             self.contact = True
@@ -251,42 +398,50 @@ class ObserverModel:
                 self.contact = False
         if not self.contact:
             return
-        l = self.p.l
+        l = self.l
         if not was:  # onset
             if self.env_estimator == 0:
                 self.y_e_hat = y
             self.y_on = y
-            self.rls_theta = np.zeros(2)
-            self.rls_P = self.rls_P0.copy()
+            self.rls_theta = (0.0, 0.0)
+            self.rls_P = self.rls_P0
         # Samples the estimators do not use (see the module doc): the tip pulling out of the
         # wall, where the lagging force estimate reads high for the current y, and a force
         # at noise level while the release timer runs.
-        if (f * self.dy_hat > 0.0 and abs(self.dy_hat) > self.leave_speed) or abs(f) < self.f_off:
+        if (f * dy > 0.0 and abs(dy) > self.leave_speed) or abs(f) < self.f_off:
             return
         if self.env_estimator == 0:
-            dy = y - self.y_e_hat
+            d = y - self.y_e_hat
             # the quotient is noise until the tip is clearly past the snapshot, and a
             # spring that pulls (K_e < 0) is not what the model describes
-            if abs(dy) > 1e-3 and -f / (l * dy) > 0.0:
-                self.K_e_hat = -f / (l * dy)
+            if abs(d) > 1e-3 and -f / (l * d) > 0.0:
+                self.K_e_hat = -f / (l * d)
             return
-        # f_e_hat trails f_e by about rls_lag: f_e_hat(t) ~ K_e l (y_e - y(t - rls_lag))
-        phi = np.array([-l * (y - self.rls_lag * self.dy_hat - self.y_on), l])
-        P = self.rls_P
-        Pphi = P @ phi
-        gain = Pphi / (self.forgetting + phi @ Pphi)
-        self.rls_theta = self.rls_theta + gain * (f - phi @ self.rls_theta)
-        P = (P - np.outer(gain, Pphi)) / self.forgetting
+        # f_e_hat trails f_e by about rls_lag: f_e_hat(t) ~ K_e l (y_e - y(t - rls_lag)).
+        # Two parameters: the RLS in floats (numpy's call overhead would dominate).
+        ph0, ph1 = -l * (y - self.rls_lag * dy - self.y_on), l
+        p00, p01, p11 = self.rls_P
+        t0, t1 = self.rls_theta
+        lam = self.forgetting
+        Pp0, Pp1 = p00 * ph0 + p01 * ph1, p01 * ph0 + p11 * ph1    # P phi
+        den = lam + ph0 * Pp0 + ph1 * Pp1
+        g0, g1 = Pp0 / den, Pp1 / den
+        e = f - (ph0 * t0 + ph1 * t1)
+        t0, t1 = t0 + g0 * e, t1 + g1 * e
+        # P <- (P - gain (P phi)^T) / lambda, symmetrised
+        n00 = (p00 - g0 * Pp0) / lam
+        n01 = 0.5 * ((p01 - g0 * Pp1) + (p01 - g1 * Pp0)) / lam
+        n11 = (p11 - g1 * Pp1) / lam
         # without excitation (tip at rest in the wall) forgetting inflates P without
-        # bound; capping it at the restart prior keeps the next transient sane
-        tr, tr0 = np.trace(P), np.trace(self.rls_P0)
+        # bound; capping its trace at the restart prior's keeps the next transient sane
+        tr, tr0 = n00 + n11, self.rls_P0[0] + self.rls_P0[2]
         if tr > tr0:
-            P *= tr0 / tr
-        self.rls_P = 0.5 * (P + P.T)
-        K = float(self.rls_theta[0])
-        if K > 1e-6:
-            self.K_e_hat = K
-            self.y_e_hat = self.y_on + float(self.rls_theta[1]) / K
+            s = tr0 / tr
+            n00, n01, n11 = n00 * s, n01 * s, n11 * s
+        self.rls_theta, self.rls_P = (t0, t1), (n00, n01, n11)
+        if t0 > 1e-6:
+            self.K_e_hat = t0
+            self.y_e_hat = self.y_on + t1 / t0
 
     # -- outputs ------------------------------------------------------------------
     @property
@@ -313,7 +468,7 @@ class ObserverModel:
     def get_state(self) -> dict:
         ekf = {k: np.copy(getattr(self.ekf, k)) for k in _EKF_STATE}
         return {"ekf": ekf, "contact": self.contact, "y_e_hat": self.y_e_hat, "K_e_hat": self.K_e_hat,
-                "y_on": self.y_on, "rls_theta": self.rls_theta.copy(), "rls_P": self.rls_P.copy(),
+                "y_on": self.y_on, "rls_theta": self.rls_theta, "rls_P": self.rls_P,
                 "t_below": self.t_below}
 
     def set_state(self, st: dict) -> None:
@@ -322,5 +477,5 @@ class ObserverModel:
         self.contact = bool(st["contact"])
         self.y_e_hat, self.K_e_hat, self.y_on = float(st["y_e_hat"]), float(st["K_e_hat"]), float(st["y_on"])
         self.t_below = float(st["t_below"])
-        self.rls_theta = np.array(st["rls_theta"], dtype=float)
-        self.rls_P = np.array(st["rls_P"], dtype=float)
+        self.rls_theta = tuple(float(a) for a in st["rls_theta"])
+        self.rls_P = tuple(float(a) for a in st["rls_P"])
