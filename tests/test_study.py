@@ -57,20 +57,38 @@ def test_figure_is_written_on_a_small_grid(tmp_path):
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def _fake(label, status="ok", contacts=()):
+def _fake(label, status="ok", contacts=(), sat_frac=0.0):
     return S.RunMetrics(label=label, status=status, error=None if status == "ok" else "boom", t_end=14.0, wall=1.0,
                         tracking_rms=1e-3, tip_free_rms=2e-3, residual_vibration=3e-4, max_u=4.0, max_alpha=0.01,
-                        contacts=list(contacts))
+                        sat_frac=sat_frac, t_first_sat=0.5 if sat_frac else None, contacts=list(contacts))
 
 
-def test_gamma_markdown_lists_every_loop_run(table, tmp_path):
+CONTACT = {"window": (5.5, 7.4), "K_e": 2.0, "y_e": -0.436, "f": 0.19, "analytic": 0.2, "error_pct": -5.0,
+           "K_e_hat": 2.1, "y_e_hat": -0.43, "contact_flag": 1.0, "penetration_0": 0.03}
+
+
+def test_result_column_tells_unstable_from_failed_and_refused():
+    assert S._result(_fake("a")) == "stable"
+    assert "unstable" in S._result(_fake("a", sat_frac=0.9))
+    assert "limit 1.0 %" in S._result(_fake("a", sat_frac=0.01))
+    refused = _fake("a", status="failed")
+    refused.t_end = 0.0
+    assert "refused" in S._result(refused)
+    assert "failed" in S._result(_fake("a", status="failed"))
+
+
+def test_gamma_markdown_and_reading_list_every_loop_run(table, tmp_path):
     gs1, rows = table
-    contact = {"window": (5.5, 7.4), "K_e": 2.0, "y_e": -0.436, "f": 0.19, "analytic": 0.2, "error_pct": -5.0,
-               "K_e_hat": 2.1, "y_e_hat": -0.43, "contact_flag": 1.0}
-    loop = [(0.5, _fake("a", contacts=[contact, contact])), (0.87, _fake("b", status="failed"))]
+    loop = [S.LoopRun("0", 0.0, {}, _fake("0", contacts=[CONTACT], sat_frac=0.5)),
+            S.LoopRun("0 (fast_on=0)", 0.0, {"ttarc.fast_on": 0}, _fake("0f", contacts=[CONTACT])),
+            S.LoopRun("0.3", 0.3, {}, _fake("a", contacts=[CONTACT, CONTACT])),
+            S.LoopRun("0.7", 0.7, {}, _fake("b", contacts=[CONTACT, CONTACT])),
+            S.LoopRun("0.87", 0.87, {}, _fake("c", sat_frac=0.99)),
+            S.LoopRun("0.9", 0.9, {}, _fake("d", status="failed"))]
     lines = S._gamma_markdown(gs1, rows, loop, tmp_path / "gamma.png")
     text = "\n".join(lines)
     assert sum(1 for ln in lines if ln.startswith("| ") and ln[2].isdigit()) == len(rows) + len(loop)
     assert "0.1900 (-5.00 %)" in text and "**failed** at t = 14.000 s" in text and "boom" in text
-    verdict = " ".join(S._verdict(gs1, rows, loop))
-    assert "Gamma = 0.5" in verdict
+    reading = " ".join(S._reading(gs1, rows, loop))
+    assert "0.7228" in reading and "Every Gamma of the paper's range gives a stable loop" in reading
+    assert "At Gamma = 0.87" in reading and "unstable" in reading
