@@ -18,7 +18,7 @@ import hashlib
 import platform
 import sys
 import time
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 from .algorithm import simulate
@@ -28,7 +28,7 @@ from .results import Result, structured, write
 from .scenario import Scenario, ScenarioError, apply_overrides, load_scenario
 from .signals import time_grid
 
-__all__ = ["run_scenario", "load_scenario", "check_scenario", "Result", "Scenario", "ScenarioError"]
+__all__ = ["Result", "Scenario", "ScenarioError", "check_scenario", "load_scenario", "run_scenario"]
 
 
 def _merge(overrides, fmu, param, start) -> dict:
@@ -80,7 +80,7 @@ def run_scenario(path_or_scenario, overrides: dict | None = None, out_dir=None, 
     also for a failed run.  ``quiet=False`` shows a progress bar on runs
     longer than about 2 s."""
     t_wall = time.perf_counter()
-    started_at = datetime.now(timezone.utc).isoformat(timespec="seconds")
+    started_at = datetime.now(UTC).isoformat(timespec="seconds")
     merged = _merge(overrides, fmu, param, start)
     sc = _scenario(path_or_scenario, merged)
     wiring = wire(sc)
@@ -89,10 +89,7 @@ def run_scenario(path_or_scenario, overrides: dict | None = None, out_dir=None, 
     obs = [timer] + list(observers or [])
     if not quiet:
         obs.append(ProgressBar(label=sc.name))
-    try:
-        outcome, rec, bus = simulate(wiring, obs)
-    except KeyboardInterrupt:
-        raise
+    outcome, rec, _ = simulate(wiring, obs)
     n = rec.n
     times = time_grid(exp.start, exp.step, exp.n_steps)[rec.steps[:n]] if n else time_grid(exp.start, exp.step, 0)[:0]
     data = structured(times, rec.columns, rec.rows[:n])

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -121,13 +122,30 @@ def main(argv: list[str] | None = None) -> int:
 
     args = build_parser().parse_args(argv)
     try:
-        return args.func(args)
+        rc = args.func(args)
     except (CliError, ScenarioError) as exc:
         print(f"slfm: error: {exc}", file=sys.stderr)
-        return 2
+        rc = 2
     except KeyboardInterrupt:
         print("slfm: interrupted", file=sys.stderr)
-        return 130
+        rc = 130
+    if argv is None and args.command == "run" and not os.environ.get("SLFM_FULL_EXIT"):
+        _exit_now(rc)
+    return rc
+
+
+def _exit_now(rc: int) -> None:
+    """Leave without interpreter teardown once every result file is closed.
+
+    After many pythonfmu instances were created and freed in one process, the
+    teardown of the embedded objects intermittently aborts the process with
+    glibc heap-corruption reports (``corrupted double-linked list``; the rate
+    grows with the number of instantiations; pythonfmu issue #228 reports the
+    same symptom).  That would turn a finished run into exit status 134.
+    SLFM_FULL_EXIT=1 restores the normal exit, to reproduce it."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(rc)
 
 
 if __name__ == "__main__":

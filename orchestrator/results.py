@@ -43,8 +43,7 @@ def write_csv(path: Path, data: np.ndarray) -> None:
     plain = data.view(np.float64).reshape(len(data), len(names)) if len(data) else np.empty((0, len(names)))
     with open(path, "w", encoding="utf-8", newline="\n") as f:
         f.write(",".join(names) + "\n")
-        for row in plain.tolist():
-            f.write(",".join(map(repr, row)) + "\n")
+        f.writelines(",".join(map(repr, row)) + "\n" for row in plain.tolist())
 
 
 def read_csv(path: Path) -> np.ndarray:

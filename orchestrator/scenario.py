@@ -336,7 +336,7 @@ def _sources(r: _Reader, t: dict, base: Path) -> list[Source]:
         src = Source(ref, typ, key, interpolation=spec.get("interpolation", "previous"))
         units = set()
 
-        def num(value, k):
+        def num(value, k, unit=unit, units=units):
             v, u = r.number(value, k, unit_of=unit)
             units.add(u)
             return v

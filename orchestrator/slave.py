@@ -15,8 +15,13 @@ from collections import deque
 from pathlib import Path
 
 from fmpy import extract
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
 
 from .interface import FmuInfo
 
@@ -51,7 +56,7 @@ class Extracted:
 # fmpy's varargs-formatting logger proxy is one global in its C helper: it
 # forwards every FMU's messages to the logger registered last.  So there is
 # one logger, and it routes each message by the instance name it carries.
-_LIVE: dict[str, "Slave"] = {}
+_LIVE: dict[str, Slave] = {}
 
 
 def _route(env, instance, status, category, message):

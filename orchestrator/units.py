@@ -36,7 +36,7 @@ def parse_quantity(text: str) -> tuple[float, str]:
     """``"-25 deg"`` -> (-0.4363..., "rad"): the SI value and its SI unit."""
     m = _QUANTITY.match(text)
     if not m:
-        raise UnitError(f"not a quantity: expected '<number> <unit>', e.g. '-25 deg'")
+        raise UnitError("not a quantity: expected '<number> <unit>', e.g. '-25 deg'")
     number, unit = float(m.group(1)), m.group(2)
     return to_si(number, unit)
 

@@ -1,8 +1,8 @@
-"""Shared pieces of the orchestrator tests: the small test FMUs, built once
-per session into a temporary directory (never into fmus/), and helpers."""
+"""pytest plugin of the orchestrator tests (``pytest_plugins = ("orch_support",)``):
+the small test FMUs, built once per session into a temporary directory
+(never into fmus/).  Helpers are in orch_helpers.py."""
 from __future__ import annotations
 
-import textwrap
 from pathlib import Path
 
 import pytest
@@ -19,49 +19,26 @@ def test_fmus(tmp_path_factory) -> dict[str, Path]:
     return {p.stem: p for p in paths}
 
 
-def write_scenario(tmp_path: Path, fmus: dict[str, Path], text: str, name: str = "scenario.toml") -> Path:
-    """Write a scenario; ``@Gain@`` etc. become the test FMUs' paths."""
-    text = textwrap.dedent(text)
-    for model, path in fmus.items():
-        text = text.replace(f"@{model}@", str(path))
-    p = tmp_path / name
-    p.write_text(text)
-    return p
+# -- exit without interpreter teardown ------------------------------------------------
+# After many pythonfmu instances were created and freed in one process, the
+# interpreter's teardown intermittently aborts with glibc heap-corruption
+# reports ("corrupted double-linked list"), after every test has passed and
+# been reported; the rate grows with the number of instantiations (see
+# docs/orchestrator.md, "Known issues").  The CLI leaves the same way after a
+# run.  SLFM_FULL_EXIT=1 keeps the normal teardown, to reproduce the abort.
+_EXIT_STATUS: list[int] = []
 
 
-CHAIN = """
-[experiment]
-stop = {stop}
-step = {step}
-ordering = "{ordering}"
-
-[components.integ]
-fmu = "@Integrator@"
-parameters = {{ y0 = 1.0 }}
-
-[components.g1]
-fmu = "@Gain@"
-parameters = {{ k = 2.0 }}
-
-[components.g2]
-fmu = "@Gain@"
-parameters = {{ k = 3.0 }}
-
-[sources]
-"integ.u" = 1.0
-
-[[connections]]
-from = "integ.y"
-to = "g1.u"
-
-[[connections]]
-from = "g1.y"
-to = "g2.u"
-
-[record]
-variables = ["integ.y", "g1.y", "g2.y"]
-"""
+def pytest_sessionfinish(session, exitstatus):
+    _EXIT_STATUS.append(int(exitstatus))
 
 
-def chain(ordering="gauss-seidel", stop=0.01, step=0.001) -> str:
-    return CHAIN.format(ordering=ordering, stop=stop, step=step)
+@pytest.hookimpl(trylast=True)
+def pytest_unconfigure(config):
+    import os
+    import sys
+
+    if _EXIT_STATUS and not os.environ.get("SLFM_FULL_EXIT"):
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(_EXIT_STATUS[-1])

@@ -1,8 +1,9 @@
 """Bad input: exit status 2 and one line naming the file, the key and the value."""
 from __future__ import annotations
 
-import pytest
-from orch_support import chain, test_fmus, write_scenario  # noqa: F401 - fixture
+from orch_helpers import chain, write_scenario
+
+pytest_plugins = ("orch_support",)  # the test_fmus fixture
 
 from orchestrator.cli import main
 

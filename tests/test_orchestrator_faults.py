@@ -7,7 +7,9 @@ import json
 
 import numpy as np
 import pytest
-from orch_support import test_fmus, write_scenario  # noqa: F401 - fixture
+from orch_helpers import write_scenario
+
+pytest_plugins = ("orch_support",)  # the test_fmus fixture
 
 from orchestrator import slave as slave_mod
 from orchestrator.api import run_scenario

@@ -3,7 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from orch_support import chain, test_fmus, write_scenario  # noqa: F401 - fixture
+from orch_helpers import chain, write_scenario
+
+pytest_plugins = ("orch_support",)  # the test_fmus fixture
 
 from orchestrator.api import run_scenario
 from orchestrator.results import read_csv

@@ -1,0 +1,53 @@
+"""Helpers of the orchestrator tests: scenario text with the test FMUs' paths."""
+from __future__ import annotations
+
+import textwrap
+from pathlib import Path
+
+
+def write_scenario(tmp_path: Path, fmus: dict[str, Path], text: str, name: str = "scenario.toml") -> Path:
+    """Write a scenario; ``@Gain@`` etc. become the test FMUs' paths."""
+    text = textwrap.dedent(text)
+    for model, path in fmus.items():
+        text = text.replace(f"@{model}@", str(path))
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+CHAIN = """
+[experiment]
+stop = {stop}
+step = {step}
+ordering = "{ordering}"
+
+[components.integ]
+fmu = "@Integrator@"
+parameters = {{ y0 = 1.0 }}
+
+[components.g1]
+fmu = "@Gain@"
+parameters = {{ k = 2.0 }}
+
+[components.g2]
+fmu = "@Gain@"
+parameters = {{ k = 3.0 }}
+
+[sources]
+"integ.u" = 1.0
+
+[[connections]]
+from = "integ.y"
+to = "g1.u"
+
+[[connections]]
+from = "g1.y"
+to = "g2.u"
+
+[record]
+variables = ["integ.y", "g1.y", "g2.y"]
+"""
+
+
+def chain(ordering="gauss-seidel", stop=0.01, step=0.001) -> str:
+    return CHAIN.format(ordering=ordering, stop=stop, step=step)
