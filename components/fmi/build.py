@@ -5,6 +5,7 @@ Layout of a built FMU::
     modelDescription.xml                 from the facade's to_xml()
     binaries/linux64/<Model>.so          our native loader (components/native)
     binaries/linux64/libpythonfmu-export.so   pythonfmu's FMI library
+    binaries/linux64/libslfm-pythonfmu-exit.so   defuses pythonfmu's exit-time bug
     resources/slavemodule.txt            -> slfm_<Model>_<hash>_slave
     resources/slfm_<Model>_<hash>_slave.py    imports the facade class
     resources/slfm_<Model>_<hash>/       this ``components`` package, renamed
@@ -105,7 +106,16 @@ def compile_loader(out: Path) -> Path:
     r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode != 0:
         raise BuildError(f"compiling the loader failed:\n{' '.join(cmd)}\n{r.stderr}")
+    # beside the loader, shipped by build_fmu: see components/native/pythonfmu_exit.c
+    fix = out.parent / PYTHONFMU_EXIT_LIB
+    cmd = [cc, "-shared", "-fPIC", "-O2", "-Wall", "-Wextra", str(NATIVE_DIR / "pythonfmu_exit.c"), "-o", str(fix)]
+    r = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if r.returncode != 0:
+        raise BuildError(f"compiling the pythonfmu exit fix failed:\n{' '.join(cmd)}\n{r.stderr}")
     return out
+
+
+PYTHONFMU_EXIT_LIB = "libslfm-pythonfmu-exit.so"
 
 
 def _python_paths() -> str:
@@ -185,6 +195,9 @@ def build_fmu(model: str, dest_dir: Path, loader: Path, digest: str | None = Non
         _add(zf, f"binaries/linux64/{model}.so", loader.read_bytes())
         _add(zf, "binaries/linux64/libpythonfmu-export.so",
              (pyfmu_dir / "resources" / "binaries" / "linux64" / "libpythonfmu-export.so").read_bytes())
+        exit_fix = loader.parent / PYTHONFMU_EXIT_LIB
+        if exit_fix.is_file():
+            _add(zf, f"binaries/linux64/{PYTHONFMU_EXIT_LIB}", exit_fix.read_bytes())
         _add(zf, "resources/slavemodule.txt", slave.encode())
         _add(zf, f"resources/{slave}.py",
              _slave_source(model, pkg, module).encode())

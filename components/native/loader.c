@@ -34,6 +34,7 @@
 #include "fmi2Functions.h"
 
 int slfm_python_boot(const char *resources_dir, char *why, size_t why_len);
+void slfm_python_exit_late(void);
 
 #define MAX_CATEGORIES 16
 
@@ -85,6 +86,11 @@ static int load_inner(char *why, size_t why_len)
         snprintf(why, why_len, "unexpected binary path %s", info.dli_fname);
         return -1;
     }
+    /* first, with global symbols, the replacement for pythonfmu's exit-time
+     * finalizePythonInterpreter (see pythonfmu_exit.c); an FMU built
+     * without it still loads */
+    snprintf(slash + 1, sizeof path - (size_t)(slash + 1 - path), "libslfm-pythonfmu-exit.so");
+    dlopen(path, RTLD_NOW | RTLD_GLOBAL | RTLD_NODELETE);
     snprintf(slash + 1, sizeof path - (size_t)(slash + 1 - path), "libpythonfmu-export.so");
     void *h = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (!h) {
@@ -228,6 +234,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     w->inner = p_Instantiate(instanceName, fmuType, fmuGUID, resources, &w->inner_callbacks, visible,
                              fmi2True);
     pending = NULL;
+    slfm_python_exit_late();
     pthread_mutex_unlock(&lock);
     if (!w->inner) {
         free(w->name);
@@ -250,6 +257,9 @@ void fmi2FreeInstance(fmi2Component c)
 {
     if (!c) return;
     p_FreeInstance(W->inner);
+    pthread_mutex_lock(&lock);
+    slfm_python_exit_late(); /* after the last call: nothing is imported later */
+    pthread_mutex_unlock(&lock);
     clear_categories(W);
     free(W->name);
     free(W);
@@ -271,7 +281,15 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) { CHECKED(p_EnterInitializationMode(W->inner)); }
-fmi2Status fmi2ExitInitializationMode(fmi2Component c) { CHECKED(p_ExitInitializationMode(W->inner)); }
+fmi2Status fmi2ExitInitializationMode(fmi2Component c)
+{
+    if (W->error) return fmi2Error;
+    fmi2Status s = p_ExitInitializationMode(W->inner); /* builds the model: imports */
+    pthread_mutex_lock(&lock);
+    slfm_python_exit_late();
+    pthread_mutex_unlock(&lock);
+    return W->error ? fmi2Error : s;
+}
 fmi2Status fmi2Terminate(fmi2Component c) { return p_Terminate(W->inner); }
 
 fmi2Status fmi2Reset(fmi2Component c)

@@ -22,7 +22,14 @@
  *   - finalise it from an atexit handler on the initialising thread: pythonfmu
  *     then sees an initialised interpreter and never finalises it itself (its
  *     worker-thread Py_Finalize segfaults with numpy loaded), and never
- *     finalising crashes at exit inside scipy's bundled libgfortran.
+ *     finalising was seen to crash at exit inside scipy's bundled libgfortran;
+ *   - register that handler again after every FMI call that may import
+ *     extension modules (slfm_python_exit_late, from loader.c): exit handlers
+ *     run last-registered first, and C++ extension modules (scipy's _uarray)
+ *     register destructors of their static Python references when they are
+ *     loaded.  Run after those, Py_Finalize frees objects a second time
+ *     (valgrind: invalid reads in _uarray's globals_free); run before them,
+ *     as in a plain Python process, it is clean.
  *
  * The recorded paths live in resources/slfm_python.txt (written by the build,
  * overridable by editing it on a deployment machine):
@@ -51,14 +58,24 @@ static pthread_t init_thread;
 static py_restore *p_restore;
 static py_void_void *p_finalize;
 
+static int owned;     /* the interpreter is ours to finalise */
+static int finalized; /* by the first of the registered handlers to run */
+
 static void finalize_at_exit(void)
 {
+    if (!owned || finalized) return;
+    finalized = 1;
     /* Py_Finalize belongs on the thread that initialised; a host that exits
      * from another thread gets the pre-finalisation behaviour instead */
     if (p_restore && p_finalize && pthread_equal(pthread_self(), init_thread)) {
         p_restore(saved_thread);
         p_finalize();
     }
+}
+
+void slfm_python_exit_late(void)
+{
+    if (owned && !finalized) atexit(finalize_at_exit);
 }
 
 static void chomp(char *s)
@@ -135,6 +152,7 @@ int slfm_python_boot(const char *resources, char *why, size_t why_len)
         Dl_info self;
         if (dladdr((void *)&finalize_at_exit, &self) && self.dli_fname)
             dlopen(self.dli_fname, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE);
+        owned = 1;
         atexit(finalize_at_exit);
         if (bad_path) {
             /* the interpreter stays up and owned by us; the next instantiate will not retry */
