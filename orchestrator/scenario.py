@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import sys
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -179,11 +180,14 @@ class _Reader:
 
 
 def grid_steps(start: float, stop: float, step: float) -> int:
-    """Number of steps if ``stop - start`` is a whole number of ``step`` (relative
-    tolerance GRID_RTOL), else -1."""
+    """Number of steps if ``stop - start`` is a whole number of ``step``, else -1.
+
+    Accepted misfit: GRID_RTOL of the step count, plus the rounding of the
+    endpoints themselves (a span far from t = 0 carries their rounding)."""
     n = (stop - start) / step
     k = round(n)
-    if k < 1 or abs(n - k) > GRID_RTOL * max(1.0, abs(n)):
+    slack = GRID_RTOL * max(1.0, abs(n)) + 4 * sys.float_info.epsilon * max(abs(start), abs(stop)) / step
+    if k < 1 or abs(n - k) > slack:
         return -1
     return int(k)
 

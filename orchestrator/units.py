@@ -25,7 +25,7 @@ SCENARIO_UNITS: dict[str, tuple[str, float]] = {
     "1/s": ("1/s", 1.0), "Hz": ("1/s", 1.0),
 }
 
-_QUANTITY = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*([^\s\d.+-][^\s]*)\s*$")
+_QUANTITY = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(\S+)\s*$")
 
 
 class UnitError(ValueError):
