@@ -25,18 +25,20 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from components.onemode import one_mode  # noqa: E402
-from components.params import Physical  # noqa: E402
+from components.onemode import one_mode
+from components.params import Physical
+from components.ttarc.model import Gains
 
-from . import gamma as G  # noqa: E402
-from .metrics import col, contact_metrics, contact_windows, free_motion_metrics  # noqa: E402
+from . import gamma as G
+from .metrics import col, contact_metrics, contact_windows, free_motion_metrics
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / "scenarios"
 DEG = 180.0 / math.pi
+NOMINAL = Physical()
 
 PAPER_RANGE = (0.3, 0.7)
 N_MODES = (1, 2, 3, 4, 5)
@@ -47,7 +49,7 @@ PLANT_MODES = 3                       # the scenarios' plant.n_modes
 LOOP_GAMMAS = (0.0, 0.3, 0.5, 0.7, 0.715, 0.87, 0.9)
 # ... and Gamma = 0 without the fast loop, the rigid-hub controller (the fast loop
 # at Gamma = 0, where the zero dynamics are slowest, is the case to compare with)
-LOOP_EXTRA = ((0.0, {"ttarc.fast_on": 0}, "0 (fast_on=0)"),)
+LOOP_EXTRA = ((0.0, {"ttarc.fast_on": 0}, "0 (fast_on=0)"), (0.0, {"ttarc.adapt_on": 0}, "0 (adapt_on=0)"))
 UNSTABLE_SAT = 0.2   # u saturated this fraction of the run or more: a saturated limit cycle, not control
 RELEASE = 0.5                          # s after a contact window left out of the free-motion tip error
 
@@ -68,7 +70,7 @@ class GammaRow:
     K_u_05: float               # N-mode input gain c A b at Gamma = 0.5 [rad/(s2 V)]
 
 
-def gamma_table(p: Physical = Physical(), n_modes=N_MODES) -> tuple[float, list[GammaRow]]:
+def gamma_table(p: Physical = NOMINAL, n_modes=N_MODES) -> tuple[float, list[GammaRow]]:
     """One-mode closed form ``l/(a1 phi_1e)`` and one row per N of the linearised N-mode plant."""
     rows = []
     for n in n_modes:
@@ -81,7 +83,7 @@ def gamma_table(p: Physical = Physical(), n_modes=N_MODES) -> tuple[float, list[
     return G.gamma_star_one_mode(p), rows
 
 
-def zero_curves(gammas, p: Physical = Physical(), n_modes: int = PLANT_MODES, n_pairs: int = 2) -> dict:
+def zero_curves(gammas, p: Physical = NOMINAL, n_modes: int = PLANT_MODES, n_pairs: int = 2) -> dict:
     """Zeros of u -> y_G on a Gamma grid, the ``n_pairs`` lowest (by |imag|, upper half plane
     first) as arrays ``real``/``imag`` of shape (len(gammas), n_pairs); also the one-mode
     zero and the input gains (N-mode ``c A b``, one-mode ``zeta1 + Gamma zeta5``)."""
@@ -106,7 +108,7 @@ def zero_curves(gammas, p: Physical = Physical(), n_modes: int = PLANT_MODES, n_
             "K_u_1": np.array([om.K_u(g) for g in gammas])}
 
 
-def gamma_figure(path: Path, gammas=None, p: Physical = Physical(), n_modes: int = PLANT_MODES) -> Path:
+def gamma_figure(path: Path, gammas=None, p: Physical = NOMINAL, n_modes: int = PLANT_MODES) -> Path:
     """Real part and frequency of the lowest zeros of u -> y_G, and 1/K_u, against Gamma."""
     if gammas is None:
         gammas = np.linspace(0.0, 0.95, 381)
@@ -212,7 +214,7 @@ def _contacts(data: np.ndarray, K_d: float, gamma: float, p: Physical) -> list[d
 
 
 def _run(scenario: str, param: dict | None = None, ideal: bool = False, label: str = "",
-         K_d: float | None = None, p_plant: Physical = Physical(), quiet: bool = True) -> RunMetrics:
+         K_d: float | None = None, p_plant: Physical = NOMINAL, quiet: bool = True) -> RunMetrics:
     """One closed-loop run, reduced to its metrics (cached by scenario, overrides and variant)."""
     from orchestrator.api import ScenarioError, load_scenario, run_scenario
 
@@ -243,7 +245,7 @@ def _run(scenario: str, param: dict | None = None, ideal: bool = False, label: s
         m.tracking_rms, m.residual_vibration = fm.tracking_rms, fm.residual_vibration
         m.tip_free_rms = _tip_free_rms(data)
         u = np.abs(col(data, "ttarc.u"))
-        u_max = float(r.meta["components"]["ttarc"]["parameters"].get("u_max", Physical().u_max))
+        u_max = float(r.meta["components"]["ttarc"]["parameters"].get("u_max", NOMINAL.u_max))
         sat = u >= u_max * (1 - 1e-9)
         m.max_u, m.sat_frac = float(np.max(u)), float(np.mean(sat))
         m.t_first_sat = float(data["time"][np.argmax(sat)]) if sat.any() else None
@@ -311,27 +313,27 @@ def gamma_loop_rows(gammas=LOOP_GAMMAS, extra=LOOP_EXTRA, quiet: bool = True) ->
 
 
 def _gamma_markdown(gs1: float, rows: list[GammaRow], loop: list[LoopRun], png: Path) -> list[str]:
-    p = Physical()
+    p = NOMINAL
     lines = ["# The Gamma study", "",
-             "Plant: the nominal physical parameters (components/params.py), linearised about rest "
-             "without Coulomb friction (orchestrator/analysis/gamma.py).", "",
+             ("Plant: the nominal physical parameters (components/params.py), linearised about rest "
+             "without Coulomb friction (orchestrator/analysis/gamma.py)."), "",
              "## Gamma* of the linearised N-mode plant", "",
-             f"One-mode closed form l/(a1 phi_1e) = **{gs1:.4f}** (the bound TTARC enforces, from its "
-             "one-mode control model).", "",
-             "| N modes | Gamma* (N-mode) | Gamma* - one-mode | abs imag of the crossing zero pair [rad/s] | "
-             "K_u at Gamma = 0.5 [rad/(s2 V)] |",
+             (f"One-mode closed form l/(a1 phi_1e) = **{gs1:.4f}** (the bound TTARC enforces, from its "
+             "one-mode control model)."), "",
+             ("| N modes | Gamma* (N-mode) | Gamma* - one-mode | abs imag of the crossing zero pair [rad/s] | "
+             "K_u at Gamma = 0.5 [rad/(s2 V)] |"),
              "|---|---|---|---|---|"]
     for r in rows:
         w = f"{r.omega_cross:.1f}" if math.isfinite(r.omega_cross) else "through infinity (K_u = 0)"
         lines.append(f"| {r.n_modes} | {r.gamma_star:.4f} | {r.gamma_star - gs1:+.4f} | {w} | {r.K_u_05:.2f} |")
     om = one_mode(p)
-    lines += ["", f"One-mode K_u at Gamma = 0.5: {om.K_u(0.5):.2f} rad/(s2 V) "
-              f"(zeta1 + Gamma zeta5 = {om.zeta[1]:.2f} {om.zeta[5]:+.2f} Gamma, zero at Gamma = {gs1:.4f}).", "",
-              f"Figure: `{png.name}` (real part and frequency of the two lowest zero pairs of u -> y_G for the "
+    lines += ["", (f"One-mode K_u at Gamma = 0.5: {om.K_u(0.5):.2f} rad/(s2 V) "
+              f"(zeta1 + Gamma zeta5 = {om.zeta[1]:.2f} {om.zeta[5]:+.2f} Gamma, zero at Gamma = {gs1:.4f})."), "",
+              (f"Figure: `{png.name}` (real part and frequency of the two lowest zero pairs of u -> y_G for the "
               f"{PLANT_MODES}-mode plant and of the one-mode model's pair; 1/K_u; Gamma* marked, the paper's "
-              f"range {PAPER_RANGE} shaded).", "",
+              f"range {PAPER_RANGE} shaded)."), "",
               "## Closed loop: paper_soft at several Gamma", "",
-              "The scenario as it is (EKF force estimate in the loop, 3-mode plant, 1 ms step, 14 s), "
+              ("The scenario as it is (EKF force estimate in the loop, 3-mode plant, 1 ms step, 14 s), "
               "only ttarc.Gamma (and one ttarc.fast_on) changed. "
               "RMS e_r: of ttarc.e_r = y_G - y_r over the run; tip: RMS of y - y_d in free motion (outside the "
               f"contact windows and {RELEASE} s after each, no contact force); residual vibration: RMS alpha "
@@ -339,9 +341,9 @@ def _gamma_markdown(gs1: float, rows: list[GammaRow], loop: list[LoopRun], png: 
               "max abs alpha: in free motion; u at limit: share of the steps with abs u = u_max (10 V) "
               f"(a run at the limit {100 * UNSTABLE_SAT:.0f} % of the time or more is called unstable: it "
               "completes, bounded by the saturation, but is a limit cycle, not control); force: steady f_e [N] "
-              "(error vs the analytic steady force for that Gamma).", "",
-              "| Gamma | result | RMS e_r [rad] | RMS tip y-y_d free [rad] | residual vib. [rad] | "
-              "max abs alpha free [rad] | max abs u [V] | f_e 5.5-7.4 s [N] | f_e 9.4-11.4 s [N] |",
+              "(error vs the analytic steady force for that Gamma)."), "",
+              ("| Gamma | result | RMS e_r [rad] | RMS tip y-y_d free [rad] | residual vib. [rad] | "
+              "max abs alpha free [rad] | max abs u [V] | f_e 5.5-7.4 s [N] | f_e 9.4-11.4 s [N] |"),
               "|---|---|---|---|---|---|---|---|---|"]
     for r in loop:
         m = r.m
@@ -354,7 +356,7 @@ def _gamma_markdown(gs1: float, rows: list[GammaRow], loop: list[LoopRun], png: 
     return lines
 
 
-def _reading(gs1: float, rows: list[GammaRow], loop: list[LoopRun], p: Physical = Physical()) -> list[str]:
+def _reading(gs1: float, rows: list[GammaRow], loop: list[LoopRun], p: Physical = NOMINAL) -> list[str]:
     """The paragraph (d), its numbers and its wording's yes/no taken from this run."""
     gsn = {r.n_modes: r.gamma_star for r in rows}[PLANT_MODES]
     multi = [r.gamma_star for r in rows if r.n_modes >= 2]
@@ -363,14 +365,14 @@ def _reading(gs1: float, rows: list[GammaRow], loop: list[LoopRun], p: Physical 
     c = zero_curves([0.0, lo, hi], p, PLANT_MODES)
     k = int(np.argmax(c["real"][2]))                 # the pair that crosses later
     om = one_mode(p)
-    out = [f"**Linear analysis.** The linearised plant puts the limit at Gamma* = {gsn:.4f} for {PLANT_MODES} modes "
+    out = [(f"**Linear analysis.** The linearised plant puts the limit at Gamma* = {gsn:.4f} for {PLANT_MODES} modes "
            f"({min(multi):.4f}-{max(multi):.4f} for N = 2..{max(r.n_modes for r in rows)}), not at the one-mode "
            f"{gs1:.4f}: the zero pair that crosses is the second one ({c['imag'][0, k]:.0f} rad/s at Gamma = 0, "
            f"{cross:.0f} rad/s at the crossing), which a one-mode model does not have. The paper's upper end {hi} "
            f"lies {100 * (gsn - hi) / gsn:.1f} % below Gamma*; there that pair's real part is {c['real'][2, k]:.2f} 1/s "
            f"(against {c['real'][0, k]:.2f} 1/s at Gamma = 0). Over [{lo}, {hi}] the {PLANT_MODES}-mode input gain "
            f"K_u falls from {c['K_u'][1]:.1f} to {c['K_u'][2]:.1f} rad/(s2 V) ({c['K_u'][0]:.1f} at Gamma = 0; "
-           f"the one-mode model's from {om.K_u(lo):.1f} to {om.K_u(hi):.1f})."]
+           f"the one-mode model's from {om.K_u(lo):.1f} to {om.K_u(hi):.1f}).")]
     by = {r.label: r.m for r in loop}
     inside = [r for r in loop if lo <= r.gamma <= hi and not r.param]
     txt = "**Closed loop.** "
@@ -392,9 +394,10 @@ def _reading(gs1: float, rows: list[GammaRow], loop: list[LoopRun], p: Physical 
         w1 = om.omega1
         if _unstable(g0):
             txt += (f"Without output redefinition (Gamma = 0) the fast loop destabilises the controller (u at its "
-                    f"limit {100 * g0.sat_frac:.0f} % of the run, from t = {g0.t_first_sat:.2f} s): the zero dynamics "
-                    f"it acts on ({w1:.1f} rad/s) are no faster than the slow loop (k1 = 20 1/s), so the two-time-scale "
-                    "separation the design rests on does not hold")
+                    f"limit {100 * g0.sat_frac:.0f} % of the run, from t = {g0.t_first_sat:.2f} s)" +
+                    (", with or without adaptation" if by.get("0 (adapt_on=0)") is not None
+                     and _unstable(by["0 (adapt_on=0)"]) else "") + "; consistent with the two-time-scale design, whose fast subsystem (the zero dynamics, "
+                    f"{w1:.1f} rad/s at Gamma = 0) is then no faster than the slow loop (k1 = {Gains().k1:g} 1/s)")
         else:
             txt += (f"At Gamma = 0 the loop is stable, with residual vibration {g0.residual_vibration:.2e} rad")
         if g0_off is not None:
@@ -409,7 +412,7 @@ def _reading(gs1: float, rows: list[GammaRow], loop: list[LoopRun], p: Physical 
         where = f"just below the {PLANT_MODES}-mode Gamma*" if r.gamma < gsn else \
             f"past the {PLANT_MODES}-mode Gamma* but below the one-mode bound that TTARC checks"
         if _unstable(m):
-            txt += (f"At Gamma = {r.label} ({where}) the loop is unstable: {_result(m).replace('**', '')}, "
+            txt += (f"At Gamma = {r.label} ({where}) the loop is {_result(m).replace('**', '')}, "
                     f"abs alpha up to {m.max_alpha:.2f} rad in free motion. ")
         else:
             ref = by.get(f"{hi:g}")
@@ -420,16 +423,66 @@ def _reading(gs1: float, rows: list[GammaRow], loop: list[LoopRun], p: Physical 
     for r in beyond:
         txt += f"Gamma = {r.label} is {_result(r.m).replace('**', '')} by TTARC (one-mode Gamma* {gs1:.4f}). "
     out.append(txt.strip())
-    out.append(
-        "**Reading.** The numbers support the paper's range, and its upper end in particular: within [0.3, 0.7] the "
-        "loop is stable and tracks and damps better the larger Gamma, at the cost of a smaller input gain (higher "
-        "voltages); 0.7 is about as far as the output redefinition can go on the multi-mode link, whose limit "
-        f"({gsn:.3f}) the one-mode analysis overstates by {gs1 - gsn:.2f}. The one-mode bound is not a safe "
-        "limit: a Gamma TTARC accepts (0.87 < 0.879) is unstable on the 3-mode plant. Going above 0.7 towards "
-        "Gamma* buys nothing in our runs, because the crossing zero pair is then lightly damped. The lower end "
-        "0.3 is not needed for stability with our gains but is the weakest of the range; Gamma = 0 with the fast "
-        "loop does not work at all.")
+    out.append(_conclusion(gs1, gsn, c, by, inside))
     return out
+
+
+def _conclusion(gs1: float, gsn: float, c: dict, by: dict, inside: list) -> str:
+    from components.trajectory.model import TrajectoryModel
+
+    lo, hi = PAPER_RANGE
+    txt = ["**Reading.**"]
+    if inside and not any(_unstable(r.m) for r in inside):
+        a, b = inside[0].m, inside[-1].m
+        better = [name for name, x, y in (("tip tracking", a.tip_free_rms, b.tip_free_rms),
+                                          ("residual vibration", a.residual_vibration, b.residual_vibration),
+                                          ("the steady force", abs(a.contacts[0]["error_pct"]),
+                                           abs(b.contacts[0]["error_pct"]))) if y < x]
+        txt.append(f"Within [{lo}, {hi}] the loop is stable, and " + (", ".join(better) or "nothing") +
+                   f" get{'s' if len(better) == 1 else ''} better as Gamma grows, at the cost of a smaller input gain "
+                   f"(peak voltage x{b.max_u / a.max_u:.1f} from {lo} to {hi}).")
+    txt.append(f"{hi} is about as far as the output redefinition can go on the multi-mode link: its Gamma* "
+               f"({gsn:.3f}) is {gs1 - gsn:.2f} below the one-mode bound {gs1:.3f} that the one-mode analysis (and "
+               "TTARC's parameter check) gives.")
+    past = [m for label, m in by.items() if label.replace(".", "", 1).isdigit() and gsn < float(label) < gs1]
+    if past and all(_unstable(m) for m in past):
+        txt.append("The one-mode bound is not a safe limit: a Gamma TTARC accepts is unstable on the "
+                   f"{PLANT_MODES}-mode plant.")
+    near = [(float(label), m) for label, m in by.items()
+            if label.replace(".", "", 1).isdigit() and hi < float(label) < gsn and not _unstable(m)]
+    ref = by.get(f"{hi:g}")
+    for g, m in near:
+        if ref is not None:
+            txt.append(f"Between {hi} and Gamma* (at {g:g}) the loop changes little: tip error "
+                       f"{100 * (m.tip_free_rms / ref.tip_free_rms - 1):+.0f} %, residual vibration "
+                       f"{100 * (m.residual_vibration / ref.residual_vibration - 1):+.0f} %, RMS e_r "
+                       f"{100 * (m.tracking_rms / ref.tracking_rms - 1):+.0f} % against {hi}, with the crossing "
+                       "zero pair nearly undamped there: the paper loses nothing by stopping at 0.7.")
+    g0, g0_off = by.get("0"), by.get("0 (fast_on=0)")
+    if g0_off is not None and not _unstable(g0_off) and ref is not None:
+        traj = TrajectoryModel()
+        t_a = traj.profile.t_a
+        w0 = float(np.min(c["imag"][0]))           # the slowest zero pair at Gamma = 0
+        period = 2 * math.pi / w0
+        txt.append((f"Gamma = 0 {'works only with the fast loop off' if g0 is not None and _unstable(g0) else 'works'}"
+                    f"; without it its tip error in free motion is x{g0_off.tip_free_rms / ref.tip_free_rms:.1f} "
+                    f"that at {hi} ({g0_off.tip_free_rms:.2e} rad), its residual vibration "
+                    f"{g0_off.residual_vibration:.2e} rad ") +
+                   ("the lowest of all. That is the reference's doing: the paper's trajectory accelerates for "
+                    f"t_a = v_max/a_max = {t_a:.4f} s, one period of the Gamma = 0 zero dynamics (2 pi/{w0:.2f} = "
+                    f"{period:.4f} s), so the deflection excited at the start of each acceleration phase is cancelled "
+                    "at its end -- an input shaping that holds at Gamma = 0 only (the zero pair moves with Gamma)."
+                    if g0_off.residual_vibration < min(r.m.residual_vibration for r in inside) and
+                    abs(t_a - period) < 0.02 * period else "."))
+    if len(inside) > 1:
+        measures = {"RMS e_r": lambda m: m.tracking_rms, "tip error": lambda m: m.tip_free_rms,
+                    "residual vibration": lambda m: m.residual_vibration, "max abs alpha": lambda m: m.max_alpha,
+                    "steady force error": lambda m: abs(m.contacts[0]["error_pct"])}
+        worst = [k for k, f in measures.items() if f(inside[0].m) >= max(f(r.m) for r in inside)]
+        rest = [k for k in measures if k not in worst]
+        txt.append(f"The lower end {lo} is stable but the weakest Gamma of the range in " + (", ".join(worst) or "nothing")
+                   + (f" (not in {', '.join(rest)})" if rest else "") + "; only its voltage is lower.")
+    return " ".join(txt)
 
 
 def gamma_study(out_dir: Path, quiet: bool = True, gammas=LOOP_GAMMAS) -> str:
@@ -477,11 +530,11 @@ def ablations(out_dir: Path, quiet: bool = True) -> str:
     L = ["# Ablations", "",
          "Gamma = 0.5 throughout, 3-mode plant, 1 ms step, 14 s runs. Definitions as in gamma_study.md.", "",
          "## Fast control and adaptation (free_motion.toml, no environment)", "",
-         f"Off-nominal plant: plant.m_p = {OFF_NOMINAL['plant.m_p']} kg and plant.EI = {OFF_NOMINAL['plant.EI']:.4f} "
+         (f"Off-nominal plant: plant.m_p = {OFF_NOMINAL['plant.m_p']} kg and plant.EI = {OFF_NOMINAL['plant.EI']:.4f} "
          "N m2 (the controller's and the observer's nominal EI 0.1036 is 20 % low, their m_p = 0). "
-         f"Its linearised {PLANT_MODES}-mode Gamma* is {gs_off:.4f}.", "",
-         "| variant | plant | result | RMS e_r [rad] | RMS tip y-y_d [rad] | residual vib. [rad] | max abs alpha [rad] | "
-         "max abs u [V] |",
+         f"Its linearised {PLANT_MODES}-mode Gamma* is {gs_off:.4f}."), "",
+         ("| variant | plant | result | RMS e_r [rad] | RMS tip y-y_d [rad] | residual vib. [rad] | max abs alpha [rad] | "
+         "max abs u [V] |"),
          "|---|---|---|---|---|---|---|---|"]
     for key, m in runs.items():
         plant = "off-nominal" if "off-nominal" in key else "nominal"
@@ -491,10 +544,10 @@ def ablations(out_dir: Path, quiet: bool = True) -> str:
         L.append(f"| {var} | {plant} | {_result(m)} | {_f(m.tracking_rms)} | {_f(m.tip_free_rms)} | "
                  f"{_f(m.residual_vibration)} | {_f(m.max_alpha)} | {_f(m.max_u, '.2f')} |")
     L += ["", "## Environment estimation and force sensing (paper scenarios)", "",
-          "Steady f_e [N] (error vs the analytic steady force, DESIGN.md section 11); the environment "
-          "estimates are read at the last sample of each steady window.", "",
-          "| scenario | force in the loop / estimator | result | window [s] | y_e - y when the wall appears [deg] | "
-          "steady f_e [N] | analytic [N] | error | K_e_hat [N/m] (true) | K_e_hat error | y_e_hat error [deg] |",
+          ("Steady f_e [N] (error vs the analytic steady force, DESIGN.md section 11); the environment "
+          "estimates are read at the last sample of each steady window."), "",
+          ("| scenario | force in the loop / estimator | result | window [s] | y_e - y when the wall appears [deg] | "
+          "steady f_e [N] | analytic [N] | error | K_e_hat [N/m] (true) | K_e_hat error | y_e_hat error [deg] |"),
           "|---|---|---|---|---|---|---|---|---|---|---|"]
     for sc, name, ideal, m in est:
         if m.status != "ok" or not m.contacts:
@@ -519,17 +572,17 @@ def _ablation_reading(runs: dict, est: list) -> str:
     on, off = runs["fast on"], runs["fast off"]
     a_on, a_off = runs["adapt on off-nominal"], runs["adapt off off-nominal"]
     n_on, n_off = runs["fast on"], runs["adapt off nominal"]
-    txt = [f"Fast control: with it the residual vibration is {on.residual_vibration:.2e} rad against "
+    txt = [(f"Fast control: with it the residual vibration is {on.residual_vibration:.2e} rad against "
            f"{off.residual_vibration:.2e} rad without (x{off.residual_vibration / on.residual_vibration:.1f}), "
            f"free-motion tip error {on.tip_free_rms:.2e} against {off.tip_free_rms:.2e} rad; the y_G tracking error "
            f"e_r is {'larger' if on.tracking_rms > off.tracking_rms else 'smaller'} with it "
            f"({on.tracking_rms:.2e} against {off.tracking_rms:.2e} rad): u_f acts on y_G too, and the slow loop "
-           "sees it as a disturbance.",
-           f"Adaptation: on the off-nominal plant RMS e_r is {a_on.tracking_rms:.2e} rad with it and "
-           f"{a_off.tracking_rms:.2e} rad without ({100 * (a_off.tracking_rms - a_on.tracking_rms) / a_off.tracking_rms:+.0f} "
+           "sees it as a disturbance."),
+           (f"Adaptation: on the off-nominal plant RMS e_r is {a_on.tracking_rms:.2e} rad with it and "
+           f"{a_off.tracking_rms:.2e} rad without ({100 * (a_off.tracking_rms - a_on.tracking_rms) / a_off.tracking_rms:.0f} "
            f"% of the frozen-estimate error removed), tip error {a_on.tip_free_rms:.2e} against "
            f"{a_off.tip_free_rms:.2e} rad; on the nominal plant {n_on.tracking_rms:.2e} against "
-           f"{n_off.tracking_rms:.2e} rad."]
+           f"{n_off.tracking_rms:.2e} rad.")]
     for sc in ("paper_soft", "paper_stiff"):
         rows = {name: m for s, name, _i, m in est if s == sc and m.contacts}
         if len(rows) == 3:
