@@ -250,3 +250,33 @@ def test_input_error_mid_run_is_fmi2error(host, tmp_path):
     assert r.returncode == 0, _ok(r)
     assert statuses[("do_step", "plant")] == 3, _ok(r)
     assert ("free", "plant") in statuses, _ok(r)
+
+
+def test_pythonfmu_exit_hook_is_replaced(host, tmp_path):
+    """pythonfmu's exit-time finalizePythonInterpreter (a use-after-free, see
+    components/native/pythonfmu_exit.c) binds to our no-op, in the C host."""
+    setup, _ = _plant_setup(tmp_path)
+    env = dict(CLEAN_ENV, LD_DEBUG="bindings")  # the dynamic linker's own report, nothing for the FMU
+    r, statuses, _ = setup.run_host(host, 2, tmp_path, env=env)
+    assert r.returncode == 0, _ok(r)
+    lines = [ln for ln in r.stderr.splitlines() if "`finalizePythonInterpreter'" in ln]
+    assert lines and all("libslfm-pythonfmu-exit.so" in ln.split(" to ")[1] for ln in lines), lines
+
+
+@pytest.mark.skipif(not (shutil.which("valgrind") and __import__("os").environ.get("SLFM_VALGRIND")),
+                    reason="set SLFM_VALGRIND=1 (takes about two minutes under valgrind)")
+def test_no_invalid_memory_access_at_exit(host, tmp_path):
+    """Under valgrind, the only errors left are the dynamic linker's known
+    false positives (strncmp in rpath handling): no invalid access from
+    pythonfmu's exit hook or from finalising after scipy's C++ statics."""
+    setup, _ = _plant_setup(tmp_path)
+    csv, script = tmp_path / "vg.csv", tmp_path / "vg.txt"
+    script.write_text(setup.script(20, csv))
+    r = subprocess.run(["valgrind", "--error-limit=no", str(host), str(script)], capture_output=True, text=True,
+                       env=CLEAN_ENV, timeout=900, check=False)
+    assert r.returncode == 0, r.stderr[-3000:]
+    lines = r.stderr.splitlines()
+    # an error report: "==pid== Invalid read of size 8", then "==pid==    at 0x...: function (...)"
+    bad = [f"{ln}\n{lines[i + 1]}" for i, ln in enumerate(lines[:-1])
+           if " Invalid " in ln and "strncmp" not in lines[i + 1]]
+    assert not bad, "\n".join(bad)[:4000]
