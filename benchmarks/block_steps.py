@@ -1,16 +1,24 @@
 """Time per communication step of the Trajectory, Impedance and ForceObserver blocks.
 
-Two numbers per block: the FMU through fmpy (what a master pays: fmi2SetReal, fmi2DoStep,
-fmi2GetReal) and the plain Python model alone.  Usage::
+Three numbers per block: the plain Python model alone, and the FMU through fmpy, once as
+``tests/fmu_driver.py`` drives it (one fmpy call per variable: fmi2SetReal per input,
+fmi2DoStep, fmi2GetReal per output) and once batched as a master can (one fmi2SetReal for
+all inputs, fmi2DoStep, one fmi2GetReal for all outputs).  The inputs are computed before
+the timed loop.  Usage::
 
     PYTHONPATH=. .venv/bin/python benchmarks/block_steps.py [n_steps] [repeats]
 
-Each figure is the best of ``repeats`` runs: the machine is shared, and the minimum is the
-least disturbed estimate of the block's own cost.
+Each run steps a fresh block ``n_steps`` times; the first figure is the best of ``repeats``
+runs, the second their median.  The machine is shared: runs that the scheduler interrupted
+(time slices of ~4 ms) are slower, and the minimum is the least disturbed estimate of the
+block's own cost.  Short runs with many repeats (``500 30``) get undisturbed runs more often
+than long ones; a block's one-off set-up (e.g. the observer's matrix exponentials for a new
+step size) happens in the first step and is part of the figure.
 """
 from __future__ import annotations
 
 import math
+import statistics
 import sys
 import time
 from pathlib import Path
@@ -44,16 +52,34 @@ OUT = {"Trajectory": ("y_d", "dy_d", "ddy_d"), "Impedance": ("y_r", "dy_r", "ddy
                          "y_e_hat", "K_e_hat")}
 
 
-def time_fmu(model: str, n: int, **params) -> float:
+def input_table(model: str, n: int) -> list[dict[str, float]]:
+    return [inputs(k)[model] for k in range(n)]
+
+
+def time_fmu(model: str, n: int, batched: bool = False, **params) -> float:
     d = FmuDriver(fmu_file(model), "bench")
     try:
         d.set(**params)
         d.initialize()
+        table = input_table(model, n)
+        if batched:
+            fmu = d.fmu
+            in_vr = [d.vars[name].valueReference for name in table[0]]
+            values = [list(i.values()) for i in table]
+            out_vr = [d.vars[name].valueReference for name in OUT[model]]
+            t0 = time.perf_counter()
+            for k in range(n):
+                if in_vr:
+                    fmu.setReal(in_vr, values[k])
+                fmu.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
+                fmu.getReal(out_vr)
+            return (time.perf_counter() - t0) / n
+        names = OUT[model]
         t0 = time.perf_counter()
         for k in range(n):
             d.t = k * H
-            d.step(H, **inputs(k)[model])
-            d.get(*OUT[model])
+            d.step(H, **table[k])
+            d.get(*names)
         return (time.perf_counter() - t0) / n
     finally:
         d.close()
@@ -67,18 +93,18 @@ def time_models(n: int) -> dict[str, float]:
         tr.evaluate((k + 1) * H)
     res["Trajectory"] = (time.perf_counter() - t0) / n
     im = ImpedanceModel()
+    table = [(i["f_e"], i["y_d"], i["dy_d"], i["ddy_d"]) for i in input_table("Impedance", n)]
     t0 = time.perf_counter()
-    for k in range(n):
-        i = inputs(k)["Impedance"]
-        im.step(H, i["f_e"])
-        im.reference(i["y_d"], i["dy_d"], i["ddy_d"])
+    for f_e, y_d, dy_d, ddy_d in table:
+        im.step(H, f_e)
+        im.reference(y_d, dy_d, ddy_d)
     res["Impedance"] = (time.perf_counter() - t0) / n
+    table = [(i["u"], i["theta_meas"], i["alpha_meas"]) for i in input_table("ForceObserver", n)]
     for est in (0, 1):
         ob = ObserverModel(Physical(), env_estimator=est, f_threshold=1e-3, f_threshold_off=0.0)
         t0 = time.perf_counter()
-        for k in range(n):
-            i = inputs(k)["ForceObserver"]
-            ob.step(H, i["u"], i["theta_meas"], i["alpha_meas"])
+        for u, th, al in table:
+            ob.step(H, u, th, al)
         res[f"ForceObserver (env_estimator={est}, in contact)"] = (time.perf_counter() - t0) / n
     return res
 
@@ -87,14 +113,18 @@ def main() -> None:
     n = int(sys.argv[1]) if len(sys.argv) > 1 else 5000
     repeats = int(sys.argv[2]) if len(sys.argv) > 2 else 3
     print(f"{n} steps of {H * 1e3:g} ms, best of {repeats}; microseconds per step")
+    print(f"  {'':58s} {'best':>8s} {'median':>8s}")
     runs = [time_models(n) for _ in range(repeats)]
     for name in runs[0]:
-        print(f"  model  {name:45s} {min(r[name] for r in runs) * 1e6:8.1f}")
-    for model, params in (("Trajectory", {}), ("Impedance", {}), ("ForceObserver", {}),
-                          ("ForceObserver", {"env_estimator": 1, "f_threshold": 1e-3, "f_threshold_off": 0.0})):
-        label = model + (" (env_estimator=1, in contact)" if params else "")
-        best = min(time_fmu(model, n, **params) for _ in range(repeats))
-        print(f"  FMU    {label:45s} {best * 1e6:8.1f}")
+        t = [r[name] * 1e6 for r in runs]
+        print(f"  model        {name:45s} {min(t):8.1f} {statistics.median(t):8.1f}")
+    for batched in (False, True):
+        for model, params in (("Trajectory", {}), ("Impedance", {}), ("ForceObserver", {}),
+                              ("ForceObserver", {"env_estimator": 1, "f_threshold": 1e-3,
+                                                 "f_threshold_off": 0.0})):
+            label = model + (" (env_estimator=1, in contact)" if params else "")
+            t = [time_fmu(model, n, batched, **params) * 1e6 for _ in range(repeats)]
+            print(f"  FMU {'batched' if batched else 'per-var'}  {label:45s} {min(t):8.1f} {statistics.median(t):8.1f}")
 
 
 if __name__ == "__main__":

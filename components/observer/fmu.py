@@ -65,11 +65,8 @@ class ForceObserver(SlfmSlave):
 
     def _publish(self) -> None:
         m = self.model
-        x = m.x
-        self.dtheta_hat, self.theta_hat = float(x[0]), float(x[1])
-        self.dalpha_hat, self.alpha_hat = float(x[2]), float(x[3])
-        self.f_e_hat = float(x[4])
+        self.dtheta_hat, self.theta_hat, self.dalpha_hat, self.alpha_hat, self.f_e_hat = m.ekf.x.ravel().tolist()
         self.contact = 1.0 if m.contact else 0.0
         self.y_e_hat, self.K_e_hat = m.y_e_hat, m.K_e_hat
         self.f_e_std = m.f_e_std
-        self.y_hat = m.y_hat
+        self.y_hat = self.theta_hat + self.alpha_hat

@@ -91,7 +91,6 @@ import math
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
-from scipy.linalg import expm
 
 from ..onemode import OneMode, one_mode
 from ..params import Physical
@@ -121,6 +120,28 @@ def corrected_model(p: Physical, static_correction: bool) -> tuple[OneMode, floa
     return dataclasses.replace(m, zeta=zeta, omega1=m.omega1 * math.sqrt(scale)), scale
 
 
+def expm_taylor(M: np.ndarray) -> np.ndarray:
+    """``exp(M)`` by scaling and squaring of the Taylor series, numpy products only.
+
+    Why not ``scipy.linalg.expm``: on the shared 2-core machine it took 7-24 ms per 6x6
+    call (its LAPACK solve waits on OpenBLAS threads competing with numpy's), so the ten
+    exponentials a new step size needs cost ~0.1 s, 7 us per step of a 14 s run; this
+    takes ~0.05 ms.  ``M`` is scaled to a norm <= 1/4, where 18 terms leave a truncation
+    error below 1e-26 relative; the tests compare it with scipy to rounding."""
+    n = M.shape[0]
+    norm = float(np.abs(M).sum(axis=1).max())
+    s = max(0, math.ceil(math.log2(norm / 0.25))) if norm > 0.25 else 0
+    A = M / 2.0**s
+    term = np.eye(n)
+    out = np.eye(n)
+    for k in range(1, 19):
+        term = np.dot(term, A) / k
+        out = out + term
+    for _ in range(s):
+        out = np.dot(out, out)
+    return out
+
+
 class _Lawson:
     """One Lawson-RK4 substep of length ``h`` with the share ``c`` of the friction
     slope in the linear part: everything that does not depend on the state, precomputed.
@@ -142,20 +163,26 @@ class _Lawson:
         aug = np.zeros((6, 6))  # [[A_c, b], [0, 0]]: exact response to the held voltage too
         aug[:5, :5] = Ac
         aug[:5, 5] = b
-        full, half = expm(aug * h), expm(aug * (h / 2))
+        half = expm_taylor(aug * (h / 2))
+        full = np.dot(half, half)
         E, G, E2, G2 = full[:5, :5], full[:5, 5], half[:5, :5], half[:5, 5]
         Eg, E2g = E @ g, E2 @ g
         self.h, self.lam, self.cl = h, lam, c * lam
-        # v+ = M @ [v, u, h/6 rho1, h/3 (rho2 + rho3), h/6 rho4]
-        self.M = np.column_stack([E, G, Eg, E2g, g])
         # rows giving the stage speeds: theta' of E2 v + G2 u and of E v + G u
         self.p = tuple(float(a) for a in E2[0]) + (float(G2[0]),)
         self.q = tuple(float(a) for a in E[0]) + (float(G[0]),)
         self.beta, self.gamma = float(E2g[0]), float(g[0])
-        # F = E + sum of coef_k * (column (x) row) over these pairs, flattened: F = coef @ T
+        # One product gives both v+ and F: with
+        #   w = [v, u, h/6 rho1, h/3 (rho2 + rho3), h/6 rho4,  coef_1..coef_6, 1]
+        # v+ = [E, G, E g, E2 g, g] @ w[:9] and F = E + sum_k coef_k (col_k row_k^T)
+        # (flattened), so [v+, F.ravel()] = w @ T.
         e0 = np.eye(5)[0]
         pairs = ((Eg, e0), (E2g, e0), (E2g, E2[0]), (g, e0), (g, E2[0]), (g, E[0]))
-        self.T = np.vstack([E.ravel()] + [np.outer(col, row).ravel() for col, row in pairs])
+        T = np.zeros((16, 30))
+        T[:9, :5] = np.column_stack([E, G, Eg, E2g, g]).T
+        T[9:15, 5:] = [np.outer(col, row).ravel() for col, row in pairs]
+        T[15, 5:] = E.ravel()  # F's constant part, times w[15] = 1
+        self.T = T
 
     def __call__(self, v: list[float], u: float) -> tuple[np.ndarray, np.ndarray]:
         """``(v+, F)`` from the state as 5 floats."""
@@ -177,16 +204,17 @@ class _Lawson:
         t = tanh(lam * s)
         r4, d4 = t - cl * s, lam * (1.0 - t * t) - cl
         h6, h3 = h / 6.0, h / 3.0
-        v_new = self.M @ np.array([v0, v1, v2, v3, v4, u, h6 * r1, h3 * (r2 + r3), h6 * r4])
         # d s_k / d v as combinations of e0, E2[0], E[0]:
         #   ds2 = a2 e0 + E2[0],  ds3 = a3 e0 + b3 E2[0],  ds4 = m a3 e0 + m b3 E2[0] + E[0]
         a2 = 0.5 * hb * d1
         k = 0.5 * hg * d2
         a3, b3 = k * a2, 1.0 + k
         m = hb * d3
-        w = h6 * d4
-        coef = np.array([1.0, h6 * d1, h3 * (d2 * a2 + d3 * a3), h3 * (d2 + d3 * b3), w * m * a3, w * m * b3, w])
-        return v_new, (coef @ self.T).reshape(5, 5)
+        w4 = h6 * d4
+        r = np.dot(np.array([v0, v1, v2, v3, v4, u, h6 * r1, h3 * (r2 + r3), h6 * r4, h6 * d1,
+                             h3 * (d2 * a2 + d3 * a3), h3 * (d2 + d3 * b3), w4 * m * a3, w4 * m * b3, w4, 1.0]),
+                   self.T)
+        return r[:5], r[5:].reshape(5, 5)
 
 
 class _Plan:
@@ -361,21 +389,23 @@ class ObserverModel:
     def _fast_predict_update(self, plan: _Plan, u: float, z0: float, z1: float) -> None:
         """filterpy's ``predict()`` then ``update(z, H)`` for our constant ``H``, leaving the
         filter's attributes as those would (module doc: why, and what differs)."""
-        ekf = self.ekf
+        ekf, dot = self.ekf, np.dot  # np.dot: less call overhead than @ on these small arrays
         v, F = self._propagate(ekf.x.ravel().tolist(), u, plan)
         x = v.reshape(5, 1)
-        P = F @ ekf.P @ F.T + plan.Q
+        P = dot(dot(F, ekf.P), F.T) + plan.Q
         ekf.F, ekf.x_prior, ekf.P_prior = F, x, P
         S = P[1::2, 1::2] + ekf.R          # H P H^T + R
         s00, s01, s10, s11 = S.ravel().tolist()
         det = s00 * s11 - s01 * s10
         SI = np.array([[s11 / det, -s01 / det], [-s10 / det, s00 / det]])
         PHT = P[:, 1::2]                   # P H^T
-        K = PHT @ SI
+        K = dot(PHT, SI)
         z = np.array([[z0], [z1]])
         y = z - x[1::2]                    # z - H x
-        x = x + K @ y
-        P = P - K @ PHT.T                  # (I - K H) P, = Joseph form for the optimal K
+        x = x + dot(K, y)
+        P = P - dot(K, PHT.T)              # (I - K H) P: the Joseph form's value for the optimal K
+        # that form leaves rounding's antisymmetric part undamped (it grew to the size of P
+        # within seconds in a test run): symmetrise
         P = 0.5 * (P + P.T)
         ekf.S, ekf.SI, ekf.K, ekf.y, ekf.z = S, SI, K, y, z
         ekf.x = ekf.x_post = x
