@@ -27,17 +27,18 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from components.fmi.build import TEST_CATALOG, build_all  # noqa: E402
-from orchestrator.api import run_scenario  # noqa: E402
-from orchestrator.interface import read_fmu  # noqa: E402
-from orchestrator.slave import Extracted, Slave  # noqa: E402
+from components.fmi.build import TEST_CATALOG, build_all
+from orchestrator.api import run_scenario
+from orchestrator.interface import read_fmu
+from orchestrator.slave import Extracted, Slave
 
 
 def chain_scenario(dest: Path, gain_fmu: Path, n: int, steps: int, ordering: str) -> Path:
     lines = ["[experiment]", f"stop = {steps * 1e-3!r}", "step = 1e-3", f'ordering = "{ordering}"', ""]
     for i in range(n):
         lines += [f"[components.g{i}]", f'fmu = "{gain_fmu}"', "parameters = { k = 1.0 }", ""]
-    lines += ["[sources]", '"g0.u" = 1.0', ""]
+    # a time-varying source, so that g0 too gets its fmi2SetReal every step, as in the raw loop
+    lines += ["[sources]", '"g0.u" = { type = "step", time = 1e9, before = 1.0, after = 2.0 }', ""]
     for i in range(1, n):
         lines += ["[[connections]]", f'from = "g{i - 1}.y"', f'to = "g{i}.u"', ""]
     lines += ["[record]", 'variables = ["*.*"]']
@@ -105,14 +106,17 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="slfm_bench_") as td:
         d = Path(td)
         gain = build_all(d, ["Gain"], catalog=TEST_CATALOG)[0]
-        res = {}
-        for label, fn in (("raw", lambda: raw_us(gain, args.n, args.steps)),
-                          ("master gauss-seidel", lambda: run_scenario(
-                              chain_scenario(d, gain, args.n, args.steps, "gauss-seidel")).meta["metrics"]["us_per_step"]),
-                          ("master jacobi", lambda: run_scenario(
-                              chain_scenario(d, gain, args.n, args.steps, "jacobi")).meta["metrics"]["us_per_step"]),
-                          ("direct", lambda: direct_us(args.n, args.steps))):
-            res[label] = min(fn() for _ in range(args.repeat))
+        gs = chain_scenario(d, gain, args.n, args.steps, "gauss-seidel")
+        jac = chain_scenario(d, gain, args.n, args.steps, "jacobi")
+        runs = {"raw": lambda: raw_us(gain, args.n, args.steps),
+                "master gauss-seidel": lambda: run_scenario(gs).meta["metrics"]["us_per_step"],
+                "master jacobi": lambda: run_scenario(jac).meta["metrics"]["us_per_step"],
+                "direct": lambda: direct_us(args.n, args.steps)}
+        # interleaved, so that a change in the machine's load hits every variant alike
+        res = {label: float("inf") for label in runs}
+        for _ in range(args.repeat):
+            for label, fn in runs.items():
+                res[label] = min(res[label], fn())
     raw = res["raw"]
     print(f"chain of {args.n} Gain FMUs, {args.steps} steps, best of {args.repeat}")
     print(f"  raw ctypes set+doStep+get  {raw:8.2f} us/step  ({raw / args.n:.2f} us per FMU)")

@@ -33,6 +33,7 @@ inf turn it into NaN).
 """
 from __future__ import annotations
 
+from array import array
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -199,7 +200,7 @@ def _compile(bus: Bus, slaves: dict[str, Slave], wiring: Wiring, rec: Recorder):
     exp = wiring.scenario.experiment
     jacobi = wiring.scenario.experiment.ordering == "jacobi"
     env: dict = {"O": bus.out_c, "I": bus.inp_c, "t0": exp.start, "h": exp.step, "Fail": _Fail,
-                 "Onp": bus.out, "series": bus.series, "take": np.take, "slots": rec.slots,
+                 "Onp": bus.out, "slots": rec.slots,
                  "rows": rec.rows, "steps": rec.steps, "dec": rec.decimation}
     gathers: list[list[str]] = []
     calls: list[list[str]] = []
@@ -245,15 +246,17 @@ def _compile(bus: Bus, slaves: dict[str, Slave], wiring: Wiring, rec: Recorder):
         for g, body in zip(gathers, calls):
             lines += g + body
     lines.append("k1 = k + 1")
-    if bus.has_sources:
-        env.update({"src_lo": bus.src_lo, "src_hi": bus.src_hi})
-        lines.append("Onp[src_lo:src_hi] = series[k1]")
+    # a source is one scalar copy from a flat array (array indexing is several
+    # times cheaper per step than a numpy slice assignment)
+    for j in range(bus.src_hi - bus.src_lo):
+        env[f"S{j}"] = array("d", bus.series[:, j].tolist())
+        lines.append(f"O[{bus.src_lo + j}] = S{j}[k1]")
     if bus.n_real_out:
         env["chk"] = bus.out[:bus.n_real_out].dot
         env["Z"] = np.zeros(bus.n_real_out)
         lines.append("if chk(Z) != 0.0: raise Fail(-1, 'non-finite', k, r)")
     lines += ["if k1 == nxt:",
-              "    take(Onp, slots, out=rows[r], mode='clip')",
+              "    rows[r] = Onp[slots]",
               "    steps[r] = k1",
               "    r += 1",
               "    nxt += dec"]
