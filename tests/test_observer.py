@@ -14,13 +14,14 @@ import math
 import numpy as np
 import pytest
 from conftest import fmu_file
+from filterpy.kalman import ExtendedKalmanFilter
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 from fmu_driver import FmuDriver
 
 from components.beam import modal_model
-from components.observer.model import ObserverModel, corrected_model
+from components.observer.model import ObserverModel, corrected_model, expm_taylor
 from components.params import Physical
 from components.trajectory.model import TrajectoryModel
 
@@ -130,6 +131,87 @@ def test_transition_is_the_one_mode_model_and_F_its_jacobian():
         num = np.column_stack([(ob.transition(v + eps * e, u, 2.5e-3)[0] - ob.transition(v - eps * e, u, 2.5e-3)[0])
                                / (2 * eps) for e in np.eye(5)])
         assert np.abs(F - num).max() < 1e-6
+
+
+def _rk4(ob, v, u, h, n):
+    """Classical RK4 of the continuous one-mode model in n steps (the transition before the
+    Lawson scheme; with large n the reference)."""
+    hs = h / n
+    for _ in range(n):
+        k1, _ = ob._rhs(v, u)
+        k2, _ = ob._rhs(v + 0.5 * hs * k1, u)
+        k3, _ = ob._rhs(v + 0.5 * hs * k2, u)
+        k4, _ = ob._rhs(v + hs * k3, u)
+        v = v + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return v
+
+
+def test_transition_is_exact_for_the_linear_part_and_as_good_as_rk4_with_friction():
+    rng = np.random.default_rng(5)
+    scale = [0.3, 0.3, 1.0, 0.02, 0.3]
+    # without friction the map is the matrix exponential of the model (with the held voltage)
+    ob = ObserverModel(Physical(A_f=0.0))
+    for _ in range(10):
+        v, u = rng.normal(size=5) * scale, float(rng.normal() * 3)
+        ref = _rk4(ob, v, u, 1e-3, 100)  # RK4 at 10 us: error ~1e-16 here
+        assert ob.transition(v, u, 1e-3)[0] == pytest.approx(ref, rel=1e-12, abs=1e-14)
+    # with it the single step is limited, as the classical RK4's was, by the tanh knee when
+    # theta' crosses zero within the step (errors up to ~1 % of the step's change): about the
+    # same (measured: worst 1.10 % vs 1.10 %, median 0.076 % vs 0.071 %, 75th percentile 0.27 % vs 0.28 %)
+    ob = ObserverModel(Physical())
+    err_lawson, err_rk4, err_fine = [], [], []
+    for _ in range(100):
+        v = rng.normal(size=5) * scale * [rng.choice([0.01, 0.1, 1.0]), 1, 1, 1, 1]
+        u = float(rng.normal() * 3)
+        ref = _rk4(ob, v, u, 1e-3, 200)
+        d = np.abs(ref - v).max()
+        err_lawson.append(np.abs(ob.transition(v, u, 1e-3)[0] - ref).max() / d)
+        err_rk4.append(np.abs(_rk4(ob, v, u, 1e-3, 1) - ref).max() / d)
+    assert max(err_lawson) < 1.05 * max(err_rk4)
+    assert np.median(err_lawson) < 1.2 * np.median(err_rk4)
+    # and substeps converge
+    fine = ObserverModel(Physical(), max_substep=1e-4)
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        v, u = rng.normal(size=5) * scale, float(rng.normal() * 3)
+        ref = _rk4(ob, v, u, 1e-3, 200)
+        err_fine.append(np.abs(fine.transition(v, u, 1e-3)[0] - ref).max() / np.abs(ref - v).max())
+    assert max(err_fine) < 1e-4
+
+
+def test_matrix_exponential_matches_scipy():
+    from scipy.linalg import expm
+    rng = np.random.default_rng(1)
+    ob = ObserverModel(Physical())
+    aug = np.zeros((6, 6))
+    aug[:5, :5], aug[:5, 5] = ob.A, ob.b
+    for M in [aug * h for h in (1e-4, 1e-3, 1e-2, 0.1)] + [rng.normal(size=(6, 6)) * 3 for _ in range(5)]:
+        ref = expm(M)
+        assert np.abs(expm_taylor(M) - ref).max() < 1e-13 * np.abs(ref).max()
+
+
+def test_fast_path_is_filterpys_predict_and_update(plant_runs):
+    """The default path does filterpy's algebra by hand (module doc); over the stiff contact
+    window it gives what filterpy's own predict() and update() give, to rounding, in every
+    attribute of the filter, and the same environment estimates."""
+    rec = plant_runs[20.0]
+    kw = dict(env_estimator=1, theta_0=rec["theta_meas"][0], alpha_0=rec["alpha_meas"][0])
+    fast, ref = ObserverModel(Physical(), **kw), ObserverModel(Physical(), reference=True, **kw)
+    assert isinstance(fast.ekf, ExtendedKalmanFilter)
+    worst = 0.0
+    for k in range(1, len(rec["t"]), 3):  # every third sample: 3 ms steps, 3 substeps
+        args = (3 * H, rec["u_applied"][k], rec["theta_meas"][k], rec["alpha_meas"][k])
+        fast.step(*args)
+        ref.step(*args)
+        for name in ("x", "P", "F", "Q", "K", "y", "S", "SI", "z", "x_prior", "P_prior", "x_post", "P_post"):
+            a, b = getattr(fast.ekf, name), getattr(ref.ekf, name)
+            assert a.shape == b.shape, name
+            worst = max(worst, np.abs(a - b).max() / np.abs(b).max())
+    MEASURED["fast path vs filterpy: largest relative difference"] = worst
+    assert worst < 1e-9
+    assert fast.K_e_hat == pytest.approx(ref.K_e_hat, rel=1e-9)
+    assert fast.y_e_hat == pytest.approx(ref.y_e_hat, rel=1e-9)
+    assert np.abs(fast.ekf.P - fast.ekf.P.T).max() == 0.0  # kept symmetric
 
 
 def test_static_correction_matches_the_beam_static_tip_compliance():
