@@ -92,3 +92,19 @@ def test_gamma_markdown_and_reading_list_every_loop_run(table, tmp_path):
     reading = " ".join(S._reading(gs1, rows, loop))
     assert "0.7228" in reading and "Every Gamma of the paper's range gives a stable loop" in reading
     assert "At Gamma = 0.87" in reading and "unstable" in reading
+
+
+def test_sensitivity_table_and_reading():
+    def fm(rv, tip):
+        m = _fake("x")
+        m.residual_vibration, m.tip_free_rms = rv, tip
+        return m
+
+    sens = [("0 (fast_on=0)", 0.0, {240.0: fm(1e-3, 1e-2), 300.0: fm(1e-2, 2e-2)}),
+            ("0.3", 0.3, {240.0: fm(5e-3, 8e-3), 300.0: fm(2e-3, 8e-3)}),
+            ("0.7", 0.7, {240.0: fm(3e-3, 3e-3), 300.0: fm(5e-3, 4e-3)})]
+    lines = S._sensitivity_markdown(sens)
+    assert sum(1 for ln in lines if ln.startswith("| 0")) == 3
+    assert "t_a = 0.333 s" in lines[4]
+    text = S._sensitivity_reading(sens)
+    assert "does not fall" in text and "depends on the timing" in text

@@ -25,6 +25,8 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
+import itertools
+
 import matplotlib.pyplot as plt
 import numpy as np
 
@@ -50,6 +52,10 @@ LOOP_GAMMAS = (0.0, 0.3, 0.5, 0.7, 0.715, 0.87, 0.9)
 # ... and Gamma = 0 without the fast loop, the rigid-hub controller (the fast loop
 # at Gamma = 0, where the zero dynamics are slowest, is the case to compare with)
 LOOP_EXTRA = ((0.0, {"ttarc.fast_on": 0}, "0 (fast_on=0)"), (0.0, {"ttarc.adapt_on": 0}, "0 (adapt_on=0)"))
+# sensitivity to the reference: free_motion at the paper's a_max and a faster one (a different
+# acceleration time t_a = v_max/a_max, see the reading on Gamma = 0)
+REF_A_MAX_DEG = (240.0, 300.0)
+SENS_RUNS = ((0.0, {"ttarc.fast_on": 0}, "0 (fast_on=0)"), (0.3, {}, "0.3"), (0.5, {}, "0.5"), (0.7, {}, "0.7"))
 UNSTABLE_SAT = 0.2   # u saturated this fraction of the run or more: a saturated limit cycle, not control
 RELEASE = 0.5                          # s after a contact window left out of the free-motion tip error
 
@@ -427,6 +433,10 @@ def _reading(gs1: float, rows: list[GammaRow], loop: list[LoopRun], p: Physical 
     return out
 
 
+def _and(items: list[str]) -> str:
+    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1] if items else ""
+
+
 def _conclusion(gs1: float, gsn: float, c: dict, by: dict, inside: list) -> str:
     from components.trajectory.model import TrajectoryModel
 
@@ -438,7 +448,7 @@ def _conclusion(gs1: float, gsn: float, c: dict, by: dict, inside: list) -> str:
                                           ("residual vibration", a.residual_vibration, b.residual_vibration),
                                           ("the steady force", abs(a.contacts[0]["error_pct"]),
                                            abs(b.contacts[0]["error_pct"]))) if y < x]
-        txt.append(f"Within [{lo}, {hi}] the loop is stable, and " + (", ".join(better) or "nothing") +
+        txt.append(f"Within [{lo}, {hi}] the loop is stable, and " + (_and(better) or "nothing") +
                    f" get{'s' if len(better) == 1 else ''} better as Gamma grows, at the cost of a smaller input gain "
                    f"(peak voltage x{b.max_u / a.max_u:.1f} from {lo} to {hi}).")
     txt.append(f"{hi} is about as far as the output redefinition can go on the multi-mode link: its Gamma* "
@@ -453,11 +463,12 @@ def _conclusion(gs1: float, gsn: float, c: dict, by: dict, inside: list) -> str:
     ref = by.get(f"{hi:g}")
     for g, m in near:
         if ref is not None:
-            txt.append(f"Between {hi} and Gamma* (at {g:g}) the loop changes little: tip error "
+            txt.append(f"Between {hi} and Gamma* (at {g:g}) the loop is no better than at {hi}: tip error "
                        f"{100 * (m.tip_free_rms / ref.tip_free_rms - 1):+.0f} %, residual vibration "
                        f"{100 * (m.residual_vibration / ref.residual_vibration - 1):+.0f} %, RMS e_r "
                        f"{100 * (m.tracking_rms / ref.tracking_rms - 1):+.0f} % against {hi}, with the crossing "
                        "zero pair nearly undamped there: the paper loses nothing by stopping at 0.7.")
+            break
     g0, g0_off = by.get("0"), by.get("0 (fast_on=0)")
     if g0_off is not None and not _unstable(g0_off) and ref is not None:
         traj = TrajectoryModel()
@@ -465,7 +476,7 @@ def _conclusion(gs1: float, gsn: float, c: dict, by: dict, inside: list) -> str:
         w0 = float(np.min(c["imag"][0]))           # the slowest zero pair at Gamma = 0
         period = 2 * math.pi / w0
         txt.append((f"Gamma = 0 {'works only with the fast loop off' if g0 is not None and _unstable(g0) else 'works'}"
-                    f"; without it its tip error in free motion is x{g0_off.tip_free_rms / ref.tip_free_rms:.1f} "
+                    f"; with the fast loop off its tip error in free motion is x{g0_off.tip_free_rms / ref.tip_free_rms:.1f} "
                     f"that at {hi} ({g0_off.tip_free_rms:.2e} rad), its residual vibration "
                     f"{g0_off.residual_vibration:.2e} rad ") +
                    ("the lowest of all. That is the reference's doing: the paper's trajectory accelerates for "
@@ -485,16 +496,78 @@ def _conclusion(gs1: float, gsn: float, c: dict, by: dict, inside: list) -> str:
     return " ".join(txt)
 
 
+def reference_sensitivity(runs=SENS_RUNS, a_max_deg=REF_A_MAX_DEG, quiet: bool = True) -> list[tuple]:
+    """(label, gamma, {a_max_deg: RunMetrics}) on free_motion for each reference acceleration."""
+    out = []
+    for g, par, label in runs:
+        by_a = {}
+        for a in a_max_deg:
+            param = {"ttarc.Gamma": g, **par, "traj.a_max": math.radians(a)}
+            by_a[a] = _run("free_motion", param, label=f"Gamma={label}, a_max={a:g}", quiet=quiet)
+        out.append((label, g, by_a))
+    return out
+
+
+def _sensitivity_markdown(sens: list[tuple]) -> list[str]:
+    from components.trajectory.model import TrajectoryModel
+
+    v = TrajectoryModel().profile.v_peak   # the paper's move reaches v_max
+    heads = [f"a_max = {a:g} deg/s2 (t_a = {v / math.radians(a):.3f} s)" for a in sens[0][2]]
+    lines = ["## Sensitivity to the reference (free_motion.toml)", "",
+             ("The same residual vibration and free-motion tip error with the paper's trajectory and with a faster "
+             "acceleration (traj.a_max), v_max = 80 deg/s both."), "",
+             "| Gamma | " + " | ".join(f"residual vib. [rad], {h} | RMS tip y-y_d [rad], {h}" for h in heads) + " |",
+             "|---|" + "---|---|" * len(heads)]
+    for label, _g, by_a in sens:
+        lines.append(f"| {label} | " + " | ".join(
+            f"{_f(m.residual_vibration)} | {_f(m.tip_free_rms)}" if not _unstable(m) else f"{_result(m)} | -"
+            for m in by_a.values()) + " |")
+    return lines
+
+
+def _sensitivity_reading(sens: list[tuple]) -> str:
+    inside = [(label, by_a) for label, g, by_a in sens if PAPER_RANGE[0] <= g <= PAPER_RANGE[1] and label[0].isdigit()
+              and "(" not in label]
+    if len(inside) < 2:
+        return ""
+    txt = []
+    for a in sens[0][2]:
+        rv = [by_a[a].residual_vibration for _l, by_a in inside]
+        tip = [by_a[a].tip_free_rms for _l, by_a in inside]
+        mono_rv = all(x > y for x, y in itertools.pairwise(rv))
+        mono_tip = all(x > y for x, y in itertools.pairwise(tip))
+        txt.append(f"at a_max = {a:g} deg/s2 the residual vibration {'falls' if mono_rv else 'does not fall'} "
+                   f"monotonically with Gamma over " + "/".join(label for label, _ in inside) + " ("
+                   + ", ".join(f"{x:.2e}" for x in rv) + " rad) and the tip error "
+                   + ("falls" if mono_tip else "does not fall") + " (" + ", ".join(f"{x:.2e}" for x in tip) + " rad)")
+    flags_rv, flags_tip = [], []
+    for a in sens[0][2]:
+        rv = [by_a[a].residual_vibration for _l, by_a in inside]
+        tip = [by_a[a].tip_free_rms for _l, by_a in inside]
+        flags_rv.append(all(x > y for x, y in itertools.pairwise(rv)))
+        flags_tip.append(all(x > y for x, y in itertools.pairwise(tip)))
+    end = "."
+    if not all(flags_rv) and all(flags_tip):
+        end = (". So the residual-vibration ranking within the range depends on the timing of the reference and "
+               "is no argument for a large Gamma on its own; the tip-error ranking (what y_G is for) holds for both.")
+    elif all(flags_rv) and all(flags_tip):
+        end = ". Both rankings hold for both references."
+    return "**Sensitivity to the reference.** " + "; ".join(txt).capitalize()[:1] + "; ".join(txt)[1:] + end
+
+
 def gamma_study(out_dir: Path, quiet: bool = True, gammas=LOOP_GAMMAS) -> str:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     gs1, rows = gamma_table()
     png = gamma_figure(out_dir / "gamma.png")
     loop = gamma_loop_rows(gammas, quiet=quiet)
+    sens = reference_sensitivity(quiet=quiet)
     lines = _gamma_markdown(gs1, rows, loop, png)
+    lines += ["", *_sensitivity_markdown(sens)]
     lines += ["", "## What the numbers say about Gamma in [0.3, 0.7]", ""]
-    for para in _reading(gs1, rows, loop):
-        lines += [para, ""]
+    for para in [*_reading(gs1, rows, loop), _sensitivity_reading(sens)]:
+        if para:
+            lines += [para, ""]
     text = "\n".join(lines)
     (out_dir / "gamma_study.md").write_text(text)
     return text
