@@ -264,7 +264,7 @@ def test_pythonfmu_exit_hook_is_replaced(host, tmp_path):
 
 
 @pytest.mark.skipif(not (shutil.which("valgrind") and __import__("os").environ.get("SLFM_VALGRIND")),
-                    reason="set SLFM_VALGRIND=1 (takes about two minutes under valgrind)")
+                    reason="set SLFM_VALGRIND=1 to run it (about 30 s under valgrind)")
 def test_no_invalid_memory_access_at_exit(host, tmp_path):
     """Under valgrind, the only errors left are the dynamic linker's known
     false positives (strncmp in rpath handling): no invalid access from

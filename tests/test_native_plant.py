@@ -239,7 +239,7 @@ def model_lib(tmp_path_factory):
         pytest.skip("no C compiler")
     so = tmp_path_factory.mktemp("model") / "model.so"
     r = subprocess.run([cc, "-shared", "-fPIC", "-O2", "-ffp-contract=off", *native_plant_defines(),
-                        str(NATIVE_PLANT_DIR / "model.c"), "-o", str(so), "-lm"],
+                        str(NATIVE_PLANT_DIR / "model.c"), "-o", str(so), "-lm", "-pthread"],
                        capture_output=True, text=True, check=False)
     assert r.returncode == 0, r.stderr
     lib = ctypes.CDLL(str(so))

@@ -8,6 +8,7 @@
 
 #include <float.h>
 #include <math.h>
+#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -170,14 +171,14 @@ static double shape_unscaled(double b, double xi)
     return 0.5 * (one_minus_s * exp(z) + (1.0 + s) * exp(-z)) - cos(z) + s * sin(z);
 }
 
+static double gx[GAUSS_N], gw[GAUSS_N];
+static pthread_once_t nodes_once = PTHREAD_ONCE_INIT;
+
+static void compute_nodes(void) { pm_gauss_legendre(GAUSS_N, gx, gw); }
+
 static int modal_model(const PmPhysical *p, int n_modes, PmModes *md)
 {
-    static double gx[GAUSS_N], gw[GAUSS_N];
-    static int have_nodes;
-    if (!have_nodes) { /* idempotent: a race only computes the same numbers twice */
-        pm_gauss_legendre(GAUSS_N, gx, gw);
-        have_nodes = 1;
-    }
+    pthread_once(&nodes_once, compute_nodes); /* hosts may instantiate from several threads */
     double mu = p->m_p / (p->rho_A * p->l);
     md->n_modes = n_modes;
     if (pm_frequency_roots(mu, n_modes, md->b) != 0) return -1;
