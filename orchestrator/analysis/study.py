@@ -11,7 +11,8 @@ control on/off, adaptation on/off on an off-nominal plant, and the EKF's
 environment estimators against ideal force sensing.
 
 The cheap parts (``gamma_table``, ``zero_curves``, ``gamma_figure``) need no
-simulation; the closed-loop parts run about 16 scenarios of 14 s each.  Runs
+simulation; the closed-loop parts run 26 scenarios of 14 s each (one is refused
+at set-up), about 2 minutes.  Runs
 write no files; each result is kept in memory only while its metrics are taken
 (``_run`` caches the metrics, so the Gamma = 0.5 EKF run serves both studies).
 """
@@ -188,6 +189,9 @@ class RunMetrics:
 
 
 _CACHE: dict = {}
+# defaults of the FMUs (and ttarc.Gamma of the three scenarios) for the overrides the study uses
+DEFAULTS = {"ttarc.Gamma": 0.5, "ttarc.fast_on": 1, "ttarc.adapt_on": 1, "obs.env_estimator": 0,
+            "traj.a_max": math.radians(240.0)}
 
 
 def _free(data: np.ndarray) -> np.ndarray:
@@ -227,7 +231,8 @@ def _run(scenario: str, param: dict | None = None, ideal: bool = False, label: s
     from .variants import with_ideal_force
 
     param = dict(param or {})
-    key = (scenario, tuple(sorted(param.items())), ideal)
+    # overrides equal to the components' defaults do not change the run: one cache entry for both
+    key = (scenario, tuple(sorted((k, v) for k, v in param.items() if DEFAULTS.get(k) != v)), ideal)
     if key in _CACHE:
         m = _CACHE[key]
         return RunMetrics(**{**m.__dict__, "label": label or m.label})
@@ -340,7 +345,7 @@ def _gamma_markdown(gs1: float, rows: list[GammaRow], loop: list[LoopRun], png: 
               f"range {PAPER_RANGE} shaded)."), "",
               "## Closed loop: paper_soft at several Gamma", "",
               ("The scenario as it is (EKF force estimate in the loop, 3-mode plant, 1 ms step, 14 s), "
-              "only ttarc.Gamma (and one ttarc.fast_on) changed. "
+              "only ttarc.Gamma changed (and, in two rows, ttarc.fast_on or ttarc.adapt_on). "
               "RMS e_r: of ttarc.e_r = y_G - y_r over the run; tip: RMS of y - y_d in free motion (outside the "
               f"contact windows and {RELEASE} s after each, no contact force); residual vibration: RMS alpha "
               "0.1-1.0 s after each move that ends clear of a contact window (metrics.free_motion_metrics); "
@@ -449,7 +454,8 @@ def _conclusion(gs1: float, gsn: float, c: dict, by: dict, inside: list) -> str:
                                           ("the steady force", abs(a.contacts[0]["error_pct"]),
                                            abs(b.contacts[0]["error_pct"]))) if y < x]
         txt.append(f"Within [{lo}, {hi}] the loop is stable, and " + (_and(better) or "nothing") +
-                   f" get{'s' if len(better) == 1 else ''} better as Gamma grows, at the cost of a smaller input gain "
+                   f" get{'s' if len(better) == 1 else ''} better as Gamma grows (with the paper's reference; "
+                   "see the sensitivity below), at the cost of a smaller input gain "
                    f"(peak voltage x{b.max_u / a.max_u:.1f} from {lo} to {hi}).")
     txt.append(f"{hi} is about as far as the output redefinition can go on the multi-mode link: its Gamma* "
                f"({gsn:.3f}) is {gs1 - gsn:.2f} below the one-mode bound {gs1:.3f} that the one-mode analysis (and "
@@ -476,7 +482,7 @@ def _conclusion(gs1: float, gsn: float, c: dict, by: dict, inside: list) -> str:
         w0 = float(np.min(c["imag"][0]))           # the slowest zero pair at Gamma = 0
         period = 2 * math.pi / w0
         txt.append((f"Gamma = 0 {'works only with the fast loop off' if g0 is not None and _unstable(g0) else 'works'}"
-                    f"; with the fast loop off its tip error in free motion is x{g0_off.tip_free_rms / ref.tip_free_rms:.1f} "
+                    f"; then its tip error in free motion is x{g0_off.tip_free_rms / ref.tip_free_rms:.1f} "
                     f"that at {hi} ({g0_off.tip_free_rms:.2e} rad), its residual vibration "
                     f"{g0_off.residual_vibration:.2e} rad ") +
                    ("the lowest of all. That is the reference's doing: the paper's trajectory accelerates for "
