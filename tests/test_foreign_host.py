@@ -195,6 +195,10 @@ def test_filterpy_and_a_second_fmu_in_one_host(host, tmp_path):
     Until ForceObserver is built, a copy of the plant whose slave module also
     imports filterpy stands in for it; both run from different directories,
     so the host loads two copies of the binaries and one interpreter."""
+    _compare(_plant_and_second_fmu(tmp_path), host, tmp_path, 1000)
+
+
+def _plant_and_second_fmu(tmp_path: Path) -> Setup:
     setup, plant = _plant_setup(tmp_path, seed=3)
     if "ForceObserver" in available_models():
         obs = Unzipped(fmu_file("ForceObserver"), tmp_path, "observer")
@@ -209,7 +213,7 @@ def test_filterpy_and_a_second_fmu_in_one_host(host, tmp_path):
         setup.fmus.append(twin)
         setup.links.append((plant, "u_applied", twin, "u"))
         setup.records += [(twin, "theta"), (twin, "alpha_meas")]
-    _compare(setup, host, tmp_path, 1000)
+    return setup
 
 
 def test_every_fmu_in_one_host(host, tmp_path):
@@ -264,12 +268,14 @@ def test_pythonfmu_exit_hook_is_replaced(host, tmp_path):
 
 
 @pytest.mark.skipif(not (shutil.which("valgrind") and __import__("os").environ.get("SLFM_VALGRIND")),
-                    reason="set SLFM_VALGRIND=1 to run it (about 30 s under valgrind)")
+                    reason="set SLFM_VALGRIND=1 to run it (about 90 s under valgrind)")
 def test_no_invalid_memory_access_at_exit(host, tmp_path):
     """Under valgrind, the only errors left are the dynamic linker's known
     false positives (strncmp in rpath handling): no invalid access from
-    pythonfmu's exit hook or from finalising after scipy's C++ statics."""
-    setup, _ = _plant_setup(tmp_path)
+    pythonfmu's exit hook or from finalising after scipy's C++ statics, with
+    two FMUs unloaded one by one."""
+    setup = _plant_and_second_fmu(tmp_path)
+    setup.unload_each = True
     csv, script = tmp_path / "vg.csv", tmp_path / "vg.txt"
     script.write_text(setup.script(20, csv))
     r = subprocess.run(["valgrind", "--error-limit=no", str(host), str(script)], capture_output=True, text=True,

@@ -23,8 +23,8 @@
  *     then sees an initialised interpreter and never finalises it itself (its
  *     worker-thread Py_Finalize segfaults with numpy loaded), and never
  *     finalising was seen to crash at exit inside scipy's bundled libgfortran;
- *   - register that handler again after every FMI call that may import
- *     extension modules (slfm_python_exit_late, from loader.c): exit handlers
+ *   - register that handler again after every FMI call, of any of our FMUs,
+ *     that may import extension modules (slfm_python_exit_late): exit handlers
  *     run last-registered first, and C++ extension modules (scipy's _uarray)
  *     register destructors of their static Python references when they are
  *     loaded.  Run after those, Py_Finalize frees objects a second time
@@ -73,9 +73,23 @@ static void finalize_at_exit(void)
     }
 }
 
+/* Called under the loader's lock after calls that may import modules.  Every
+ * FMU's loader has its own copy of this file, and only one of them owns the
+ * interpreter, so the handler goes through the first libslfm-pythonfmu-exit.so
+ * loaded (global symbols), which all copies share. */
 void slfm_python_exit_late(void)
 {
-    if (owned && !finalized) atexit(finalize_at_exit);
+    static int shared;
+    typedef void set_fn(void (*)(void));
+    typedef void late_fn(void);
+    if (owned && !shared) {
+        set_fn *set = (set_fn *)dlsym(RTLD_DEFAULT, "slfm_exit_hook_set");
+        if (set) set(finalize_at_exit);
+        shared = 1;
+    }
+    late_fn *late = (late_fn *)dlsym(RTLD_DEFAULT, "slfm_exit_late");
+    if (late) late();
+    else if (owned && !finalized) atexit(finalize_at_exit); /* an FMU built without the helper */
 }
 
 static void chomp(char *s)

@@ -16,4 +16,27 @@
  * interpreter it initialised itself, and ours never does (python_boot.c
  * initialises it first, or the host is a Python process).
  */
-__attribute__((visibility("default"))) void finalizePythonInterpreter(void) {}
+#include <stdlib.h>
+
+#define EXPORT __attribute__((visibility("default")))
+
+EXPORT void finalizePythonInterpreter(void) {}
+
+/*
+ * Its second use: being global, the first copy loaded is the one every FMU's
+ * loader finds by name, so it is where the loader that initialised the
+ * interpreter leaves its finalisation handler, and where every other FMU's
+ * loader re-registers that handler after a call that may have imported
+ * modules (python_boot.c says why the registration has to come late).
+ */
+static void (*exit_hook)(void);
+
+EXPORT void slfm_exit_hook_set(void (*fn)(void))
+{
+    if (!exit_hook) exit_hook = fn;
+}
+
+EXPORT void slfm_exit_late(void)
+{
+    if (exit_hook) atexit(exit_hook);
+}
