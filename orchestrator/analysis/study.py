@@ -647,6 +647,14 @@ def ablations(out_dir: Path, quiet: bool = True) -> str:
     return text
 
 
+def _sensing_clause(ekf: RunMetrics, ideal: RunMetrics) -> str:
+    diff = max(abs(a["error_pct"] - b["error_pct"]) for a, b in zip(ekf.contacts, ideal.contacts, strict=False))
+    if diff < 0.5:
+        return (f" (within {diff:.2f} percentage points: the error left is the loop's and the analytic model's, "
+                "not the force estimate's)")
+    return f" (up to {diff:.2f} percentage points apart)"
+
+
 def _ablation_reading(runs: dict, est: list) -> str:
     on, off = runs["fast on"], runs["fast off"]
     a_on, a_off = runs["adapt on off-nominal"], runs["adapt off off-nominal"]
@@ -669,7 +677,8 @@ def _ablation_reading(runs: dict, est: list) -> str:
             same = all(abs(a["f"] - b["f"]) < 1e-9 for a, b in zip(ekf.contacts, rls.contacts))
             txt.append(f"{sc}: steady force error " + ", ".join(f"{c['error_pct']:+.2f} %" for c in ekf.contacts) +
                        f" with the EKF estimate ({'identical' if same else 'NOT identical'} with the RLSE run), " +
-                       ", ".join(f"{c['error_pct']:+.2f} %" for c in ideal.contacts) + " with ideal sensing.")
+                       ", ".join(f"{c['error_pct']:+.2f} %" for c in ideal.contacts) + " with ideal sensing"
+                       + _sensing_clause(ekf, ideal) + ".")
     return " ".join(txt)
 
 
