@@ -108,3 +108,13 @@ def test_sensitivity_table_and_reading():
     assert "t_a = 0.333 s" in lines[4]
     text = S._sensitivity_reading(sens)
     assert "does not fall" in text and "depends on the timing" in text
+
+
+def test_ablation_reading_formats():
+    runs = {k: _fake(k) for k in ("fast on", "fast off", "adapt off nominal", "adapt on off-nominal",
+                                  "adapt off off-nominal")}
+    runs["fast off"].residual_vibration = 9e-4
+    est = [(sc, name, name == "ideal", _fake(name, contacts=[CONTACT, CONTACT]))
+           for sc in ("paper_soft", "paper_stiff") for name in ("ekf", "rls", "ideal")]
+    text = S._ablation_reading(runs, est)
+    assert "x3.0" in text and "identical with the RLSE run" in text and "within 0.00 percentage points" in text
