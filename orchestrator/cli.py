@@ -137,12 +137,11 @@ def main(argv: list[str] | None = None) -> int:
 def _exit_now(rc: int) -> None:
     """Leave without interpreter teardown once every result file is closed.
 
-    After many pythonfmu instances were created and freed in one process, the
-    teardown of the embedded objects intermittently aborts the process with
-    glibc heap-corruption reports (``corrupted double-linked list``; the rate
-    grows with the number of instantiations; pythonfmu issue #228 reports the
-    same symptom).  That would turn a finished run into exit status 134.
-    SLFM_FULL_EXIT=1 restores the normal exit, to reproduce it."""
+    FMUs built before the loader's exit-time fix (commit add1cc8) aborted the
+    teardown of a process that had created and freed many pythonfmu instances
+    (glibc ``corrupted double-linked list``, see docs/orchestrator.md).  An FMU's
+    exit-time bug must not turn a finished run into exit status 134.
+    SLFM_FULL_EXIT=1 restores the normal exit."""
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(rc)
