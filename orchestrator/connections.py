@@ -59,6 +59,21 @@ class Port:
     connected: list[tuple[VarInfo, int, str]] = field(default_factory=list)
 
 
+def _number(start) -> float:
+    """A start value as the float the value buffer holds (modelDescription
+    starts may arrive as strings, Booleans as 'true'/'false')."""
+    if start is None:
+        return 0.0
+    if isinstance(start, str):
+        if start.strip().lower() in ("true", "false"):
+            return 1.0 if start.strip().lower() == "true" else 0.0
+        try:
+            return float(start)
+        except ValueError:
+            return 0.0
+    return float(start)
+
+
 class Bus:
     def __init__(self, wiring: Wiring):
         exp = wiring.scenario.experiment
@@ -108,7 +123,7 @@ class Bus:
                 if v.causality == "input" and v.name not in driven and v.type != "String":
                     const_slot[(c, v.name)] = n
                     start = starts.get(v.name, v.start)
-                    const_values.append(float(start) if start is not None else 0.0)
+                    const_values.append(_number(start))
                     n += 1
         self.n = n
         self.out = np.zeros(max(n, 1))
@@ -130,7 +145,7 @@ class Bus:
         self.ports: list[Port] = []
         lo = 0
         for i, c in enumerate(order):
-            p, lo = self._port(i, comps[c], lo, const_slot)
+            p, lo = self._port(i, comps[c], lo)
             self.ports.append(p)
         self.out_c = (ctypes.c_double * len(self.out)).from_buffer(self.out)
         self.inp_c = (ctypes.c_double * len(self.inp)).from_buffer(self.inp)
@@ -148,7 +163,7 @@ class Bus:
                     return self.slot[("src", f"{comp}.{v.name}")]
         return self._const_slot[(comp, v.name)]
 
-    def _port(self, i: int, cw: CompWiring, lo: int, const_slot) -> tuple[Port, int]:
+    def _port(self, i: int, cw: CompWiring, lo: int) -> tuple[Port, int]:
         p = Port(cw.name, i)
         # start values first: a constant source on the same input overrides its start
         p.constants = [(v.type, v.vr, val) for v, val, _ in cw.start]

@@ -214,3 +214,15 @@ def test_swap_then_run_with_params(tmp_path, test_fmus, capsys):
     assert meta["components"]["src"]["model_name"] == "UnitDelay"
     assert meta["components"]["g"]["parameters"]["k"] == 0.5
     assert (tmp_path / "o" / "scenario.csv").read_text().splitlines()[1] == "0.0,2.0"
+
+
+def test_integer_parameter_given_a_fraction(tmp_path, test_fmus, capsys):
+    text = chain() + '\n[components.f]\nfmu = "@FaultInjector@"\nparameters = { mode = 2.5 }\n'
+    bad(capsys, "check", make(tmp_path, test_fmus, text),
+        expect=["components.f.parameters.mode", "= 2.5", "is Integer; expected a whole number"])
+
+
+def test_run_prints_a_summary(tmp_path, test_fmus, capsys):
+    rc, out, err = cli(capsys, "run", make(tmp_path, test_fmus, chain()), "--out", tmp_path / "o")
+    assert rc == 0, err
+    assert "10 steps" in out and "11 rows" in out and str(tmp_path / "o" / "scenario.csv") in out

@@ -89,3 +89,13 @@ def test_swap_in_the_native_plant(plant_fmu):
     assert c.status == "ok", c.error
     assert c.columns == py.columns
     np.testing.assert_allclose(c.data["plant.theta"], py.data["plant.theta"], atol=1e-9)
+
+
+def test_a_parameter_the_fmu_refuses_fails_in_initialisation(plant_fmu, tmp_path, capsys):
+    rc = main(["run", str(SCENARIO), "--param", "plant.l=-1", "--out", str(tmp_path), "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 1 and "\n" not in err
+    assert "FMU plant: fmi2ExitInitializationMode returned fmi2Error" in err and "l = -1.0" in err, err
+    meta = json.loads((tmp_path / "plant_pulse.json").read_text())
+    assert meta["status"] == "failed" and meta["rows"] == 0
+    assert (tmp_path / "plant_pulse.csv").read_text().startswith("time,plant.theta,")
