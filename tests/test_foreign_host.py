@@ -261,7 +261,7 @@ def test_pythonfmu_exit_hook_is_replaced(host, tmp_path):
     components/native/pythonfmu_exit.c) binds to our no-op, in the C host."""
     setup, _ = _plant_setup(tmp_path)
     env = dict(CLEAN_ENV, LD_DEBUG="bindings")  # the dynamic linker's own report, nothing for the FMU
-    r, statuses, _ = setup.run_host(host, 2, tmp_path, env=env)
+    r, _, _ = setup.run_host(host, 2, tmp_path, env=env)
     assert r.returncode == 0, _ok(r)
     lines = [ln for ln in r.stderr.splitlines() if "`finalizePythonInterpreter'" in ln]
     assert lines and all("libslfm-pythonfmu-exit.so" in ln.split(" to ")[1] for ln in lines), lines
