@@ -58,6 +58,7 @@ class Outcome:
     steps_done: int = 0
     parameters: dict = field(default_factory=dict)
     fmu_log: dict = field(default_factory=dict)
+    interrupted: bool = False
 
 
 class _Fail(Exception):
@@ -67,8 +68,9 @@ class _Fail(Exception):
 
 
 def simulate(wiring: Wiring, observers: list[Observer] | None = None, chunk: int = CHUNK) -> tuple[Outcome, Recorder, Bus]:
-    """Run the wired scenario; never raises for an FMU failure (status
-    "failed" in the outcome), always terminates and frees every FMU."""
+    """Run the wired scenario; never raises for an FMU failure or Ctrl-C
+    (status "failed" in the outcome, ``interrupted`` for Ctrl-C), always
+    terminates and frees every FMU."""
     exp = wiring.scenario.experiment
     bus = Bus(wiring)
     columns = [f"{c}.{v.name}" for c, v in wiring.record]
@@ -113,8 +115,9 @@ def simulate(wiring: Wiring, observers: list[Observer] | None = None, chunk: int
     except RunFailure as exc:
         outcome.status, outcome.error = "failed", str(exc)
     except KeyboardInterrupt:
-        outcome.status, outcome.error = "failed", "interrupted"
-        raise
+        # the caller writes what was recorded, then re-raises
+        t = grid_time(exp.start, exp.step, outcome.steps_done)
+        outcome.status, outcome.error, outcome.interrupted = "failed", f"interrupted at t = {t!r} s", True
     finally:
         for s in slaves.values():
             if s.log:

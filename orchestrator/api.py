@@ -120,4 +120,6 @@ def run_scenario(path_or_scenario, overrides: dict | None = None, out_dir=None, 
     meta["wall_time_s"] = time.perf_counter() - t_wall
     if out_dir is not None:
         result.files = write(Path(out_dir), sc.name, result)
+    if outcome.interrupted:
+        raise KeyboardInterrupt(outcome.error)
     return result

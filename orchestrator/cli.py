@@ -142,6 +142,9 @@ def _exit_now(rc: int) -> None:
     (glibc ``corrupted double-linked list``, see docs/orchestrator.md).  An FMU's
     exit-time bug must not turn a finished run into exit status 134.
     SLFM_FULL_EXIT=1 restores the normal exit."""
+    from orchestrator.slave import Extracted
+
+    Extracted.remove_all()  # os._exit skips atexit handlers
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(rc)

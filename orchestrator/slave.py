@@ -9,6 +9,7 @@ the returned status itself.
 """
 from __future__ import annotations
 
+import atexit
 import ctypes
 import shutil
 from collections import deque
@@ -36,21 +37,35 @@ class FmuCallError(RuntimeError):
 
 
 class Extracted:
-    """An FMU unzipped once per run, shared by every instance of it."""
+    """FMUs unzipped once per process, shared by every instance and every run.
 
-    def __init__(self):
-        self._dirs: dict[Path, str] = {}
+    Extracting per run would load a fresh copy of the FMU's libraries each
+    time (our loader pins itself, so copies accumulate over a parameter
+    study), and pythonfmu's embedded package would stay in ``sys.modules``
+    with its ``__path__`` in a deleted directory, so a lazy import inside a
+    block would fail from the second run on.  The directories go at exit."""
+
+    _dirs: dict[tuple[Path, int, int], str] = {}
 
     def get(self, path: Path) -> str:
         path = Path(path).resolve()
-        if path not in self._dirs:
-            self._dirs[path] = extract(str(path))
-        return self._dirs[path]
+        st = path.stat()
+        key = (path, st.st_mtime_ns, st.st_size)  # a rebuilt FMU is a new FMU
+        if key not in Extracted._dirs:
+            Extracted._dirs[key] = extract(str(path))
+        return Extracted._dirs[key]
 
     def cleanup(self) -> None:
-        for d in self._dirs.values():
+        """Kept for the callers' symmetry: the directories outlive a run (see above)."""
+
+    @staticmethod
+    def remove_all() -> None:
+        for d in Extracted._dirs.values():
             shutil.rmtree(d, ignore_errors=True)
-        self._dirs.clear()
+        Extracted._dirs.clear()
+
+
+atexit.register(Extracted.remove_all)
 
 
 # fmpy's varargs-formatting logger proxy is one global in its C helper: it

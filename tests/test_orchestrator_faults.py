@@ -114,3 +114,18 @@ def test_a_later_run_in_the_same_process_is_clean(tmp_path, test_fmus):
     good = run_scenario(write_scenario(tmp_path, test_fmus, FAULT.format(ordering="jacobi", mode=0), name="b.toml"))
     assert bad.status == "failed" and good.status == "ok"
     assert len(good.data) == 11
+
+
+def test_ctrl_c_writes_what_was_recorded(tmp_path, test_fmus, closes):
+    from orchestrator.observers import Observer
+
+    class Interrupt(Observer):
+        def advanced(self, k, t):
+            raise KeyboardInterrupt
+
+    text = FAULT.format(ordering="jacobi", mode=0).replace("stop = 0.01", "stop = 3.0")
+    with pytest.raises(KeyboardInterrupt):
+        run_scenario(write_scenario(tmp_path, test_fmus, text), out_dir=tmp_path / "o", observers=[Interrupt()])
+    meta = json.loads((tmp_path / "o" / "scenario.json").read_text())
+    assert meta["status"] == "failed" and meta["error"] == "interrupted at t = 1.0 s"
+    assert meta["rows"] == 1001 and len(closes) == 3
