@@ -137,9 +137,9 @@ class _Reader:
         return obj
 
     def keys(self, table: dict, key: str, allowed, required=()) -> None:
-        for k in table:
+        for k, v in table.items():
             if k not in allowed:
-                raise self.err(f"{key}.{k}" if key else k, table[k],
+                raise self.err(f"{key}.{k}" if key else k, v,
                                f"unknown key{suggest(k, allowed)} (allowed: {', '.join(allowed)})")
         for k in required:
             if k not in table:
@@ -264,7 +264,7 @@ def _values(r: _Reader, t: dict, key: str) -> dict[str, Value]:
     out = {}
     for name, raw in r.table(t, key).items():
         k = f"{key}.{name}"
-        if isinstance(raw, bool) or isinstance(raw, int):
+        if isinstance(raw, (bool, int)):
             out[name] = Value(raw, None, k, raw)
         elif isinstance(raw, float):
             if not math.isfinite(raw):

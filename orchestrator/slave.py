@@ -14,6 +14,7 @@ import ctypes
 import shutil
 from collections import deque
 from pathlib import Path
+from typing import ClassVar
 
 from fmpy import extract
 from fmpy.fmi2 import (
@@ -45,7 +46,7 @@ class Extracted:
     with its ``__path__`` in a deleted directory, so a lazy import inside a
     block would fail from the second run on.  The directories go at exit."""
 
-    _dirs: dict[tuple[Path, int, int], str] = {}
+    _dirs: ClassVar[dict[tuple[Path, int, int], str]] = {}
 
     def get(self, path: Path) -> str:
         path = Path(path).resolve()

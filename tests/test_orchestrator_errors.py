@@ -15,7 +15,7 @@ def cli(capsys, *argv):
 
 
 def bad(capsys, *argv, expect: list[str]):
-    rc, out, err = cli(capsys, *argv)
+    rc, _, err = cli(capsys, *argv)
     lines = err.strip().splitlines()
     assert rc == 2, err
     assert len(lines) == 1 and "Traceback" not in err, err
@@ -206,7 +206,7 @@ def test_swap_wrong_unit(tmp_path, test_fmus, plant_fmu, capsys):
 
 def test_swap_then_run_with_params(tmp_path, test_fmus, capsys):
     sc = make(tmp_path, test_fmus, SWAP.format(params="parameters = { k = 2.0 }"))
-    rc, out, err = cli(capsys, "run", sc, "--fmu", f"src={test_fmus['UnitDelay']}", "--param", "src.y0=4",
+    rc, _, err = cli(capsys, "run", sc, "--fmu", f"src={test_fmus['UnitDelay']}", "--param", "src.y0=4",
                        "--param", "g.k=0.5", "--out", tmp_path / "o", "--quiet")
     assert rc == 0, err
     import json

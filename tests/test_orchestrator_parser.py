@@ -7,7 +7,7 @@ import math
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from orchestrator.scenario import ScenarioError, grid_steps, parse_scenario, parse_cli_value
+from orchestrator.scenario import ScenarioError, grid_steps, parse_cli_value, parse_scenario
 from orchestrator.units import SCENARIO_UNITS, parse_quantity
 
 

@@ -24,7 +24,7 @@ def pulse_run(plant_fmu, tmp_path_factory):
     out = tmp_path_factory.mktemp("pulse")
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     r = subprocess.run([sys.executable, "-m", "orchestrator.cli", "run", str(SCENARIO), "--out", str(out), "--quiet"],
-                       capture_output=True, text=True, cwd=ROOT, env=env, timeout=300)
+                       capture_output=True, text=True, cwd=ROOT, env=env, timeout=300, check=False)
     return r, out
 
 
