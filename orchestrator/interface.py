@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import zipfile
 from dataclasses import dataclass, field
+from fnmatch import fnmatchcase
 from pathlib import Path
 from typing import Any
 
@@ -146,20 +147,30 @@ def wire(sc: Scenario, infos: dict[str, FmuInfo] | None = None) -> Wiring:
     seen = set()
     for i, (comp, var) in enumerate(sc.record.patterns):
         key = f"record.variables[{i}]"
-        targets = list(comps) if comp == "*" else [comp]
+        pattern = f"{comp}.{var}"
+        targets = [c for c in comps if fnmatchcase(c, comp)] if _is_glob(comp) else [comp]
+        found = []
         for c in targets:
-            if var == "*":
-                vs = [infos[c].vars[n] for n in infos[c].outputs()]
+            if _is_glob(var):
+                # a wildcard selects outputs: inputs are recorded by name
+                found += [(c, infos[c].vars[n]) for n in infos[c].outputs() if fnmatchcase(n, var)]
+            elif _is_glob(comp):
+                if var in infos[c].vars and infos[c].vars[var].causality in ("output", "input"):
+                    found.append((c, infos[c].vars[var]))
             else:
-                vs = [chk.var(c, var, key, f"{comp}.{var}", ("output", "input"), "an output or an input")]
-            for v in vs:
-                if v.type == "String":
-                    raise ScenarioError(sc.path, key, f"{c}.{v.name}", "String variables cannot be recorded")
-                if (c, v.name) not in seen:
-                    seen.add((c, v.name))
-                    record.append((c, v))
-                    if v.causality == "output":
-                        needed[c][v.name] = v
+                found.append((c, chk.var(c, var, key, pattern, ("output", "input"), "an output or an input")))
+        if not found:
+            raise ScenarioError(sc.path, key, pattern, "matches no output" + (
+                f" (components: {', '.join(comps)})" if _is_glob(comp) else
+                f" of {comp}{suggest(var, infos[comp].outputs())}"))
+        for c, v in found:
+            if v.type == "String":
+                raise ScenarioError(sc.path, key, f"{c}.{v.name}", "String variables cannot be recorded")
+            if (c, v.name) not in seen:
+                seen.add((c, v.name))
+                record.append((c, v))
+                if v.causality == "output":
+                    needed[c][v.name] = v
     for name, cw in comps.items():
         cw.outputs = list(needed[name].values())
     order = gauss_seidel_order(sc, comps)
@@ -258,6 +269,10 @@ def _hint(name: str, pool: list[str], what: str) -> str:
     kinds = what.split(" ", 1)[1] + "s" if " " in what else what
     shown = ", ".join(pool[:12]) + (", ..." if len(pool) > 12 else "")
     return f" ({kinds}: {shown})"
+
+
+def _is_glob(text: str) -> bool:
+    return any(ch in text for ch in "*?[")
 
 
 def _article(causality: str) -> str:

@@ -461,7 +461,7 @@ def _check_names(r: _Reader, sc: Scenario) -> None:
             raise r.err(s.key, s.type, f"input driven twice: already driven by {drivers[s.target]}")
         drivers[s.target] = s.key
     for i, (comp, var) in enumerate(sc.record.patterns):
-        if comp != "*":
+        if not any(ch in comp for ch in "*?["):
             known(comp, f"record.variables[{i}]", f"{comp}.{var}")
 
 

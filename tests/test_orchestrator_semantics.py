@@ -194,3 +194,17 @@ def test_seed_and_integer_connection(test_fmus, tmp_path):
 def test_param_override(test_fmus, tmp_path, override):
     r = run_scenario(write_scenario(tmp_path, test_fmus, chain()), override)
     assert r.data["g1.y"][0] == 5.0 and r.meta["components"]["g1"]["parameters"]["k"] == 5.0
+
+
+def test_record_patterns(test_fmus, tmp_path):
+    text = chain().replace('variables = ["integ.y", "g1.y", "g2.y"]', 'variables = ["g*.y", "*.steps", "g1.u", "integ.*"]')
+    r = run_scenario(write_scenario(tmp_path, test_fmus, text))
+    assert r.columns == ["time", "g1.y", "g2.y", "integ.steps", "g1.u", "integ.y"]
+
+
+def test_record_pattern_matching_nothing(test_fmus, tmp_path):
+    from orchestrator.scenario import ScenarioError
+
+    text = chain().replace('variables = ["integ.y", "g1.y", "g2.y"]', 'variables = ["g*.zz*"]')
+    with pytest.raises(ScenarioError, match=r"record.variables\[0\] = 'g\*.zz\*': matches no output"):
+        run_scenario(write_scenario(tmp_path, test_fmus, text))
