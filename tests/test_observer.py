@@ -195,7 +195,7 @@ def test_fast_path_is_filterpys_predict_and_update(plant_runs):
     window it gives what filterpy's own predict() and update() give, to rounding, in every
     attribute of the filter, and the same environment estimates."""
     rec = plant_runs[20.0]
-    kw = dict(env_estimator=1, theta_0=rec["theta_meas"][0], alpha_0=rec["alpha_meas"][0])
+    kw = {"env_estimator": 1, "theta_0": rec["theta_meas"][0], "alpha_0": rec["alpha_meas"][0]}
     fast, ref = ObserverModel(Physical(), **kw), ObserverModel(Physical(), reference=True, **kw)
     assert isinstance(fast.ekf, ExtendedKalmanFilter)
     worst = 0.0

@@ -87,6 +87,7 @@ from __future__ import annotations
 
 import bisect
 import dataclasses
+import itertools
 import math
 
 import numpy as np
@@ -102,7 +103,7 @@ _EKF_STATE = ("x", "P", "F", "Q", "R", "K", "y", "S", "SI", "z", "x_prior", "P_p
 # shares of the friction slope lambda_v sech^2 moved into the exact linear part (module doc)
 FRICTION_SLOPES = (1.0, 0.6, 0.3, 0.1, 0.0)
 # FRICTION_SLOPES is decreasing; bisecting its negated midpoints finds the closest share
-_SLOPE_MIDPOINTS = [-(a + b) / 2 for a, b in zip(FRICTION_SLOPES, FRICTION_SLOPES[1:])]
+_SLOPE_MIDPOINTS = [-(a + b) / 2 for a, b in itertools.pairwise(FRICTION_SLOPES)]
 
 
 def corrected_model(p: Physical, static_correction: bool) -> tuple[OneMode, float]:
@@ -345,16 +346,16 @@ class ObserverModel:
     def _propagate(self, v: list[float], u: float, plan: _Plan) -> tuple[np.ndarray, np.ndarray]:
         F = None
         for i in range(plan.n):
-            if i:
-                v = v_new.tolist()
             if self._has_friction:  # the share nearest sech^2(lambda_v theta')
                 t = math.tanh(self.lam * v[0])
                 scheme = plan.schemes[bisect.bisect_left(_SLOPE_MIDPOINTS, t * t - 1.0)]
             else:
                 scheme = plan.schemes[-1]
-            v_new, Fs = scheme(v, u)
-            F = Fs if F is None else Fs @ F
-        return v_new, F
+            x, Fs = scheme(v, u)
+            F = Fs if F is None else np.dot(Fs, F)
+            if i + 1 < plan.n:
+                v = x.tolist()
+        return x, F
 
     def transition(self, v: np.ndarray, u: float, h: float) -> tuple[np.ndarray, np.ndarray]:
         """The discrete map over ``h`` and its Jacobian ``F``."""
