@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 SOURCES := $(shell find components -name '*.py' -o -name '*.c' -o -name '*.h' | grep -v __pycache__)
 
-.PHONY: all venv fmus demo test lint bench clean
+.PHONY: all venv fmus demo study test lint bench clean
 
 all: demo
 
@@ -27,6 +27,9 @@ fmus: fmus/.built
 demo: fmus
 	$(BIN)/slfm demo
 
+study: fmus
+	$(BIN)/slfm study
+
 test: fmus
 	$(BIN)/python -m pytest -q
 
@@ -34,7 +37,10 @@ lint: $(STAMP)
 	$(BIN)/ruff check components orchestrator tests benchmarks
 
 bench: fmus
+	$(BIN)/python benchmarks/paper_speed.py
+	$(BIN)/python benchmarks/master_overhead.py
+	$(BIN)/python benchmarks/block_steps.py
 	$(BIN)/python benchmarks/plant_step.py
 
 clean:
-	rm -rf fmus/*.fmu fmus/.built results build *.egg-info
+	rm -rf fmus/*.fmu fmus/native fmus/.built results build *.egg-info
