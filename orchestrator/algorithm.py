@@ -135,10 +135,13 @@ def simulate(wiring: Wiring, observers: list[Observer] | None = None, chunk: int
 
 def _initialise(wiring: Wiring, bus: Bus, slaves: dict[str, Slave]) -> None:
     exp = wiring.scenario.experiment
+    # the last step ends at t_0 + n*h, which may exceed the written stop time in
+    # its last bit: an FMU that enforces its stop time must not refuse it
+    stop = max(exp.stop, grid_time(exp.start, exp.step, exp.n_steps))
     for port in bus.ports:
         s, cw = slaves[port.name], wiring.comps[port.name]
         _set_grouped(s, [(v.type, v.vr, val) for v, val, _ in cw.parameters])
-        s.setup(exp.start, exp.stop)
+        s.setup(exp.start, stop)
         s.enter_init()
         _set_grouped(s, port.constants)
     out = bus.out
