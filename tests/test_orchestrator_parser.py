@@ -88,3 +88,28 @@ def test_arbitrary_text_never_crashes_the_parser(text, tmp_path_factory):
         parse_scenario(text, path)
     except ScenarioError:
         pass
+
+
+# -- sources sampled on the grid agree with a direct reading of their definition ------
+@settings(max_examples=200, deadline=None)
+@given(times=st.lists(st.integers(0, 200), min_size=1, max_size=8).map(sorted),
+       data=st.data(), n=st.integers(1, 300), linear=st.booleans())
+def test_table_sources_match_their_definition(times, data, n, linear):
+    import numpy as np
+
+    from orchestrator.scenario import Source
+    from orchestrator.signals import sample, time_grid
+
+    h = 1e-3
+    tt = [k * h for k in times]                 # breakpoints on grid points, as written in files
+    vals = data.draw(st.lists(st.floats(-1e3, 1e3), min_size=len(tt), max_size=len(tt)))
+    src = Source(("a", "u"), "table", "k", times=tt, values=vals, interpolation="linear" if linear else "previous")
+    t = time_grid(0.0, h, n)
+    got = sample(src, t, h)
+    for k, tk in enumerate(t):
+        if linear:
+            want = float(np.interp(tk, tt, vals))
+        else:
+            idx = [i for i, b in enumerate(times) if b <= k]   # breakpoints at or before step k
+            want = vals[idx[-1]] if idx else vals[0]
+        assert got[k] == want
