@@ -390,19 +390,23 @@ class ObserverModel:
     def _fast_predict_update(self, plan: _Plan, u: float, z0: float, z1: float) -> None:
         """filterpy's ``predict()`` then ``update(z, H)`` for our constant ``H``, leaving the
         filter's attributes as those would (module doc: why, and what differs)."""
-        ekf, dot = self.ekf, np.dot  # np.dot: less call overhead than @ on these small arrays
+        ekf, dot, array = self.ekf, np.dot, np.array  # np.dot: less call overhead than @ here
         v, F = self._propagate(ekf.x.ravel().tolist(), u, plan)
         x = v.reshape(5, 1)
         P = dot(dot(F, ekf.P), F.T) + plan.Q
         ekf.F, ekf.x_prior, ekf.P_prior = F, x, P
-        S = P[1::2, 1::2] + ekf.R          # H P H^T + R
-        s00, s01, s10, s11 = S.ravel().tolist()
+        # H P H^T + R and z - H x with H selecting entries 1 and 3, as floats (small arrays are
+        # built flat and reshaped: a nested list costs numpy three times as much)
+        r00, r01, r10, r11 = ekf.R.ravel().tolist()
+        s00, s01 = P.item(6) + r00, P.item(8) + r01
+        s10, s11 = P.item(16) + r10, P.item(18) + r11
+        S = array([s00, s01, s10, s11]).reshape(2, 2)
         det = s00 * s11 - s01 * s10
-        SI = np.array([[s11 / det, -s01 / det], [-s10 / det, s00 / det]])
+        SI = array([s11 / det, -s01 / det, -s10 / det, s00 / det]).reshape(2, 2)
         PHT = P[:, 1::2]                   # P H^T
         K = dot(PHT, SI)
-        z = np.array([[z0], [z1]])
-        y = z - x[1::2]                    # z - H x
+        z = array([z0, z1]).reshape(2, 1)
+        y = array([z0 - v.item(1), z1 - v.item(3)]).reshape(2, 1)
         x = x + dot(K, y)
         P = P - dot(K, PHT.T)              # (I - K H) P: the Joseph form's value for the optimal K
         # that form leaves rounding's antisymmetric part undamped (it grew to the size of P
