@@ -80,10 +80,11 @@ def test_param_override_changes_the_run(plant_fmu, tmp_path):
 NATIVE = ROOT / "fmus" / "native" / "FlexibleLinkPlant.fmu"
 
 
-@pytest.mark.skipif(not NATIVE.is_file(), reason="no native plant FMU built")
 def test_swap_in_the_native_plant(plant_fmu):
     from orchestrator.api import run_scenario
 
+    if not NATIVE.is_file():  # checked after plant_fmu has built whatever the builder builds
+        pytest.skip("no native plant FMU built")
     py = run_scenario(SCENARIO)
     c = run_scenario(SCENARIO, fmu={"plant": NATIVE})
     assert c.status == "ok", c.error
