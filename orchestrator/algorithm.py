@@ -84,7 +84,10 @@ def simulate(wiring: Wiring, observers: list[Observer] | None = None, chunk: int
         try:
             for name in wiring.order:
                 cw = wiring.comps[name]
-                s = Slave(name, cw.info, extracted.get(cw.info.path))
+                try:
+                    s = Slave(name, cw.info, extracted.get(cw.info.path))
+                except Exception as exc:  # noqa: BLE001 - fmpy raises plain Exception for an unloadable library
+                    raise RunFailure(f"FMU {name} ({cw.info.path.name}): cannot load: {exc}") from None
                 slaves[name] = s
                 s.instantiate()
             _initialise(wiring, bus, slaves)

@@ -60,6 +60,7 @@ def read_fmu(path: Path, scenario_file=None, key: str | None = None) -> FmuInfo:
         raise ScenarioError(where, key, str(path), f"not a readable FMU: {exc}") from None
     if md.fmiVersion != "2.0" or md.coSimulation is None:
         raise ScenarioError(where, key, str(path), f"not an FMI 2.0 co-simulation FMU (fmiVersion {md.fmiVersion})")
+    _check_binary(path, md.coSimulation.modelIdentifier, where, key)
     vars_ = {}
     for v in md.modelVariables:
         unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None)
@@ -67,6 +68,18 @@ def read_fmu(path: Path, scenario_file=None, key: str | None = None) -> FmuInfo:
         vars_[v.name] = VarInfo(v.name, v.valueReference, typ, v.causality, v.variability, unit or None,
                                 v.start, v.description or "")
     return FmuInfo(path, md.guid, md.modelName, md.coSimulation.modelIdentifier, md.description or "", vars_, md)
+
+
+def _check_binary(path: Path, model_identifier: str, where, key) -> None:
+    """The FMU must carry a binary this master can load (a vendor FMU may be Windows-only)."""
+    from fmpy import platform, sharedLibraryExtension
+
+    with zipfile.ZipFile(path) as zf:
+        names = zf.namelist()
+    want = f"binaries/{platform}/{model_identifier}{sharedLibraryExtension}"
+    if want not in names:
+        have = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2})
+        raise ScenarioError(where, key, str(path), f"has no {want} (binaries for: {', '.join(have) or 'none'})")
 
 
 # -- the resolved scenario -----------------------------------------------------------

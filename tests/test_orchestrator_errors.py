@@ -226,3 +226,16 @@ def test_run_prints_a_summary(tmp_path, test_fmus, capsys):
     rc, out, err = cli(capsys, "run", make(tmp_path, test_fmus, chain()), "--out", tmp_path / "o")
     assert rc == 0, err
     assert "10 steps" in out and "11 rows" in out and str(tmp_path / "o" / "scenario.csv") in out
+
+
+def test_fmu_without_a_binary_for_this_platform(tmp_path, test_fmus, capsys):
+    import zipfile
+
+    foreign = tmp_path / "Foreign.fmu"
+    with zipfile.ZipFile(test_fmus["Gain"]) as src, zipfile.ZipFile(foreign, "w") as dst:
+        for item in src.infolist():
+            name = item.filename.replace("binaries/linux64/", "binaries/win64/")
+            dst.writestr(name, src.read(item.filename))
+    sc = make(tmp_path, test_fmus, chain())
+    bad(capsys, "check", sc, "--fmu", f"g1={foreign}",
+        expect=["--fmu", str(foreign), "has no binaries/linux64/Gain.so", "binaries for: win64"])
