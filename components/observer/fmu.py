@@ -27,7 +27,7 @@ class ForceObserver(SlfmSlave):
               "the environment estimators skip samples where the tip leaves the wall faster than this"),
         param("rls_lag", 0.005, "s", "lag of f_e_hat behind the tip, compensated in the RLS regressor"),
         param("t_release", 0.05, "s", "contact ends after |f_e_hat| stayed below f_threshold_off this long"),
-        param("max_substep", 1e-3, "s", "longest RK4 substep of the prediction"),
+        param("max_substep", 1e-3, "s", "longest substep of the prediction (Lawson RK4)"),
         inp("u", 0.0, "V", "motor voltage applied over the step (the plant's u_applied)"),
         inp("theta_meas", 0.0, "rad", "encoder reading of theta at the end of the step"),
         inp("alpha_meas", 0.0, "rad", "strain-gauge reading of alpha at the end of the step"),
