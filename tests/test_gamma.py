@@ -34,3 +34,17 @@ def test_input_gain_shrinks_as_gamma_grows():
     gains = [input_gain(g, p, 3) for g in (0.0, 0.3, 0.5, 0.7)]
     assert all(a > b > 0 for a, b in zip(gains, gains[1:]))
     assert input_gain(0.0, p, 1) == pytest.approx(one_mode(p).K_u(0.0), rel=1e-9)
+
+
+def test_ttarc_warns_beyond_the_n_mode_limit_and_reports_it(driver):
+    from conftest import fmu_file
+
+    path = fmu_file("TTARC")
+    ok = driver(path, instance="g05", Gamma=0.5)
+    assert ok.get("Gamma_star_N") == pytest.approx(gamma_star(Physical(), 3), abs=1e-8)
+    assert not any(status == 1 for status, _ in ok.log)
+    risky = driver(path, instance="g08", Gamma=0.8)  # accepted: below the one-mode 0.879
+    warnings = [m for status, m in risky.log if status == 1]
+    assert warnings and "0.7228" in warnings[0] and "Gamma = 0.8" in warnings[0]
+    off = driver(path, instance="g08off", Gamma=0.8, n_modes_check=0)
+    assert off.get("Gamma_star_N") == 0.0 and not off.log

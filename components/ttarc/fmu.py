@@ -7,7 +7,10 @@ hold over [t, t+h], and the estimates then advance by one Euler step.
 """
 from __future__ import annotations
 
+from pythonfmu.enums import Fmi2Status
+
 from ..fmi.base import SlfmSlave, inp, out, param
+from ..zeros import gamma_star
 from ..params import PHYSICAL, Physical
 from .model import PARAM_NAMES, Gains, TTARCModel
 
@@ -48,6 +51,9 @@ class TTARC(SlfmSlave):
         param("theta_uncertainty", _G.theta_uncertainty, "1",
               "relative uncertainty of each nominal zeta_k, sets the projection bounds"),
         param("d_max", _G.d_max, "rad/s2", "projection bound of |d_hat|"),
+        param("n_modes_check", 3, None,
+              "modes of the nominal beam whose zeros of u -> y_G are checked against Gamma (0: no check)",
+              type=int),
         *[param(f"gamma_{name}", rate, unit_rate, f"adaptation rate of {name}_hat (0: frozen)")
           for (name, (_, unit_rate, _d)), rate in zip(ESTIMATES.items(), _G.rates)],
         inp("y_r", 0.0, "rad", "reference of y_G"),
@@ -68,6 +74,7 @@ class TTARC(SlfmSlave):
         *[out(f"{name}_hat", unit, f"estimate of the {desc}")
           for name, (unit, _r, desc) in ESTIMATES.items()],
         out("Gamma_star", "1", "critical Gamma l/(a1 phi_1e) of the nominal one-mode model"),
+        out("Gamma_star_N", "1", "critical Gamma of the nominal n_modes_check-mode beam (0 when not checked)"),
         out("K_f1", "1/s2", "fast feedback gain on alpha (before mu_f)"),
         out("K_f2", "1/s", "fast feedback gain on alpha' (before mu_f)"),
         out("saturated", None, "1 when the requested voltage exceeded u_max", start=0, type=int),
@@ -81,8 +88,27 @@ class TTARC(SlfmSlave):
                       d_max=self.d_max, rates=tuple(float(getattr(self, f"gamma_{n}")) for n in PARAM_NAMES))
         self.model = TTARCModel(phys, gains)
         self.Gamma_star = self.model.gamma_star
+        self._check_n_mode_zeros(phys)
         # u at the start, from the initial inputs; the estimates do not move yet
         self._publish(self.model.evaluate(*self._read())[0])
+
+    def _check_n_mode_zeros(self, phys: Physical) -> None:
+        """The one-mode Gamma* overstates the limit: with the beam's second
+        mode a zero pair of u -> y_G crosses into the right half plane
+        earlier (0.72 against 0.88 for the default link).  A Gamma between
+        the two is accepted, as the paper's model allows it, with a warning."""
+        n = int(self.n_modes_check)
+        if n < 0 or n > 5:
+            raise ValueError(f"parameter n_modes_check = {n!r} must be in 0..5 (0: no check)")
+        if n == 0:
+            self.Gamma_star_N = 0.0
+            return
+        self.Gamma_star_N = gamma_star(phys, n, hi=1.2 * self.Gamma_star, points=49)
+        if self.Gamma >= self.Gamma_star_N:
+            self.log(f"TTARC '{self.instance_name}': Gamma = {self.Gamma!r} is at or beyond the critical value "
+                     f"{self.Gamma_star_N:.4f} of the nominal {n}-mode beam (one-mode Gamma* = "
+                     f"{self.Gamma_star:.4f}): a zero of u -> y_G is in the right half plane, the zero "
+                     "dynamics are unstable", Fmi2Status.warning)
 
     def _read(self):
         return (self.y_r, self.dy_r, self.ddy_r, self.theta, self.dtheta, self.alpha, self.dalpha, self.f_e)
