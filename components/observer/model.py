@@ -412,6 +412,9 @@ class ObserverModel:
         # that form leaves rounding's antisymmetric part undamped (it grew to the size of P
         # within seconds in a test run): symmetrise
         P = 0.5 * (P + P.T)
+        # filterpy stores copies; here x_post is x, P_post is P, and F and x_prior are views of
+        # one product's result: no code of ours or filterpy's writes into these arrays (each
+        # step rebinds), and get_state copies each one
         ekf.S, ekf.SI, ekf.K, ekf.y, ekf.z = S, SI, K, y, z
         ekf.x = ekf.x_post = x
         ekf.P = ekf.P_post = P
