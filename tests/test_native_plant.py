@@ -315,3 +315,24 @@ def test_rollback_to_a_state_before_an_error_recovers(python_fmu, native_fmu, wh
         d.fmu.freeFMUstate(state)
     finally:
         d.close()
+
+
+def test_native_plant_swapped_into_paper_soft_agrees_over_the_whole_run(python_fmu, native_fmu):
+    """The swap the README shows, five FMUs in the loop, 14 s.  The encoder's
+    quantiser is off here: with it on, a 1e-13 rad difference can land theta
+    on the other side of a count boundary (a 1.5e-3 rad jump of theta_meas),
+    after which the two closed loops legitimately part (seen at 8.15 s)."""
+    from orchestrator.api import run_scenario
+
+    for m in ("Trajectory", "Impedance", "TTARC", "ForceObserver"):
+        fmu_file(m)
+    scenario = Path(__file__).resolve().parents[1] / "scenarios" / "paper_soft.toml"
+    param = {"plant.theta_resolution": 0.0}
+    a = run_scenario(scenario, param=param)
+    b = run_scenario(scenario, param=param, fmu={"plant": str(native_fmu)})
+    assert a.status == b.status == "ok"
+    for col in ("plant.theta", "plant.alpha", "plant.y"):
+        err = float(np.max(np.abs(a.data[col] - b.data[col])))
+        print(f"{col}: max |python - native| = {err:.2e} rad")
+        assert err < 1e-9
+    assert np.max(a.data["plant.f_e"]) > 0.1  # the run did touch the wall
