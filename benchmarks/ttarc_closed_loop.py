@@ -16,12 +16,12 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
+from test_ttarc_closed_loop import CTRL_MISMATCHED, PLANT_MISMATCHED, T_END, TRAJ, H, Run, closed_loop  # noqa: E402
+
 from components.observer.model import ObserverModel  # noqa: E402
 from components.params import Physical  # noqa: E402
 from components.plant.model import PlantModel  # noqa: E402
 from components.ttarc.model import Gains, TTARCModel  # noqa: E402
-from test_ttarc_closed_loop import (CTRL_MISMATCHED, H, PLANT_MISMATCHED, T_END, TRAJ, Run,  # noqa: E402
-                                    closed_loop)
 
 
 def observer_loop(gains: Gains = Gains(), seed: int = 0) -> Run:

@@ -80,7 +80,8 @@ def test_step_response_matches_the_closed_form(driver, path, B_d, h):
     d = driver(path, B_d=B_d)
     n = round(1.0 / h)
     # a moving y_d must not change the deviation: the filter acts on e = y_r - y_d only
-    traj = lambda t: (0.2 * math.sin(3 * t), 0.6 * math.cos(3 * t), -1.8 * math.sin(3 * t))
+    def traj(t):
+        return (0.2 * math.sin(3 * t), 0.6 * math.cos(3 * t), -1.8 * math.sin(3 * t))
     out = run(d, n, h, y_d=traj, f_e=lambda t, y: F)
     t = np.arange(n + 1) * h
     ref = np.array([traj(tt) for tt in t])
@@ -121,7 +122,8 @@ def test_signs_agree_with_the_steady_contact_oracle(driver, path, K_e, K_d):
 
 def test_fmu_state_restore_is_bit_identical(driver, path):
     d = driver(path, B_d=0.3)
-    force = lambda t, y: 0.2 + 0.1 * math.sin(20 * t)
+    def force(t, y):
+        return 0.2 + 0.1 * math.sin(20 * t)
     run(d, 100, 1e-3, f_e=force)
     s = d.fmu.getFMUstate()
     blob = d.fmu.serializeFMUstate(s)

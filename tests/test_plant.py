@@ -70,7 +70,7 @@ def test_integrator_matches_solve_ivp_on_a_voltage_pulse():
     # piecewise-constant voltage: integrate each constant piece in one call
     for t0, t1, u in ((0.0, 0.1, 0.0), (0.1, 0.3, 5.0), (0.3, 2.0, 0.0)):
         ts = grid[(grid > t0 + 1e-12) & (grid <= t1 + 1e-12)]
-        sol = solve_ivp(lambda t, xx: ref.rhs(xx, u), (t0, t1), x, method="DOP853",
+        sol = solve_ivp(lambda t, xx, u=u: ref.rhs(xx, u), (t0, t1), x, method="DOP853",
                         rtol=1e-10, atol=1e-13, t_eval=ts)
         for xs in sol.y.T:
             ref.x = xs
@@ -167,7 +167,7 @@ def test_contact_on_the_positive_side_is_the_mirror_image():
     p = Physical()
     below = PlantModel(p, 3, env_dir=-1, sensors=Sensors(0, 0, 0))
     above = PlantModel(p, 3, env_dir=+1, sensors=Sensors(0, 0, 0))
-    for k in range(1500):
+    for _k in range(1500):
         below.step(1e-3, -3.0, 20.0, -0.3)
         above.step(1e-3, +3.0, 20.0, +0.3)
         assert above.f_e <= 0.0

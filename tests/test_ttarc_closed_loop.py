@@ -10,7 +10,6 @@ t_k and the reference at t_k and returns u, which the plant holds over
 """
 from __future__ import annotations
 
-import math
 import xml.etree.ElementTree as ET
 import zipfile
 from dataclasses import dataclass
@@ -310,7 +309,7 @@ def test_fmu_parameters_reach_the_model(ttarc_fmu, driver):
     names = ("y_r", "dy_r", "ddy_r", "theta", "dtheta", "alpha", "dalpha", "f_e")
     rng = np.random.default_rng(3)
     x = np.zeros(8)
-    for k in range(300):
+    for _k in range(300):
         x = 0.97 * x + rng.normal(0, [0.01, 0.05, 0.3, 0.01, 0.05, 0.002, 0.03, 0.02])
         d.step(H, **dict(zip(names, x)))
         o = m.step(H, *x)

@@ -11,8 +11,17 @@ from hypothesis import strategies as st
 
 from components.onemode import one_mode
 from components.params import Physical
-from components.ttarc.model import (ID, IK_U, K_U_FLOOR, PARAM_NAMES, Gains, TTARCModel, fast_gains,
-                                    nominal_parameters, parameter_bounds)
+from components.ttarc.model import (
+    ID,
+    IK_U,
+    K_U_FLOOR,
+    PARAM_NAMES,
+    Gains,
+    TTARCModel,
+    fast_gains,
+    nominal_parameters,
+    parameter_bounds,
+)
 
 INPUT_NAMES = ("y_r", "dy_r", "ddy_r", "theta", "dtheta", "alpha", "dalpha", "f_e")
 
@@ -117,7 +126,7 @@ def test_projection_stops_at_a_bound_and_leaves_it_inward():
 
 def test_adapt_off_freezes_estimates():
     c = TTARCModel(Physical(), Gains(adapt_on=0, rates=(1e6,) * 7))
-    for k in range(20):
+    for _k in range(20):
         c.step(1e-3, 0.1, 0.0, 0.0, 0.0, 0.3, 0.01, -0.2, 0.0)
     assert np.array_equal(c.theta_hat, c.nominal)
 
@@ -202,7 +211,7 @@ def test_offset_adaptation_converges_to_true_offset(d_true):
     h, sub = 1e-3, 10
     theta = dtheta = 0.0
     errs = []
-    for k in range(3000):
+    for _k in range(3000):
         o = c.step(h, 0.1, 0.0, 0.0, theta, dtheta, 0.0, 0.0, 0.0)
         for _ in range(sub):
             dd = th[IK_U] * o.u + th[2] * dtheta + th[4] * math.tanh(p.lambda_v * dtheta) + d_true

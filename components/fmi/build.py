@@ -27,8 +27,8 @@ its zip carries timestamps; ours is reproducible from the sources.
 from __future__ import annotations
 
 import hashlib
-import os
 import importlib
+import os
 import shutil
 import subprocess
 import sys

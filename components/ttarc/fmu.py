@@ -10,8 +10,8 @@ from __future__ import annotations
 from pythonfmu.enums import Fmi2Status
 
 from ..fmi.base import SlfmSlave, inp, out, param
-from ..zeros import gamma_star
 from ..params import PHYSICAL, Physical
+from ..zeros import gamma_star
 from .model import PARAM_NAMES, Gains, TTARCModel
 
 _G = Gains()
