@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .connections import Bus
-from .interface import Wiring
+from .interface import Wiring, to_contract, to_fmu
 from .observers import Observer, Recorder
 from .signals import grid_time
 from .slave import Extracted, FmuCallError, Slave
@@ -143,7 +143,7 @@ def _initialise(wiring: Wiring, bus: Bus, slaves: dict[str, Slave]) -> None:
     stop = max(exp.stop, grid_time(exp.start, exp.step, exp.n_steps))
     for port in bus.ports:
         s, cw = slaves[port.name], wiring.comps[port.name]
-        _set_grouped(s, [(v.type, v.vr, val) for v, val, _ in cw.parameters])
+        _set_grouped(s, [(v.type, v.vr, to_fmu(v, val)) for v, val, _ in cw.parameters])
         s.setup(exp.start, stop)
         s.enter_init()
         _set_grouped(s, port.constants)
@@ -158,7 +158,7 @@ def _initialise(wiring: Wiring, bus: Bus, slaves: dict[str, Slave]) -> None:
             if d.src is not None and d.src[0] not in done:
                 continue  # closes a loop: keeps its start value at t0
             slot = bus.slot[d.src] if d.src is not None else bus.slot[("src", f"{port.name}.{d.var.name}")]
-            values.append((d.var.type, d.var.vr, out[slot]))
+            values.append((d.var.type, d.var.vr, to_fmu(d.var, out[slot])))
         _set_grouped(s, values)
         s.exit_init()
         done.add(port.name)
@@ -178,6 +178,8 @@ def _set_grouped(s: Slave, items) -> None:
 def _read_outputs(s: Slave, port, bus: Bus) -> None:
     if port.out_n:
         s.call("fmi2GetReal", s.getReal, port.out_vr, port.out_n, port.out_view)
+        for sl, a, b in port.out_maps:
+            bus.out[sl] = bus.out[sl] * a + b
     for attr, fn, what in (("int_out", s.getInteger, "fmi2GetInteger"), ("bool_out", s.getBoolean, "fmi2GetBoolean")):
         spec = getattr(port, attr)
         if spec:
@@ -199,7 +201,7 @@ def _parameters_used(wiring: Wiring, slaves: dict[str, Slave]) -> dict:
                 got = s.get_values(typ, [v.vr for v in vs])
             except FmuCallError:
                 got = [None] * len(vs)
-            vals.update({v.name: g for v, g in zip(vs, got)})
+            vals.update({v.name: to_contract(v, g) for v, g in zip(vs, got)})
         used[name] = vals
     return used
 
@@ -216,7 +218,7 @@ def _compile(bus: Bus, slaves: dict[str, Slave], wiring: Wiring, rec: Recorder):
     for p in bus.ports:
         i, s = p.index, slaves[p.name]
         env[f"c{i}"] = s.c
-        g: list[str] = [f"I[{d}] = O[{src}]" for d, src in p.moves]
+        g: list[str] = [_move(d, src, p.in_maps.get(d)) for d, src in p.moves]
         body: list[str] = []
         if p.in_n:
             env.update({f"sr{i}": s.setReal, f"ivr{i}": p.in_vr, f"iv{i}": p.in_view})
@@ -235,6 +237,7 @@ def _compile(bus: Bus, slaves: dict[str, Slave], wiring: Wiring, rec: Recorder):
         if p.out_n:
             env.update({f"gr{i}": s.getReal, f"ovr{i}": p.out_vr, f"ov{i}": p.out_view})
             body.append(f"if (st := gr{i}(c{i}, ovr{i}, {p.out_n}, ov{i})) > 1: raise Fail({i}, 'fmi2GetReal', k, r, st)")
+            body += [f"O[{sl}] = O[{sl}] * {a!r}" + (f" + {b!r}" if b else "") for sl, a, b in p.out_maps]
         for attr, fn, what in (("int_out", s.getInteger, "GetInteger"), ("bool_out", s.getBoolean, "GetBoolean")):
             spec = getattr(p, attr)
             if spec:
@@ -280,6 +283,15 @@ def _compile(bus: Bus, slaves: dict[str, Slave], wiring: Wiring, rec: Recorder):
     kernel = ns["kernel"]
     kernel.source = src
     return kernel
+
+
+def _move(d: int, src: int, conv) -> str:
+    """One connection move; a mapped input gets the inverse of its map (floats
+    as repr literals: exact, and no lookup per step)."""
+    if conv is None:
+        return f"I[{d}] = O[{src}]"
+    a, b = conv
+    return f"I[{d}] = (O[{src}] - {b!r}) / {a!r}" if b else f"I[{d}] = O[{src}] / {a!r}"
 
 
 def _explain(f: _Fail, bus: Bus, slaves: dict[str, Slave], wiring: Wiring, rec: Recorder) -> str:

@@ -48,7 +48,17 @@ def _assignments(items, flag: str, ref: bool) -> dict:
 def _overrides(args) -> dict:
     return {"fmu": _assignments(args.fmu, "--fmu", False),
             "param": _assignments(args.param, "--param", True),
-            "start": _assignments(args.start, "--start", True)}
+            "start": _assignments(args.start, "--start", True),
+            "map": _assignments(args.map, "--map", False)}
+
+
+def _load(path: Path):
+    """A scenario file, or an SSP archive (``.ssp``) read into a Scenario."""
+    if path.suffix.lower() == ".ssp":
+        from orchestrator.ssp import read_ssp
+
+        return read_ssp(path)
+    return path
 
 
 def _cmd_run(args) -> int:
@@ -56,7 +66,7 @@ def _cmd_run(args) -> int:
 
     scenario = Path(args.scenario)
     out = Path(args.out) if args.out else Path("results") / scenario.stem
-    result = run_scenario(scenario, _overrides(args), out_dir=out, quiet=args.quiet)
+    result = run_scenario(_load(scenario), _overrides(args), out_dir=out, quiet=args.quiet)
     files = ", ".join(str(f) for f in result.files.values())
     if result.status != "ok":
         print(f"slfm: run failed: {result.error} (results up to the failure in {files})", file=sys.stderr)
@@ -71,7 +81,7 @@ def _cmd_run(args) -> int:
 def _cmd_check(args) -> int:
     from orchestrator.api import check_scenario
 
-    w = check_scenario(Path(args.scenario), _overrides(args))
+    w = check_scenario(_load(Path(args.scenario)), _overrides(args))
     if not args.quiet:
         exp = w.scenario.experiment
         delayed = "all" if exp.ordering == "jacobi" else (", ".join(f"{a} -> {b}" for a, b in w.delayed) or "none")
@@ -79,6 +89,22 @@ def _cmd_check(args) -> int:
               f"{exp.ordering} order {' -> '.join(w.order)}; one-step delays: {delayed}; "
               f"{len(w.record)} recorded variables")
     return 0
+
+
+def _cmd_export_ssp(args) -> int:
+    from orchestrator.ssp import export_ssp
+
+    path = export_ssp(Path(args.scenario), Path(args.out), _overrides(args))
+    if not args.quiet:
+        print(f"{args.scenario} -> {path}")
+    return 0
+
+
+def _cmd_study(args) -> int:
+    from orchestrator.analysis.study import main as study
+
+    rc = study(Path(args.out), quiet=args.quiet)
+    return int(rc or 0)
 
 
 def _cmd_info(args) -> int:
@@ -100,13 +126,22 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--out", default=str(ROOT / "results"))
     d.add_argument("--quiet", action="store_true")
     d.set_defaults(func=_cmd_demo)
-    for name, func, help_ in (("run", _cmd_run, "run a scenario file and write results/<scenario>/"),
-                              ("check", _cmd_check, "validate a scenario and the FMU interfaces, without stepping")):
+    st = sub.add_parser("study", help="run the study (orchestrator/analysis/study.py) and write its results")
+    st.add_argument("--out", default=str(ROOT / "results" / "study"))
+    st.add_argument("--quiet", action="store_true")
+    st.set_defaults(func=_cmd_study)
+    for name, func, help_ in (("run", _cmd_run, "run a scenario file (or an .ssp) and write results/<scenario>/"),
+                              ("check", _cmd_check, "validate a scenario and the FMU interfaces, without stepping"),
+                              ("export-ssp", _cmd_export_ssp, "write a scenario as an SSP 1.0 archive (.ssp)")):
         r = sub.add_parser(name, help=help_)
-        r.add_argument("scenario", help="scenario TOML file")
+        r.add_argument("scenario", help="scenario TOML file" + ("" if name == "export-ssp" else " or .ssp archive"))
         if name == "run":
             r.add_argument("--out", help="output directory (default: results/<scenario stem>/)")
+        if name == "export-ssp":
+            r.add_argument("out", help="the .ssp file to write")
         r.add_argument("--fmu", action="append", metavar="COMP=PATH", help="replace a component's FMU")
+        r.add_argument("--map", action="append", metavar="COMP=MAP.toml",
+                       help="name/unit map of a component (the body of [components.<comp>.map])")
         r.add_argument("--param", action="append", metavar="COMP.VAR=VALUE", help="set a parameter")
         r.add_argument("--start", action="append", metavar="COMP.VAR=VALUE", help="set an input's start value")
         r.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")

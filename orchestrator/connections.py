@@ -18,6 +18,11 @@ scalar copy ``inp[i] = out[s]`` between two ctypes views, the cheapest move
 Python offers (no per-step allocation, dict lookup or numpy call).  Integer
 and Boolean values travel through small per-component ``c_int`` arrays.
 Inputs driven by a constant are set once, during initialisation.
+
+A mapped variable (``components.<c>.map``) with a conversion costs one
+multiply-add in the generated kernel: an output is converted in place right
+after ``fmi2GetReal`` (``O[s] = O[s]*a + b``), so the buffer and every record
+column hold contract (SI) values; an input's move becomes ``I[i] = (O[s] - b)/a``.
 """
 from __future__ import annotations
 
@@ -26,7 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .interface import CompWiring, Driver, VarInfo, Wiring
+from .interface import CompWiring, Driver, VarInfo, Wiring, to_fmu
 from .signals import sample, time_grid
 
 
@@ -50,6 +55,10 @@ class Port:
     in_n: int = 0
     in_view: ctypes.Array | None = None
     moves: list[tuple[int, int]] = field(default_factory=list)
+    # mapped Real values: out slot -> (factor, offset) applied after reading;
+    # inp index -> (factor, offset) inverted when moving
+    out_maps: list[tuple[int, float, float]] = field(default_factory=list)
+    in_maps: dict[int, tuple[float, float]] = field(default_factory=dict)
     # Integer / Boolean inputs set each step: (vr array, c_int buffer, [(buffer index, out slot)])
     int_in: tuple | None = None
     bool_in: tuple | None = None
@@ -166,8 +175,9 @@ class Bus:
     def _port(self, i: int, cw: CompWiring, lo: int) -> tuple[Port, int]:
         p = Port(cw.name, i)
         # start values first: a constant source on the same input overrides its start
-        p.constants = [(v.type, v.vr, val) for v, val, _ in cw.start]
+        p.constants = [(v.type, v.vr, to_fmu(v, val)) for v, val, _ in cw.start]
         reals = [v for v in cw.outputs if v.type == "Real"]
+        p.out_maps = [(self.slot[(cw.name, v.name)], v.factor, v.offset) for v in reals if v.converts]
         if reals:
             p.out_lo = self.slot[(cw.name, reals[0].name)]
             p.out_n = len(reals)
@@ -182,7 +192,7 @@ class Bus:
         for d in cw.inputs:
             is_const = d.source is not None and d.source.type == "constant"
             if is_const:
-                p.constants.append((d.var.type, d.var.vr, d.source.value))
+                p.constants.append((d.var.type, d.var.vr, to_fmu(d.var, d.source.value)))
                 continue
             src_slot = self.slot[d.src] if d.src is not None else self.slot[("src", f"{cw.name}.{d.var.name}")]
             if d.src is not None:
@@ -193,6 +203,7 @@ class Bus:
             p.in_vr = (ctypes.c_uint * p.in_n)(*[v.vr for v, _ in real_in])
             p.in_view = (ctypes.c_double * p.in_n).from_buffer(self.inp, lo * 8)
             p.moves = [(lo + j, s) for j, (_, s) in enumerate(real_in)]
+            p.in_maps = {lo + j: (v.factor, v.offset) for j, (v, _) in enumerate(real_in) if v.converts}
             lo += p.in_n
         for lst, attr in ((int_in, "int_in"), (bool_in, "bool_in")):
             if lst:

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from .scenario import Connection, Scenario, ScenarioError, Source, Value, suggest
+from .units import SCENARIO_UNITS
 
 _NOVALUE = object()
 
@@ -29,6 +30,24 @@ class VarInfo:
     unit: str | None
     start: Any
     description: str
+    # a mapped variable (components.<c>.map): ``name`` is the contract's name,
+    # ``fmu_name`` the FMU's; contract value = factor * FMU value + offset
+    fmu_name: str | None = None
+    factor: float = 1.0
+    offset: float = 0.0
+
+    @property
+    def converts(self) -> bool:
+        return self.factor != 1.0 or self.offset != 0.0
+
+
+def to_fmu(v: VarInfo, x):
+    """A contract (SI) value as the FMU wants it."""
+    return (x - v.offset) / v.factor if v.converts else x
+
+
+def to_contract(v: VarInfo, x):
+    return x * v.factor + v.offset if v.converts and x is not None else x
 
 
 @dataclass
@@ -120,8 +139,69 @@ def load_infos(sc: Scenario) -> dict[str, FmuInfo]:
             for name, c in sc.components.items()}
 
 
+def apply_map(sc: Scenario, comp: str, info: FmuInfo) -> FmuInfo:
+    """The FMU's interface as the scenario sees it: mapped variables under their
+    contract names (and in contract units), the FMU's names of them gone, so
+    the checks below apply after mapping."""
+    entries = sc.components[comp].map
+    if not entries:
+        return info
+    used = _names_used(sc, comp)
+    mapped = {}
+    for contract, e in entries.items():
+        file = e.file if e.file is not None else sc.path
+        if e.fmu_name not in info.vars:
+            pool = [v for v in info.vars if v not in entries]
+            raise ScenarioError(file, f"{e.key}.name", e.fmu_name,
+                                f"{info.path.name} has no variable {e.fmu_name!r}" + _hint(e.fmu_name, pool, "a variable"))
+        if not any(fnmatchcase(contract, pat) for pat in used):
+            raise ScenarioError(file, e.key, e.fmu_name,
+                                f"the scenario never uses {comp}.{contract} (a contract name this map would rename)"
+                                + suggest(contract, [u for u in used if not _is_glob(u)]))
+        v = info.vars[e.fmu_name]
+        if (e.unit is not None or e.linear) and v.type != "Real":
+            raise ScenarioError(file, e.key, e.fmu_name,
+                                f"{comp}: {e.fmu_name} is {v.type}: only a Real can be converted (map it by name only)")
+        if e.unit is not None and v.unit is not None and v.unit in SCENARIO_UNITS and v.unit != e.unit:
+            raise ScenarioError(file, f"{e.key}.unit", e.unit,
+                                f"{info.path.name} declares {e.fmu_name} in {v.unit!r}, not {e.unit!r}")
+        unit = e.si_unit if e.unit is not None else (None if e.linear else v.unit)
+        start = v.start
+        if e.linear or e.unit is not None:
+            try:
+                start = float(start) * e.factor + e.offset if start is not None else None
+            except (TypeError, ValueError):
+                start = None
+        mapped[contract] = VarInfo(contract, v.vr, v.type, v.causality, v.variability, unit, start,
+                                   v.description, fmu_name=v.name, factor=e.factor, offset=e.offset)
+    # the FMU's variable order is kept ("g.*" lists outputs as the FMU does)
+    by_fmu = {v.fmu_name: v for v in mapped.values()}
+    vars_ = {}
+    for name, v in info.vars.items():
+        m = by_fmu.get(name)
+        if m is not None:
+            vars_[m.name] = m
+        elif name not in mapped:
+            vars_[name] = v
+    return FmuInfo(info.path, info.guid, info.model_name, info.model_identifier, info.description, vars_, info.md)
+
+
+def _names_used(sc: Scenario, comp: str) -> list[str]:
+    """The variable names (or record patterns) the scenario uses on ``comp``."""
+    c = sc.components[comp]
+    used = list(c.parameters) + list(c.start)
+    for conn in sc.connections:
+        used += [v for cc, v in [conn.src, *conn.dst] if cc == comp]
+    used += [s.target[1] for s in sc.sources if s.target[0] == comp]
+    used += [v for cc, v in sc.record.patterns if fnmatchcase(comp, cc)]
+    if sc.experiment.seed is not None:
+        used.append("seed")
+    return used
+
+
 def wire(sc: Scenario, infos: dict[str, FmuInfo] | None = None) -> Wiring:
     infos = infos or load_infos(sc)
+    infos = {name: apply_map(sc, name, infos[name]) for name in sc.components}
     comps = {name: CompWiring(name, infos[name]) for name in sc.components}
     chk = _Checker(sc, infos)
     for name, c in sc.components.items():

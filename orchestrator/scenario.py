@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .units import UnitError, parse_quantity, to_si
+from .units import SCENARIO_UNITS, UnitError, parse_quantity, to_si
 
 ORDERINGS = ("gauss-seidel", "jacobi")
 SOURCE_TYPES = ("constant", "step", "table", "csv")
@@ -67,12 +67,34 @@ class Experiment:
 
 
 @dataclass
+class MapEntry:
+    """A contract name of a component mapped to the FMU's own variable:
+    contract value = factor * FMU value + offset (SSP's LinearTransformation).
+    ``unit`` is the FMU-side unit as written (then factor is its factor to SI,
+    ``si_unit`` the contract's unit); a bare factor/offset has no unit."""
+
+    contract: str
+    fmu_name: str
+    key: str
+    factor: float = 1.0
+    offset: float = 0.0
+    unit: str | None = None
+    si_unit: str | None = None
+    file: Any = None        # where it was written (the scenario, or a --map file)
+
+    @property
+    def linear(self) -> bool:
+        return self.factor != 1.0 or self.offset != 0.0
+
+
+@dataclass
 class Component:
     name: str
     fmu: Path
     key: str
     parameters: dict[str, Value] = field(default_factory=dict)
     start: dict[str, Value] = field(default_factory=dict)
+    map: dict[str, MapEntry] = field(default_factory=dict)
 
 
 @dataclass
@@ -290,13 +312,57 @@ def _components(r: _Reader, t: dict, base: Path) -> dict[str, Component]:
         if "." in name or not name:
             raise r.err(key, name, "component names must be non-empty and contain no '.'")
         c = r.table(c, key)
-        r.keys(c, key, ("fmu", "parameters", "start"), required=("fmu",))
+        r.keys(c, key, ("fmu", "parameters", "start", "map"), required=("fmu",))
         if not isinstance(c["fmu"], str):
             raise r.err(f"{key}.fmu", c["fmu"], "must be a path string")
         comps[name] = Component(name=name, fmu=(base / c["fmu"]), key=f"{key}.fmu",
                                 parameters=_values(r, c.get("parameters", {}), f"{key}.parameters"),
-                                start=_values(r, c.get("start", {}), f"{key}.start"))
+                                start=_values(r, c.get("start", {}), f"{key}.start"),
+                                map=_map(r, c.get("map", {}), f"{key}.map"))
     return comps
+
+
+MAP_KEYS = ("name", "unit", "factor", "offset")
+
+
+def _map(r: _Reader, t, key: str) -> dict[str, MapEntry]:
+    """``contract = "fmu_name"`` or ``contract = { name = ..., unit = ... | factor = ..., offset = ... }``."""
+    out: dict[str, MapEntry] = {}
+    taken: dict[str, str] = {}
+    for contract, spec in r.table(t, key).items():
+        k = f"{key}.{contract}"
+        if isinstance(spec, str):
+            spec = {"name": spec}
+        if not isinstance(spec, dict):
+            raise r.err(k, spec, "must be the FMU's variable name or a table { name = ..., unit = ... }")
+        r.keys(spec, k, MAP_KEYS, required=("name",))
+        name = spec["name"]
+        if not isinstance(name, str) or not name:
+            raise r.err(f"{k}.name", name, "must be the FMU's variable name (a string)")
+        if name in taken:
+            raise r.err(f"{k}.name", name, f"FMU variable already mapped by {taken[name]}")
+        taken[name] = k
+        e = MapEntry(contract, name, k, file=r.path)
+        unit = spec.get("unit")
+        if unit is not None:
+            if "factor" in spec or "offset" in spec:
+                raise r.err(f"{k}.unit", unit, "give either a unit or factor/offset, not both")
+            if not isinstance(unit, str) or unit not in SCENARIO_UNITS:
+                shown = unit if isinstance(unit, str) else str(unit)
+                raise r.err(f"{k}.unit", unit, f"unknown unit{suggest(shown, SCENARIO_UNITS)} "
+                                               f"(known: {', '.join(SCENARIO_UNITS)})")
+            e.unit = unit
+            e.si_unit, e.factor = SCENARIO_UNITS[unit]
+        for attr in ("factor", "offset"):
+            if attr in spec:
+                v = spec[attr]
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                    raise r.err(f"{k}.{attr}", v, "must be a finite number")
+                setattr(e, attr, float(v))
+        if e.factor == 0.0:
+            raise r.err(f"{k}.factor", spec.get("factor"), "must not be 0 (the inverse is needed for inputs)")
+        out[contract] = e
+    return out
 
 
 def _connections(r: _Reader, lst) -> list[Connection]:
@@ -465,6 +531,18 @@ def _check_names(r: _Reader, sc: Scenario) -> None:
             known(comp, f"record.variables[{i}]", f"{comp}.{var}")
 
 
+def load_map(path, comp: str) -> dict[str, MapEntry]:
+    """A map file (``--map comp=file.toml``): the body of a ``[components.<comp>.map]`` table."""
+    path = Path(path)
+    try:
+        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ScenarioError("--map", comp, str(path), "map file not found") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(path, None, _NOVALUE, f"malformed TOML: {exc}") from None
+    return _map(_Reader(path), doc, "map")
+
+
 def parse_cli_value(text: str):
     """A value from the command line: a TOML value (``1``, ``2.5``, ``true``,
     ``"x"``), otherwise the text itself (``-25 deg``)."""
@@ -478,15 +556,20 @@ def apply_overrides(sc: Scenario, overrides: dict) -> None:
     """``{"fmu": {comp: path}, "param": {"comp.var": value}, "start": {...}}``;
     FMU paths are relative to the working directory, values as in the file."""
     r = _Reader(sc.path)
-    unknown = set(overrides) - {"fmu", "param", "start"}
+    unknown = set(overrides) - {"fmu", "param", "start", "map"}
     if unknown:
-        raise ScenarioError(sc.path, "overrides", sorted(unknown), "allowed: fmu, param, start")
+        raise ScenarioError(sc.path, "overrides", sorted(unknown), "allowed: fmu, param, start, map")
     names = list(sc.components)
     for comp, p in (overrides.get("fmu") or {}).items():
         if comp not in sc.components:
             raise ScenarioError("--fmu", comp, str(p), f"unknown component{suggest(comp, names)} (components: {', '.join(names)})")
         sc.components[comp].fmu = Path(p).resolve()
         sc.components[comp].key = f"--fmu {comp}"
+    for comp, spec in (overrides.get("map") or {}).items():
+        if comp not in sc.components:
+            raise ScenarioError("--map", comp, str(spec), f"unknown component{suggest(comp, names)} (components: {', '.join(names)})")
+        sc.components[comp].map = load_map(spec, comp) if isinstance(spec, (str, Path)) else \
+            _map(_Reader(Path("--map")), spec, f"--map {comp}")
     for kind, attr in (("param", "parameters"), ("start", "start")):
         for ref, raw in (overrides.get(kind) or {}).items():
             comp, var = r.ref(ref, f"--{kind}")

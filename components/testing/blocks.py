@@ -124,3 +124,30 @@ class FaultInjector(SlfmSlave):
 
     def get_state(self) -> dict:
         return {}
+
+
+class VendorGain(SlfmSlave):
+    """The Gain as another tool might ship it: other names and degrees,
+    ``y_deg = gain * u_deg + bias_deg`` (for the orchestrator's name and
+    unit mapping: it replaces a Gain whose contract is in rad)."""
+
+    model_description = "Gain in degrees with vendor names (orchestrator mapping test block)"
+    variables = [
+        param("gain", 1.0, "1", "gain"),
+        param("bias_deg", 0.0, "deg", "offset added to the output"),
+        inp("u_deg", 0.0, "deg", "input angle"),
+        Var("mode_in", "input", 0, None, "an Integer input (for the mapping's type checks)", type=int),
+        out("y_deg", "deg", "gain*u_deg + bias_deg"),
+        out("n_steps", None, "number of steps taken", start=0, type=int),
+    ]
+
+    def setup(self) -> None:
+        self.y_deg = self.gain * self.u_deg + self.bias_deg
+        self.n_steps = 0
+
+    def step(self, t: float, h: float) -> None:
+        self.y_deg = self.gain * self.u_deg + self.bias_deg
+        self.n_steps = self.n_steps + 1
+
+    def get_state(self) -> dict:
+        return {}
