@@ -93,6 +93,7 @@ import math
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
+from ..linalg import expm_taylor
 from ..onemode import OneMode, one_mode
 from ..params import Physical
 
@@ -119,28 +120,6 @@ def corrected_model(p: Physical, static_correction: bool) -> tuple[OneMode, floa
     # zeta_4 and zeta_8 hold the damping 2 xi omega_1, which stays as it is;
     # omega1 itself is updated for consumers of K_cl and the like
     return dataclasses.replace(m, zeta=zeta, omega1=m.omega1 * math.sqrt(scale)), scale
-
-
-def expm_taylor(M: np.ndarray) -> np.ndarray:
-    """``exp(M)`` by scaling and squaring of the Taylor series, numpy products only.
-
-    Why not ``scipy.linalg.expm``: on the shared 2-core machine it took 7-24 ms per 6x6
-    call (its LAPACK solve waits on OpenBLAS threads competing with numpy's), so the ten
-    exponentials a new step size needs cost ~0.1 s, 7 us per step of a 14 s run; this
-    takes ~0.05 ms.  ``M`` is scaled to a norm <= 1/4, where 18 terms leave a truncation
-    error below 1e-26 relative; the tests compare it with scipy to rounding."""
-    n = M.shape[0]
-    norm = float(np.abs(M).sum(axis=1).max())
-    s = max(0, math.ceil(math.log2(norm / 0.25))) if norm > 0.25 else 0
-    A = M / 2.0**s
-    term = np.eye(n)
-    out = np.eye(n)
-    for k in range(1, 19):
-        term = np.dot(term, A) / k
-        out = out + term
-    for _ in range(s):
-        out = np.dot(out, out)
-    return out
 
 
 class _Lawson:

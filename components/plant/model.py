@@ -22,9 +22,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm
 
 from ..beam import ModalModel, modal_model
+from ..linalg import expm_taylor
 from ..params import Physical
 from .noise import Xoshiro256
 
@@ -94,8 +94,8 @@ class ExpRK4:
         aug = np.zeros((dim + 1, dim + 1))
         aug[:dim, :dim] = lin.A
         aug[:dim, dim] = lin.b
-        full = expm(aug * h)
-        half = expm(aug * (h / 2))
+        full = expm_taylor(aug * h)
+        half = expm_taylor(aug * (h / 2))
         E, G = full[:dim, :dim], full[:dim, dim]
         E2, G2 = half[:dim, :dim], half[:dim, dim]
         d1, d2 = lin.d_fric, lin.d_contact
