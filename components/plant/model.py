@@ -143,6 +143,8 @@ class PlantModel:
         self.x = np.zeros(2 * self.lin.n)
         self._buf = np.zeros(2 * self.lin.n + 7)  # [x, u, stage terms] for the final product
         self._phi_tip = self.modes.phi_e / p.l
+        self._z_of = None  # the state vector self._z was computed from
+        self._z = (0.0, 0.0)
         self._mass = self.modes.mass_matrix()
         self._omega2 = self.modes.omega**2
         self.x[0] = theta_0
@@ -249,10 +251,15 @@ class PlantModel:
         return float(self.x[self.lin.n])
 
     def tip_z(self) -> tuple[float, float]:
-        """``z = sum(phi_e q)/l`` and its rate."""
-        n = self.lin.n
-        pe = self._phi_tip
-        return float(pe @ self.x[1:n]), float(pe @ self.x[n + 1:])
+        """``z = sum(phi_e q)/l`` and its rate, cached per state vector: the
+        outputs ask for them several times after every step."""
+        x = self.x
+        if self._z_of is not x:
+            n = self.lin.n
+            pe = self._phi_tip
+            self._z = (float(pe @ x[1:n]), float(pe @ x[n + 1:]))
+            self._z_of = x
+        return self._z
 
     @property
     def alpha(self) -> float:
