@@ -1,0 +1,388 @@
+"""SSP 1.0 (System Structure and Parameterization): export a scenario as an
+``.ssp`` archive, and read one back into a :class:`Scenario` for our master.
+
+What SSP 1.0 holds, and where our scenario goes (docs/orchestrator.md, "SSP"):
+
+- the FMUs: ``resources/<file>.fmu``, one ``ssd:Component`` each;
+- parameters, start values and constant sources: one inline ``ssv:ParameterSet``
+  per component (``ssd:ParameterBindings``), values in the FMU's own units;
+- connections: ``ssd:Connections``; a connection between mapped variables
+  carries the composed conversion as an ``ssc:LinearTransformation``;
+- the time span: ``ssd:DefaultExperiment``.
+
+SSP 1.0 has no step size, ordering, signal tables, record list or name map.
+Those go into one annotation of our own (``ssc:Annotation
+type="org.slfm.scenario"``) so that ``slfm run out.ssp`` reproduces the run
+exactly; other tools see the FMUs, connections and parameters, plus one
+system-level input connector per time-varying source (``<comp>_<var>``,
+connected to the input it drives), which a tool can drive from outside.
+"""
+from __future__ import annotations
+
+import atexit
+import json
+import math
+import shutil
+import tempfile
+import zipfile
+from pathlib import Path
+
+from lxml import etree
+
+from .interface import Wiring, to_fmu, wire
+from .scenario import Scenario, ScenarioError, load_scenario, parse_scenario
+
+NS = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    "slfm": "urn:slfm:ssp-annotation:1",
+}
+ANNOTATION = "org.slfm.scenario"
+SCHEMA_DIR = "fmpy/ssp/schema"
+
+
+def _q(prefix: str, tag: str) -> str:
+    return f"{{{NS[prefix]}}}{tag}"
+
+
+def _num(x) -> str:
+    """A float as xs:double text that reads back to the same float."""
+    return repr(float(x))
+
+
+def source_connector(comp: str, var: str) -> str:
+    return f"{comp}_{var}"
+
+
+# -- export ------------------------------------------------------------------------
+def export_ssp(scenario, out, overrides: dict | None = None) -> Path:
+    """Write ``out`` (.ssp) from a scenario path or :class:`Scenario`; returns the path."""
+    if isinstance(scenario, Scenario):
+        sc = scenario
+        if overrides:
+            from .scenario import apply_overrides
+
+            apply_overrides(sc, overrides)
+    else:
+        sc = load_scenario(scenario, {k: v for k, v in (overrides or {}).items() if v} or None)
+    w = wire(sc)
+    out = Path(out)
+    if out.suffix.lower() != ".ssp":
+        raise ScenarioError("export-ssp", "out", str(out), "the archive's name must end in .ssp")
+    resources = _resource_names(w)
+    root = _ssd(sc, w, resources)
+    xml = etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_suffix(".ssp.part")
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr("SystemStructure.ssd", xml)
+        for src, name in sorted(set(resources.values()), key=lambda p: p[1]):
+            # FMUs are zips already: stored, not compressed again
+            zf.write(src, f"resources/{name}", compress_type=zipfile.ZIP_STORED)
+    tmp.replace(out)
+    return out
+
+
+def _resource_names(w: Wiring) -> dict[str, tuple[Path, str]]:
+    """component -> (FMU file, its name under resources/); one copy per distinct file."""
+    by_file: dict[Path, str] = {}
+    used: set[str] = set()
+    out = {}
+    for name, cw in w.comps.items():
+        path = cw.info.path.resolve()
+        if path not in by_file:
+            stem, n = path.stem, 1
+            fname = path.name
+            while fname in used:
+                n += 1
+                fname = f"{stem}_{n}.fmu"
+            used.add(fname)
+            by_file[path] = fname
+        out[name] = (path, by_file[path])
+    return out
+
+
+def _fmu_name(v) -> str:
+    return v.fmu_name or v.name
+
+
+def _ssd(sc: Scenario, w: Wiring, resources) -> etree._Element:
+    exp = sc.experiment
+    root = etree.Element(_q("ssd", "SystemStructureDescription"),
+                         nsmap={k: v for k, v in NS.items() if k != "slfm"},
+                         version="1.0", name=sc.name)
+    system = etree.SubElement(root, _q("ssd", "System"), name=sc.name)
+    varying = [(c, d) for c in w.order for d in w.comps[c].inputs
+               if d.source is not None and d.source.type != "constant"]
+    if varying:
+        conns = etree.SubElement(system, _q("ssd", "Connectors"))
+        for c, d in varying:
+            con = etree.SubElement(conns, _q("ssd", "Connector"), name=source_connector(c, d.var.name), kind="input")
+            etree.SubElement(con, _q("ssc", "Real"))
+    elements = etree.SubElement(system, _q("ssd", "Elements"))
+    recorded_out = {(c, v.name) for c, v in w.record if v.causality == "output"}
+    for name in w.order:
+        cw = w.comps[name]
+        comp = etree.SubElement(elements, _q("ssd", "Component"), name=name,
+                                type="application/x-fmu-sharedlibrary", source=f"resources/{resources[name][1]}")
+        # connectors: what connections reference (SSP needs no others), plus the
+        # recorded outputs, so a tool that records connectors records those
+        ports = [d.var for d in cw.inputs if d.src is not None or d.source.type != "constant"]
+        ports += [v for v in cw.outputs if (name, v.name) in recorded_out or _is_connected(sc, name, v.name)]
+        if ports:
+            cs = etree.SubElement(comp, _q("ssd", "Connectors"))
+            for v in ports:
+                con = etree.SubElement(cs, _q("ssd", "Connector"), name=_fmu_name(v), kind=v.causality)
+                etree.SubElement(con, _q("ssc", v.type if v.type in ("Real", "Integer", "Boolean", "String") else "Real"))
+        values = [(v, to_fmu(v, val)) for v, val, _ in cw.parameters]
+        values += [(v, to_fmu(v, val)) for v, val, _ in cw.start]
+        values += [(d.var, to_fmu(d.var, d.source.value)) for d in cw.inputs
+                   if d.source is not None and d.source.type == "constant"]
+        if values:
+            pb = etree.SubElement(etree.SubElement(comp, _q("ssd", "ParameterBindings")), _q("ssd", "ParameterBinding"))
+            pv = etree.SubElement(pb, _q("ssd", "ParameterValues"))
+            ps = etree.SubElement(pv, _q("ssv", "ParameterSet"), version="1.0", name=f"{name}_parameters")
+            params = etree.SubElement(ps, _q("ssv", "Parameters"))
+            seen = {}
+            for v, val in values:
+                seen[_fmu_name(v)] = (v, val)   # a constant source overrides a start value, as in the master
+            for fname, (v, val) in seen.items():
+                p = etree.SubElement(params, _q("ssv", "Parameter"), name=fname)
+                etree.SubElement(p, _q("ssv", v.type), value=_typed_text(v.type, val))
+    cons = etree.SubElement(system, _q("ssd", "Connections"))
+    vars_of = {n: cw.info.vars for n, cw in w.comps.items()}
+    for conn in sc.connections:
+        src = vars_of[conn.src[0]][conn.src[1]]
+        for d in conn.dst:
+            dst = vars_of[d[0]][d[1]]
+            c = etree.SubElement(cons, _q("ssd", "Connection"), startElement=conn.src[0], startConnector=_fmu_name(src),
+                                 endElement=d[0], endConnector=_fmu_name(dst))
+            if src.converts or dst.converts:
+                # FMU-to-FMU: dst_fmu = (src.factor*src_fmu + src.offset - dst.offset) / dst.factor
+                etree.SubElement(c, _q("ssc", "LinearTransformation"), factor=_num(src.factor / dst.factor),
+                                 offset=_num((src.offset - dst.offset) / dst.factor))
+    for c, d in varying:
+        etree.SubElement(cons, _q("ssd", "Connection"), startConnector=source_connector(c, d.var.name),
+                         endElement=c, endConnector=_fmu_name(d.var))
+    if not len(cons):
+        system.remove(cons)
+    etree.SubElement(root, _q("ssd", "DefaultExperiment"), startTime=_num(exp.start), stopTime=_num(exp.stop))
+    anns = etree.SubElement(root, _q("ssd", "Annotations"))
+    ann = etree.SubElement(anns, _q("ssc", "Annotation"), type=ANNOTATION)
+    body = etree.SubElement(ann, _q("slfm", "Scenario"), nsmap={"slfm": NS["slfm"]})
+    body.text = json.dumps(_annotation(sc, w, varying), indent=1)
+    return root
+
+
+def _is_connected(sc: Scenario, comp: str, var: str) -> bool:
+    return any(c.src == (comp, var) for c in sc.connections)
+
+
+def _typed_text(typ: str, val) -> str:
+    if typ == "Real":
+        return _num(val)
+    if typ == "Integer":
+        return str(int(val))
+    if typ == "Boolean":
+        return "true" if val else "false"
+    return str(val)
+
+
+def _annotation(sc: Scenario, w: Wiring, varying) -> dict:
+    """What SSP 1.0 cannot say: the step, the ordering, the sources, the record list, the maps."""
+    exp = sc.experiment
+    sources = {}
+    for c, d in varying:
+        s = d.source
+        if s.type == "step":
+            spec = {"type": "step", "time": s.time, "before": s.before, "after": s.after}
+        else:  # a CSV file travels as its table
+            spec = {"type": "table", "times": list(s.times), "values": list(s.values), "interpolation": s.interpolation}
+        spec["connector"] = source_connector(c, d.var.name)
+        sources[f"{c}.{d.var.name}"] = spec
+    maps = {name: {k: {"name": e.fmu_name, "factor": e.factor, "offset": e.offset, "unit": e.unit}
+                   for k, e in comp.map.items()}
+            for name, comp in sc.components.items() if comp.map}
+    return {"format": 1, "step": exp.step, "start": exp.start, "stop": exp.stop, "ordering": exp.ordering,
+            "order": exp.order, "seed": exp.seed, "sources": sources, "maps": maps,
+            "record": {"variables": [f"{c}.{v}" for c, v in sc.record.patterns],
+                       "decimation": sc.record.decimation},
+            "scenario": str(sc.path)}
+
+
+# -- import ------------------------------------------------------------------------
+_CACHE: dict[tuple[str, int, int], Path] = {}
+
+
+def _extract(path: Path) -> Path:
+    """The archive unzipped once per process (its FMUs must outlive a run; see slave.Extracted)."""
+    st = path.stat()
+    key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+    if key not in _CACHE:
+        d = Path(tempfile.mkdtemp(prefix="slfm_ssp_"))
+        with zipfile.ZipFile(path) as zf:
+            for n in zf.namelist():
+                if n.startswith("/") or ".." in Path(n).parts:
+                    raise ScenarioError(path, "zip entry", n, "unsafe path in the archive")
+            zf.extractall(d)
+        _CACHE[key] = d
+    return _CACHE[key]
+
+
+@atexit.register
+def _cleanup() -> None:
+    for d in _CACHE.values():
+        shutil.rmtree(d, ignore_errors=True)
+    _CACHE.clear()
+
+
+def validate_ssd(xml: bytes | etree._Element, where="SystemStructure.ssd") -> None:
+    """Against the SSP 1.0 schema fmpy ships; a ScenarioError listing the first problems."""
+    import fmpy
+
+    schema = etree.XMLSchema(file=str(Path(fmpy.__file__).parent / "ssp" / "schema" / "SystemStructureDescription.xsd"))
+    root = xml if isinstance(xml, etree._Element) else etree.fromstring(xml)
+    if not schema.validate(root):
+        errs = "; ".join(f"line {e.line}: {e.message}" for e in list(schema.error_log)[:3])
+        raise ScenarioError(where, "SystemStructure.ssd", "", f"not valid SSP 1.0: {errs}")
+
+
+def read_ssp(path) -> Scenario:
+    """An .ssp archive as a Scenario: the .ssd's components, bindings, connections
+    and experiment, plus our annotation when present (else: no sources, every
+    output recorded, and the step must come from the annotation)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(path, None, str(path), "SSP file not found")
+    try:
+        d = _extract(path)
+        xml = (d / "SystemStructure.ssd").read_bytes()
+    except (zipfile.BadZipFile, FileNotFoundError) as exc:
+        raise ScenarioError(path, None, str(path), f"not an SSP archive: {exc}") from None
+    root = etree.fromstring(xml)
+    validate_ssd(root, path)
+    ann = root.find(f"ssd:Annotations/ssc:Annotation[@type='{ANNOTATION}']/slfm:Scenario", NS)
+    extra = json.loads(ann.text) if ann is not None else {}
+    system = root.find("ssd:System", NS)
+    if system.find("ssd:Elements/ssd:System", NS) is not None:
+        raise ScenarioError(path, "ssd:System", system.get("name"), "nested systems are not supported")
+    exp_el = root.find("ssd:DefaultExperiment", NS)
+    start = float(exp_el.get("startTime", extra.get("start", 0.0))) if exp_el is not None else extra.get("start", 0.0)
+    stop = exp_el.get("stopTime") if exp_el is not None else None
+    stop = float(stop) if stop is not None else extra.get("stop")
+    step = extra.get("step")
+    if stop is None:
+        raise ScenarioError(path, "ssd:DefaultExperiment", "", "no stopTime")
+    if step is None:
+        raise ScenarioError(path, "ssd:Annotations", "", f"no step size: SSP 1.0 stores none (our exports carry it "
+                                                           f"in the {ANNOTATION} annotation)")
+    maps = extra.get("maps", {})
+    lines = ["[experiment]", f"start = {_toml(start)}", f"stop = {_toml(stop)}", f"step = {_toml(step)}",
+             f"ordering = {_toml(extra.get('ordering', 'jacobi'))}"]
+    if extra.get("order"):
+        lines.append(f"order = {_toml(extra['order'])}")
+    from .interface import read_fmu
+
+    rev: dict[str, dict[str, tuple[str, dict]]] = {c: {m["name"]: (k, m) for k, m in ms.items()} for c, ms in maps.items()}
+    conn_maps: dict[str, dict[str, dict]] = {}
+    components = system.findall("ssd:Elements/ssd:Component", NS)
+    for c in components:
+        name, source = c.get("name"), c.get("source")
+        if c.get("type", "application/x-fmu-sharedlibrary") != "application/x-fmu-sharedlibrary":
+            raise ScenarioError(path, f"ssd:Component {name}", c.get("type"), "only FMU components are supported")
+        fmu = (d / source).resolve()
+        if d.resolve() not in fmu.parents:
+            raise ScenarioError(path, f"ssd:Component {name}.source", source, "must be inside the archive")
+        info = read_fmu(fmu, path, f"ssd:Component {name}.source")
+        lines += ["", f"[components.{_key(name)}]", f"fmu = {_toml(str(fmu))}"]
+        params, starts = [], []
+        for p in c.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
+            if p.get("source"):
+                raise ScenarioError(path, f"ssd:Component {name} ParameterBinding.source", p.get("source"),
+                                    "only inline ssv:ParameterSet bindings are supported")
+            for par in p.findall("ssd:ParameterValues/ssv:ParameterSet/ssv:Parameters/ssv:Parameter", NS):
+                pname, val = par.get("name"), _ssv_value(par)
+                contract, m = rev.get(name, {}).get(pname, (pname, None))
+                if m is not None and isinstance(val, float):
+                    val = val * m["factor"] + m["offset"]
+                v = info.vars.get(pname)
+                (starts if v is not None and v.causality == "input" else params).append((contract, val))
+        for table, items in (("parameters", params), ("start", starts)):
+            if items:
+                lines += [f"[components.{_key(name)}.{table}]"] + [f"{_key(k)} = {_toml(v)}" for k, v in items]
+        if name in maps:
+            lines.append(f"[components.{_key(name)}.map]")
+            for k, m in maps[name].items():
+                spec = {"name": m["name"]}
+                if m.get("unit"):
+                    spec["unit"] = m["unit"]
+                elif m["factor"] != 1.0 or m["offset"] != 0.0:
+                    spec.update(factor=m["factor"], offset=m["offset"])
+                lines.append(f"{_key(k)} = {_toml(spec)}")
+    # connections: ours grouped by source; a system input connector is a source
+    by_src: dict[str, list[str]] = {}
+    sys_inputs = {}
+    for conn in system.findall("ssd:Connections/ssd:Connection", NS):
+        se, sconn, ee, econn = (conn.get(a) for a in ("startElement", "startConnector", "endElement", "endConnector"))
+        if ee is None:
+            raise ScenarioError(path, "ssd:Connection", f"{se}.{sconn}", "connections to system outputs are not supported")
+        end = f"{ee}.{rev.get(ee, {}).get(econn, (econn,))[0]}"
+        if se is None:
+            sys_inputs[sconn] = end
+            continue
+        lt = conn.find("ssc:LinearTransformation", NS)
+        if lt is not None and not maps:
+            # a foreign SSP's conversion: a map on the driven input (target = factor*source + offset)
+            f, o = float(lt.get("factor", 1.0)), float(lt.get("offset", 0.0))
+            conn_maps.setdefault(ee, {})[econn] = {"name": econn, "factor": 1.0 / f, "offset": -o / f}
+        by_src.setdefault(f"{se}.{rev.get(se, {}).get(sconn, (sconn,))[0]}", []).append(end)
+    for comp, ms in conn_maps.items():
+        lines.append(f"[components.{_key(comp)}.map]")
+        lines += [f"{_key(k)} = {_toml(m)}" for k, m in ms.items()]
+    for src, dsts in by_src.items():
+        lines += ["", "[[connections]]", f"from = {_toml(src)}", f"to = {_toml(dsts)}"]
+    sources = extra.get("sources", {})
+    if sources:
+        lines += ["", "[sources]"]
+        for target, spec in sources.items():
+            spec = {k: v for k, v in spec.items() if k != "connector"}
+            lines.append(f"{_toml(target)} = {_toml(spec)}")
+    rec = extra.get("record", {"variables": ["*.*"], "decimation": 1})
+    lines += ["", "[record]", f"variables = {_toml(rec['variables'])}", f"decimation = {_toml(rec['decimation'])}"]
+    if extra.get("seed") is not None:
+        lines.insert(5, f"seed = {_toml(extra['seed'])}")
+    text = "\n".join(lines) + "\n"
+    # parsed next to the archive: errors name the .ssp; FMU paths are absolute
+    return parse_scenario(text, path)
+
+
+def _ssv_value(par):
+    for typ in ("Real", "Integer", "Boolean", "String"):
+        e = par.find(f"ssv:{typ}", NS)
+        if e is not None:
+            v = e.get("value")
+            return float(v) if typ == "Real" else int(v) if typ == "Integer" else \
+                (v.strip() in ("true", "1")) if typ == "Boolean" else v
+    return None
+
+
+def _key(name: str) -> str:
+    return name if name.replace("_", "a").replace("-", "a").isalnum() else json.dumps(name)
+
+
+def _toml(v) -> str:
+    """A value in TOML (numbers, booleans, strings, lists, inline tables)."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else ("nan" if math.isnan(v) else ("inf" if v > 0 else "-inf"))
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{_key(k)} = {_toml(x)}" for k, x in v.items() if x is not None) + " }"
+    raise TypeError(type(v))
