@@ -87,7 +87,13 @@ def main() -> int:
         procs.append(time.perf_counter() - t0)
     proc = min(procs)
 
-    inside, n2 = instrumented_run(scenario, fmu)
+    # per FMU the best of several instrumented runs: one run on a shared
+    # machine scatters by 10-20 %, more than the master's own share
+    inside: dict[str, float] = {}
+    for _ in range(args.runs):
+        got, n2 = instrumented_run(scenario, fmu)
+        for k, v in got.items():
+            inside[k] = min(v, inside.get(k, v))
     print(f"{scenario.name}: {n} steps of {r.meta['experiment']['step']} s = {sim_time:g} s simulated"
           + (f", swapped: {fmu}" if fmu else ""))
     print(f"  stepping loop     {loop:7.3f} s  real-time factor {sim_time / loop:6.1f}x  (best of {args.runs}: "
@@ -95,7 +101,7 @@ def main() -> int:
     print(f"  whole slfm run    {proc:7.3f} s  real-time factor {sim_time / proc:6.1f}x  (best of {args.runs}: "
           + ", ".join(f"{x:.3f}" for x in procs) + ")")
     print(f"  in-process run_scenario total (best) {min(walls):.3f} s")
-    print("  microseconds per communication step (instrumented run):")
+    print(f"  microseconds per communication step (best of {args.runs} instrumented runs):")
     total_inside = 0.0
     for name, t in sorted(inside.items(), key=lambda kv: -kv[1]):
         print(f"    {name:10s} {t / n2 * 1e6:8.1f}  (set + doStep + get, through the FMI C API)")
