@@ -442,8 +442,27 @@ def fmpy_simulate(path, compensate_input_delay: bool = True, our_initialisation:
     inputs = {source_connector(*target): driver(s) for target, s in extra_sources.items()}
     run = dict(ssp_filename=str(path), start_time=exp.start, stop_time=exp.stop if stop is None else stop,
                step_size=exp.step, parameter_set=pset, input=inputs)
+    from .slave import Extracted
+
+    extracted = Extracted()
+
+    def extract(filename, *args, **kwargs):
+        # FMU directories kept for the process, as our master keeps them: fmpy
+        # deletes an FMU's directory after the run while pythonfmu's package
+        # stays imported from it, and the next pythonfmu FMU then fails (slave.Extracted)
+        if str(filename).endswith(".fmu"):
+            return extracted.get(Path(filename))
+        return orig_extract(filename, *args, **kwargs)
+
+    def free_fmu(component):
+        component.fmu.terminate()
+        component.fmu.freeInstance()
+
+    orig_extract = simulation.extract
+    keep = (mock.patch.object(simulation, "extract", extract), mock.patch.object(simulation, "free_fmu", free_fmu))
     if not (our_initialisation or grid_time):
-        return simulation.simulate_ssp(**run), sc
+        with keep[0], keep[1]:
+            return simulation.simulate_ssp(**run), sc
     comps: dict[str, object] = {}
     pairs: list = []
 
@@ -491,7 +510,7 @@ def fmpy_simulate(path, compensate_input_delay: bool = True, our_initialisation:
     at_t0 = {source_connector(*target): float(sample(src, np.array([exp.start]), exp.step)[0])
              for target, src in extra_sources.items()}
     orig_find, orig_conns = simulation.find_components, simulation.get_connections
-    with mock.patch.object(simulation, "find_components", find_components), \
+    with keep[0], keep[1], mock.patch.object(simulation, "find_components", find_components), \
             mock.patch.object(simulation, "get_connections", get_connections), \
             mock.patch.object(simulation, "FMU2Slave", Slave):
         return simulation.simulate_ssp(**run), sc

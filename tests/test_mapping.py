@@ -17,13 +17,23 @@ ROOT = Path(__file__).resolve().parents[1]
 DEG = math.pi / 180.0
 
 
+def build_vendor_fmus(dest: Path) -> dict[str, Path]:
+    """Gain, Integrator and VendorGain, built in a child process: once a
+    pythonfmu FMU has run in this process, ``import pythonfmu`` is the FMU's
+    embedded copy (without the export library), so an in-process build fails."""
+    import subprocess
+    import sys
+
+    models = ["Gain", "Integrator", "VendorGain"]
+    code = ("import sys; from pathlib import Path; from components.fmi.build import TEST_CATALOG, build_all; "
+            "build_all(Path(sys.argv[1]), sys.argv[2:], catalog=dict(TEST_CATALOG, VendorGain='testing.blocks'))")
+    subprocess.run([sys.executable, "-c", code, str(dest), *models], cwd=ROOT, check=True)
+    return {m: dest / f"{m}.fmu" for m in models}
+
+
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory) -> dict[str, Path]:
-    from components.fmi.build import TEST_CATALOG, build_all
-
-    catalog = dict(TEST_CATALOG, VendorGain="testing.blocks")
-    dest = tmp_path_factory.mktemp("map_fmus")
-    return {p.stem: p for p in build_all(dest, ["Gain", "Integrator", "VendorGain"], catalog=catalog)}
+    return build_vendor_fmus(tmp_path_factory.mktemp("map_fmus"))
 
 
 TABLE = """
