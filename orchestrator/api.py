@@ -107,6 +107,8 @@ def run_scenario(path_or_scenario, overrides: dict | None = None, out_dir=None, 
                               "sha256": _sha256(cw.info.path),
                               "parameters_set": {v.name: val for v, val, _ in cw.parameters},
                               "start_set": {v.name: val for v, val, _ in cw.start},
+                              "map": {v.name: {"fmu_name": v.fmu_name, "factor": v.factor, "offset": v.offset}
+                                      for v in cw.info.vars.values() if v.fmu_name is not None},
                               "parameters": outcome.parameters.get(name, {})}
                        for name, cw in wiring.comps.items()},
         "columns": ["time"] + rec.columns,

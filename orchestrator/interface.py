@@ -151,7 +151,7 @@ def apply_map(sc: Scenario, comp: str, info: FmuInfo) -> FmuInfo:
     for contract, e in entries.items():
         file = e.file if e.file is not None else sc.path
         if e.fmu_name not in info.vars:
-            pool = [v for v in info.vars if v not in entries]
+            pool = list(info.vars)
             raise ScenarioError(file, f"{e.key}.name", e.fmu_name,
                                 f"{info.path.name} has no variable {e.fmu_name!r}" + _hint(e.fmu_name, pool, "a variable"))
         if not any(fnmatchcase(contract, pat) for pat in used):

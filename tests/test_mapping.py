@@ -213,3 +213,19 @@ def test_fmu_name_of_a_mapped_variable_is_gone(tmp_path, fmus):
     text = TABLE.format(ordering="jacobi", model="VendorGain", map=DEG_MAP).replace('"g.y", "g.u"', '"g.y", "g.y_deg"')
     with pytest.raises(ScenarioError, match=r"record.variables\[1\] = 'g.y_deg': component g .* has no variable 'y_deg'"):
         check_scenario(write_scenario(tmp_path, fmus, text))
+
+
+def test_unit_check_applies_after_mapping(tmp_path, fmus):
+    """The mapped input is in rad (the SI unit of its map's deg): an Integrator's '1' does not fit."""
+    text = LINEAR.replace('u = { name = "u_deg", factor = 2.0, offset = 0.5 }     # contract = 2*fmu + 0.5',
+                          'u = { name = "u_deg", unit = "deg" }')
+    with pytest.raises(ScenarioError) as ei:
+        check_scenario(write_scenario(tmp_path, fmus, text))
+    assert ei.value.key == "connections[0].to"
+    assert "unit mismatch: integ.y is in '1' but g.u is in 'rad'" in str(ei.value)
+
+
+def test_map_recorded_in_metadata(tmp_path, fmus):
+    res = run_scenario(write_scenario(tmp_path, fmus, LINEAR))
+    assert res.meta["components"]["g"]["map"]["u"] == {"fmu_name": "u_deg", "factor": 2.0, "offset": 0.5}
+    assert res.meta["components"]["g"]["map"]["bias"]["factor"] == DEG
