@@ -80,7 +80,7 @@ def main(argv=None) -> int:
                     "+ both": fmpy_simulate(ssp, our_initialisation=True, grid_time=True)[0]}
         diffs = {k: differences(v, jac.data) for k, v in variants.items()}
         cols = list(diffs["fmpy as is"])
-        print(f"\n  max |fmpy - ours (jacobi)| per variable (first differing fmpy row)")
+        print("\n  max |fmpy - ours (jacobi)| per variable (first differing fmpy row)")
         print("  " + "variable".ljust(20) + "".join(k.rjust(28) for k in variants))
         for c in cols:
             print("  " + c.ljust(20) + "".join(f"{diffs[k][c][0]:.3e} ({diffs[k][c][1]:>5d})".rjust(28) for k in variants))

@@ -416,12 +416,12 @@ def fmpy_simulate(path, compensate_input_delay: bool = True, our_initialisation:
     Returns (fmpy's structured array, the Scenario read back)."""
     from unittest import mock
 
+    import numpy as np
     from fmpy.fmi2 import FMU2Slave
     from fmpy.ssp import simulation
     from fmpy.ssp.ssd import Parameter, ParameterSet, read_ssd
 
     from .signals import sample
-    import numpy as np
 
     path = Path(path)
     sc = read_ssp(path)

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from orch_helpers import write_scenario
+
 from orchestrator.api import check_scenario, run_scenario
 from orchestrator.scenario import ScenarioError
 

@@ -10,8 +10,8 @@ import fmpy
 import numpy as np
 import pytest
 from lxml import etree
-
 from orch_helpers import write_scenario
+
 from orchestrator.api import run_scenario
 from orchestrator.scenario import ScenarioError
 from orchestrator.ssp import ANNOTATION, NS, export_ssp, fmpy_simulate, read_ssp
