@@ -40,7 +40,7 @@ from pathlib import Path
 from xml.dom.minidom import parseString
 from xml.etree.ElementTree import tostring
 
-import pythonfmu
+from importlib import metadata
 
 COMPONENTS_DIR = Path(__file__).resolve().parents[1]
 NATIVE_DIR = COMPONENTS_DIR / "native"
@@ -71,13 +71,24 @@ class BuildError(RuntimeError):
     pass
 
 
+def pythonfmu_dir() -> Path:
+    """The installed pythonfmu package, found through its distribution rather
+    than ``import pythonfmu``: in a process that has run one of our FMUs,
+    ``pythonfmu`` may be the copy embedded in that FMU's resources (pythonfmu
+    puts them first on sys.path), which has no binaries to build from."""
+    d = Path(metadata.distribution("pythonfmu").locate_file("pythonfmu"))
+    if not (d / "resources" / "binaries" / "linux64" / "libpythonfmu-export.so").is_file():
+        raise BuildError(f"pythonfmu's FMI library not found under {d}")
+    return d
+
+
 def available_models() -> list[str]:
     return [m for m, mod in CATALOG.items() if (COMPONENTS_DIR / (mod.replace(".", "/") + ".py")).is_file()]
 
 
 def source_hash() -> str:
     h = hashlib.sha256()
-    h.update(pythonfmu.__version__.encode())
+    h.update(metadata.version("pythonfmu").encode())
     for f in sorted(COMPONENTS_DIR.rglob("*")):
         if f.is_file() and f.suffix in (".py", ".c", ".h") and "__pycache__" not in f.parts:
             h.update(str(f.relative_to(COMPONENTS_DIR)).encode())
@@ -189,7 +200,7 @@ def build_fmu(model: str, dest_dir: Path, loader: Path, digest: str | None = Non
     dest_dir.mkdir(parents=True, exist_ok=True)
     target = dest_dir / f"{model}.fmu"
     tmp = target.with_name(f".{model}.{os.getpid()}.tmp")  # concurrent builds never share a file
-    pyfmu_dir = Path(pythonfmu.__file__).parent
+    pyfmu_dir = pythonfmu_dir()
     with zipfile.ZipFile(tmp, "w") as zf:
         _add(zf, "modelDescription.xml", _model_description(model, module, guid))
         _add(zf, f"binaries/linux64/{model}.so", loader.read_bytes())
