@@ -142,7 +142,7 @@ class Bus:
         # sources on the whole grid: row k holds every varying source at t_k
         t = time_grid(exp.start, exp.step, exp.n_steps)
         self.series = np.empty((exp.n_steps + 1, self.src_hi - self.src_lo))
-        for j, (c, d) in enumerate(varying):
+        for j, (_, d) in enumerate(varying):
             self.series[:, j] = sample(d.source, t, exp.step)
         self.has_sources = self.src_hi > self.src_lo
         if self.has_sources:

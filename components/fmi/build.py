@@ -36,11 +36,10 @@ import sysconfig
 import tempfile
 import uuid
 import zipfile
+from importlib import metadata
 from pathlib import Path
 from xml.dom.minidom import parseString
 from xml.etree.ElementTree import tostring
-
-from importlib import metadata
 
 COMPONENTS_DIR = Path(__file__).resolve().parents[1]
 NATIVE_DIR = COMPONENTS_DIR / "native"
