@@ -10,6 +10,8 @@ overstates) and by the Gamma study.
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy.linalg import eigvals
 from scipy.optimize import brentq
@@ -19,8 +21,14 @@ from .params import Physical
 from .plant.model import LinearPart
 
 
+@functools.lru_cache(maxsize=16)
+def _linear(p: Physical, n_modes: int) -> LinearPart:
+    # a Gamma scan evaluates the zeros dozens of times for one beam
+    return LinearPart(p, modal_model(p, n_modes))
+
+
 def _system(gamma: float, p: Physical, n_modes: int):
-    lin = LinearPart(p, modal_model(p, n_modes))
+    lin = _linear(p, n_modes)
     c = lin.L[0] + gamma * lin.L[1]  # theta + Gamma * (linearised) alpha
     return lin.A, lin.b, c
 
