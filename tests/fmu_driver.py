@@ -78,3 +78,21 @@ class FmuDriver:
             pass
         self.fmu.freeInstance()
         shutil.rmtree(self.dir, ignore_errors=True)
+
+
+def init_refused_log(path, **params) -> str:
+    """Set ``params`` on a fresh instance and require fmi2ExitInitializationMode
+    to return fmi2Error (not fatal: the instance stays valid and is freed);
+    returns what the FMU logged."""
+    import pytest
+    from fmpy.fmi1 import FMICallException
+
+    d = FmuDriver(path, "bad")
+    try:
+        d.set(**params)
+        with pytest.raises(FMICallException) as info:
+            d.initialize()
+        assert info.value.status == 3
+        return d.log_text()
+    finally:
+        d.close()

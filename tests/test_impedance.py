@@ -10,7 +10,7 @@ from conftest import fmu_file
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
-from fmu_driver import FmuDriver
+from fmu_driver import init_refused_log
 
 from components.beam import modal_model
 from components.params import Physical
@@ -151,15 +151,8 @@ def test_fmu_state_restore_is_bit_identical(driver, path):
     ("B_d", float("nan")),
 ])
 def test_bad_parameters_give_fmi2error_naming_them(path, name, value):
-    d = FmuDriver(path, "bad")
-    try:
-        d.set(**{name: value})
-        with pytest.raises(FMICallException) as info:
-            d.initialize()
-        assert info.value.status == 3  # fmi2Error, the instance stays valid
-        assert name in d.log_text() and repr(value) in d.log_text()
-    finally:
-        d.close()
+    log = init_refused_log(path, **{name: value})
+    assert name in log and repr(value) in log
 
 
 def test_non_finite_force_is_an_error_at_that_step(driver, path):

@@ -16,9 +16,8 @@ import pytest
 from conftest import fmu_file
 from filterpy.kalman import ExtendedKalmanFilter
 from fmpy import read_model_description
-from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
-from fmu_driver import FmuDriver
+from fmu_driver import FmuDriver, init_refused_log
 
 from components.beam import modal_model
 from components.observer.model import ObserverModel, corrected_model, expm_taylor
@@ -413,12 +412,5 @@ def test_fmu_state_restore_is_bit_identical(plant_runs, env_estimator):
     ("forgetting", 1.5), ("r_alpha", 0.0), ("q_f", -1.0), ("static_correction", 3), ("EI", 0.0),
 ])
 def test_bad_parameters_give_fmi2error_naming_them(name, value):
-    d = FmuDriver(fmu_file("ForceObserver"), "bad")
-    try:
-        d.set(**{name: value})
-        with pytest.raises(FMICallException) as info:
-            d.initialize()
-        assert info.value.status == 3
-        assert name in d.log_text() and repr(value) in d.log_text()
-    finally:
-        d.close()
+    log = init_refused_log(fmu_file("ForceObserver"), **{name: value})
+    assert name in log and repr(value) in log

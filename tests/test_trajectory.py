@@ -7,9 +7,8 @@ import numpy as np
 import pytest
 from conftest import fmu_file
 from fmpy import read_model_description
-from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
-from fmu_driver import FmuDriver
+from fmu_driver import FmuDriver, init_refused_log
 
 H = 1e-3
 DEG = math.pi / 180
@@ -153,12 +152,5 @@ def test_outputs_at_the_start_time_come_from_setup(path):
     ("t_first", float("nan")),
 ])
 def test_bad_parameters_give_fmi2error_naming_them(path, name, value):
-    d = FmuDriver(path, "bad")
-    try:
-        d.set(**{name: value})
-        with pytest.raises(FMICallException) as info:
-            d.initialize()
-        assert info.value.status == 3
-        assert name in d.log_text() and repr(value) in d.log_text()
-    finally:
-        d.close()
+    log = init_refused_log(path, **{name: value})
+    assert name in log and repr(value) in log
