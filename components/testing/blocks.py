@@ -33,7 +33,7 @@ class Gain(SlfmSlave):
         return {}
 
 
-class Product(SlfmSlave):
+class Product(Gain):
     """``y = k*u`` with the gain an input: the Gain's interface with ``k``
     changing causality (for the orchestrator's swap checks)."""
 
@@ -43,15 +43,6 @@ class Product(SlfmSlave):
         inp("u", 0.0, "1", "input"),
         out("y", "1", "k*u"),
     ]
-
-    def setup(self) -> None:
-        self.y = self.k * self.u
-
-    def step(self, t: float, h: float) -> None:
-        self.y = self.k * self.u
-
-    def get_state(self) -> dict:
-        return {}
 
 
 class UnitDelay(SlfmSlave):
