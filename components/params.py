@@ -42,6 +42,11 @@ class Physical:
     xi: float = PHYSICAL["xi"][0]
     u_max: float = PHYSICAL["u_max"][0]
 
+    @classmethod
+    def from_object(cls, obj) -> Physical:
+        """The parameters held as attributes of ``obj`` (an FMU facade declares them all)."""
+        return cls(**{name: float(getattr(obj, name)) for name in PHYSICAL})
+
     def check(self) -> None:
         """Raise ValueError naming the first non-physical parameter."""
         for f in fields(self):

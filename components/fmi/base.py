@@ -31,6 +31,7 @@ from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real
 
+from ..params import PHYSICAL
 from .units import UNITS, check_unit
 
 _TYPES = {float: Real, int: Integer, bool: Boolean}
@@ -60,6 +61,12 @@ class Var:
 
 def param(name, start, unit, description, type=float):
     return Var(name, "parameter", start, unit, description, type)
+
+
+def physical_params(describe=lambda desc: desc) -> list[Var]:
+    """Parameters for every name of ``params.PHYSICAL``: the plant's true values, or a
+    controller's or observer's nominal model, under one set of names."""
+    return [param(name, default, unit, describe(desc)) for name, (default, unit, desc) in PHYSICAL.items()]
 
 
 def inp(name, start, unit, description):

@@ -1,8 +1,8 @@
 """FMU facade of the force observer: u and the two sensor readings in, ObserverModel, estimates out at t + h."""
 from __future__ import annotations
 
-from ..fmi.base import SlfmSlave, inp, out, param, require_finite
-from ..params import PHYSICAL, Physical
+from ..fmi.base import SlfmSlave, inp, out, param, physical_params, require_finite
+from ..params import Physical
 from .model import ObserverModel
 
 
@@ -10,7 +10,7 @@ class ForceObserver(SlfmSlave):
     model_description = ("EKF on [theta', theta, alpha', alpha, f_e] with the one-mode model (random-walk force), "
                          "contact detection with hysteresis and an environment (K_e, y_e) estimator")
     variables = [
-        *[param(name, default, unit, f"nominal {desc}") for name, (default, unit, desc) in PHYSICAL.items()],
+        *physical_params(lambda desc: f"nominal {desc}"),
         param("static_correction", 1, None,
               "1: scale the modal stiffness so the one-mode static tip compliance is l^3/(3 EI); 0: off", type=int),
         param("q_f", 0.1, "N2/s", "intensity of the random walk of the contact force"),
@@ -47,7 +47,7 @@ class ForceObserver(SlfmSlave):
         if self.static_correction not in (0, 1):
             raise ValueError(f"parameter static_correction = {self.static_correction!r} must be 0 or 1")
         require_finite(theta_meas=self.theta_meas, alpha_meas=self.alpha_meas)
-        phys = Physical(**{name: float(getattr(self, name)) for name in PHYSICAL})
+        phys = Physical.from_object(self)
         # the filter starts at rest at the first readings
         self.model = ObserverModel(
             phys, static_correction=bool(self.static_correction), q_f=self.q_f,

@@ -1,8 +1,8 @@
 """FMU facade of the flexible-link plant: variables in, PlantModel, variables out."""
 from __future__ import annotations
 
-from ..fmi.base import SlfmSlave, inp, out, param
-from ..params import PHYSICAL, Physical
+from ..fmi.base import SlfmSlave, inp, out, param, physical_params
+from ..params import Physical
 from .model import ENCODER_RESOLUTION, PlantModel, Sensors
 
 
@@ -10,7 +10,7 @@ class FlexibleLinkPlant(SlfmSlave):
     model_description = ("Single-link flexible manipulator on a DC motor: N clamped-free assumed modes, "
                          "hub friction, voltage saturation, unilateral spring environment, noisy sensors")
     variables = [
-        *[param(name, default, unit, desc) for name, (default, unit, desc) in PHYSICAL.items()],
+        *physical_params(),
         param("n_modes", 3, None, "number of assumed modes of the link (1..5)", type=int),
         param("theta_0", 0.0, "rad", "initial hub angle"),
         param("env_dir", -1, None, "side of the wall: -1 below y_e (the paper's case), +1 above", type=int),
@@ -35,7 +35,7 @@ class FlexibleLinkPlant(SlfmSlave):
     ]
 
     def setup(self) -> None:
-        phys = Physical(**{name: float(getattr(self, name)) for name in PHYSICAL})
+        phys = Physical.from_object(self)
         self.model = PlantModel(
             phys, n_modes=self.n_modes, theta_0=self.theta_0, env_dir=self.env_dir, seed=self.seed,
             sensors=Sensors(self.theta_resolution, self.theta_noise, self.alpha_noise),

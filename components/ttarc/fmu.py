@@ -9,8 +9,8 @@ from __future__ import annotations
 
 from pythonfmu.enums import Fmi2Status
 
-from ..fmi.base import SlfmSlave, inp, out, param
-from ..params import PHYSICAL, Physical
+from ..fmi.base import SlfmSlave, inp, out, param, physical_params
+from ..params import Physical
 from ..zeros import gamma_star
 from .model import PARAM_NAMES, Gains, TTARCModel
 
@@ -34,8 +34,7 @@ class TTARC(SlfmSlave):
                          "y_G = theta + Gamma alpha, projected parameter adaptation, smooth robust term, "
                          "fast vibration feedback on alpha")
     variables = [
-        *[param(name, default, unit, f"nominal {desc} (controller model)")
-          for name, (default, unit, desc) in PHYSICAL.items()],
+        *physical_params(lambda desc: f"nominal {desc} (controller model)"),
         param("Gamma", _G.Gamma, "1", "output redefinition weight, 0 <= Gamma < Gamma*"),
         param("k1", _G.k1, "1/s", "slope of the sliding surface s = e' + k1 e"),
         param("k_r", _G.k_r, "1/s", "linear robust gain of u_s = -k_r s - h_s sat(s/eps)"),
@@ -81,7 +80,7 @@ class TTARC(SlfmSlave):
     ]
 
     def setup(self) -> None:
-        phys = Physical(**{name: float(getattr(self, name)) for name in PHYSICAL})
+        phys = Physical.from_object(self)
         gains = Gains(Gamma=self.Gamma, k1=self.k1, k_r=self.k_r, h_s=self.h_s, eps=self.eps, mu_f=self.mu_f,
                       p_fd=self.p_fd, fast_on=self.fast_on, adapt_on=self.adapt_on,
                       adapt_ignore_fast=self.adapt_ignore_fast, theta_uncertainty=self.theta_uncertainty,
