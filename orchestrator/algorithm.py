@@ -42,7 +42,7 @@ from .connections import Bus
 from .interface import Wiring, to_contract, to_fmu
 from .observers import Observer, Recorder
 from .signals import grid_time
-from .slave import Extracted, FmuCallError, Slave
+from .slave import Extracted, FmuCallError, FreshSlaves, Slave
 
 CHUNK = 1000  # steps between observer calls
 
@@ -67,10 +67,13 @@ class _Fail(Exception):
         self.i, self.call, self.k, self.r, self.status = i, call, k, r, status
 
 
-def simulate(wiring: Wiring, observers: list[Observer] | None = None, chunk: int = CHUNK) -> tuple[Outcome, Recorder, Bus]:
+def simulate(wiring: Wiring, observers: list[Observer] | None = None, chunk: int = CHUNK,
+             slaves_from=None) -> tuple[Outcome, Recorder, Bus]:
     """Run the wired scenario; never raises for an FMU failure or Ctrl-C
     (status "failed" in the outcome, ``interrupted`` for Ctrl-C), always
-    terminates and frees every FMU."""
+    gives every FMU instance back to ``slaves_from`` (default
+    :class:`FreshSlaves`: terminated and freed)."""
+    pool = slaves_from if slaves_from is not None else FreshSlaves()
     exp = wiring.scenario.experiment
     bus = Bus(wiring)
     columns = [f"{c}.{v.name}" for c, v in wiring.record]
@@ -85,11 +88,12 @@ def simulate(wiring: Wiring, observers: list[Observer] | None = None, chunk: int
             for name in wiring.order:
                 cw = wiring.comps[name]
                 try:
-                    s = Slave(name, cw.info, extracted.get(cw.info.path))
+                    s = pool.acquire(name, cw.info, extracted.get(cw.info.path))
+                except FmuCallError:
+                    raise
                 except Exception as exc:  # noqa: BLE001 - fmpy raises plain Exception for an unloadable library
                     raise RunFailure(f"FMU {name} ({cw.info.path.name}): cannot load: {exc}") from None
                 slaves[name] = s
-                s.instantiate()
             _initialise(wiring, bus, slaves)
             outcome.parameters = _parameters_used(wiring, slaves)
             rec.take(bus.out, 0)
@@ -125,7 +129,7 @@ def simulate(wiring: Wiring, observers: list[Observer] | None = None, chunk: int
         for s in slaves.values():
             if s.log:
                 outcome.fmu_log[s.name] = list(s.log)
-            s.close()
+            pool.release(s)
         extracted.cleanup()
         if started or observers:
             for ob in observers:

@@ -32,7 +32,7 @@ __all__ = ["Result", "Scenario", "ScenarioError", "check_scenario", "load_scenar
 
 
 def _merge(overrides, fmu, param, start) -> dict:
-    merged = {k: dict(v or {}) for k, v in (overrides or {}).items()}
+    merged = {k: (v if k == "seed" else dict(v or {})) for k, v in (overrides or {}).items()}
     for k, v in (("fmu", fmu), ("param", param), ("start", start)):
         if v:
             merged.setdefault(k, {}).update(v)
@@ -71,14 +71,15 @@ def _sha256(path: Path) -> str:
 
 def run_scenario(path_or_scenario, overrides: dict | None = None, out_dir=None, quiet: bool = True, *,
                  fmu: dict | None = None, param: dict | None = None, start: dict | None = None,
-                 observers: list[Observer] | None = None) -> Result:
+                 observers: list[Observer] | None = None, slaves_from=None) -> Result:
     """Run a scenario (a path or a :class:`Scenario`).
 
     ``overrides`` = ``{"fmu": {comp: path}, "param": {"comp.var": value}, "start": {...}}``
     (or the same as the keyword arguments ``fmu``, ``param``, ``start``).
     Files (``<stem>.csv``, ``<stem>.json``) are written to ``out_dir`` if given,
     also for a failed run.  ``quiet=False`` shows a progress bar on runs
-    longer than about 2 s."""
+    longer than about 2 s.  ``slaves_from`` lends the FMU instances (default:
+    fresh ones, freed after the run; a sweep worker passes a ReusedSlaves)."""
     t_wall = time.perf_counter()
     started_at = datetime.now(UTC).isoformat(timespec="seconds")
     merged = _merge(overrides, fmu, param, start)
@@ -89,7 +90,7 @@ def run_scenario(path_or_scenario, overrides: dict | None = None, out_dir=None, 
     obs = [timer] + list(observers or [])
     if not quiet:
         obs.append(ProgressBar(label=sc.name))
-    outcome, rec, _ = simulate(wiring, obs)
+    outcome, rec, _ = simulate(wiring, obs, slaves_from=slaves_from)
     n = rec.n
     times = time_grid(exp.start, exp.step, exp.n_steps)[rec.steps[:n]] if n else time_grid(exp.start, exp.step, 0)[:0]
     data = structured(times, rec.columns, rec.rows[:n])

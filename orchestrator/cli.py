@@ -49,7 +49,9 @@ def _overrides(args) -> dict:
     return {"fmu": _assignments(args.fmu, "--fmu", False),
             "param": _assignments(args.param, "--param", True),
             "start": _assignments(args.start, "--start", True),
-            "map": _assignments(args.map, "--map", False)}
+            "map": _assignments(args.map, "--map", False),
+            "scale": _assignments(args.scale, "--scale", True),
+            "seed": args.seed}
 
 
 def _load(path: Path):
@@ -107,6 +109,61 @@ def _cmd_study(args) -> int:
     return int(rc or 0)
 
 
+def _cmd_sweep(args) -> int:
+    from orchestrator.sweep import SweepProgress, load_design, reproduce, reproduce_command, run_sweep
+    from orchestrator.sweep.report import write_report
+
+    given = [f for f, v in (("--workers", args.workers), ("--scheduler", args.scheduler),
+                            ("--dask-local", args.dask_local)) if v is not None]
+    if len(given) > 1:
+        raise CliError(f"{' and '.join(given)}: give one executor (local --workers N, --scheduler, or --dask-local N)")
+    for flag, v in (("--workers", args.workers), ("--dask-local", args.dask_local)):
+        if v is not None and v < 1:
+            raise CliError(f"{flag} {v}: needs at least 1 worker")
+    base = _overrides(args)
+    design, sc = load_design(Path(args.sweep), grid=args.grid, vary=args.vary, samples=args.samples,
+                             seed=args.sweep_seed, metrics=args.metrics, base_overrides=base)
+    stem = Path(args.sweep).stem
+    out = Path(args.out) if args.out else Path("results") / "sweeps" / stem
+    if args.dry_run or args.reproduce is not None:
+        from orchestrator.sweep.design import describe
+
+        runs = design.runs()
+        if args.reproduce is not None:
+            if not 0 <= args.reproduce < len(runs):
+                raise CliError(f"--reproduce {args.reproduce}: the sweep has runs 0 .. {len(runs) - 1}")
+            print(reproduce_command(design, runs[args.reproduce]))
+            if args.run:
+                r = reproduce(design, args.reproduce, out_dir=out / "reproduced" / f"run_{args.reproduce:05d}")
+                print(f"run {args.reproduce}: {r.status}" + (f": {r.error}" if r.error else "")
+                      + f" -> {', '.join(str(f) for f in r.files.values())}")
+            return 0
+        print(describe(design))
+        for r in runs[: args.dry_run or None]:
+            print(f"  run {r.index}: seed {r.seed}, " + ", ".join(f"{k} = {v!r}" for k, v in r.values.items()))
+        return 0
+    executor = "dask" if (args.scheduler is not None or args.dask_local is not None) else "local"
+    workers = args.dask_local if args.dask_local is not None else args.workers
+    observers = [] if args.quiet else [SweepProgress()]
+    try:
+        res = run_sweep(design, sc, out, executor=executor, workers=workers, scheduler=args.scheduler,
+                        save_runs=args.save_runs, retry_failed=args.retry_failed, fresh=args.fresh,
+                        observers=observers)
+    except ConnectionError as exc:
+        raise CliError(str(exc)) from None
+    except KeyboardInterrupt:
+        print(f"slfm: sweep interrupted; the table keeps every finished run ({out / 'table.csv'}); "
+              "run the same command again to resume", file=sys.stderr)
+        return 130
+    files = write_report(design, res, out)
+    if not args.quiet:
+        print(f"{args.sweep}: {res.n_runs} runs ({res.n_computed} computed, {res.n_from_table} already in the "
+              f"table, {res.n_failed} not ok) on {res.executor}; "
+              + (f"{res.runs_per_minute:.1f} runs/min; " if res.n_computed else "")
+              + f"-> {', '.join(str(f) for f in [res.table, *files])}")
+    return 1 if res.n_failed and args.strict else 0
+
+
 def _cmd_info(args) -> int:
     from orchestrator.interface import describe, read_fmu
 
@@ -144,8 +201,40 @@ def build_parser() -> argparse.ArgumentParser:
                        help="name/unit map of a component (the body of [components.<comp>.map])")
         r.add_argument("--param", action="append", metavar="COMP.VAR=VALUE", help="set a parameter")
         r.add_argument("--start", action="append", metavar="COMP.VAR=VALUE", help="set an input's start value")
+        r.add_argument("--scale", action="append", metavar="COMP.VAR=FACTOR",
+                       help="multiply the source that drives an input (e.g. plant.env_K_e=1.5)")
+        r.add_argument("--seed", type=int, metavar="N", help="replace experiment.seed")
         r.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")
         r.set_defaults(func=func)
+    sw = sub.add_parser("sweep", help="run a parameter sweep or Monte Carlo study (a sweep file or a scenario)")
+    sw.add_argument("sweep", help="sweep file (a [sweep] table naming its scenario), or a scenario file")
+    sw.add_argument("--grid", action="append", metavar="COMP.VAR=V1,V2,...",
+                    help="a grid factor: values, or linspace:A,B,N; COMP.VAR*=... multiplies the base value")
+    sw.add_argument("--vary", action="append", metavar="COMP.VAR=DIST:A,B",
+                    help="a Monte Carlo factor: uniform:LOW,HIGH, loguniform:LOW,HIGH, normal:MEAN,STD "
+                         "(COMP.VAR*= for a factor on the base value)")
+    sw.add_argument("--samples", type=int, metavar="N", help="Monte Carlo samples per grid point")
+    sw.add_argument("--sweep-seed", type=int, metavar="N", help="the sweep seed (every run's seed derives from it)")
+    sw.add_argument("--metrics", choices=("auto", "paper", "signals"), help="the metric set of the table")
+    sw.add_argument("--out", help="output directory (default: results/sweeps/<file stem>/)")
+    sw.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: all cores)")
+    sw.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run on this Dask distributed cluster")
+    sw.add_argument("--dask-local", type=int, metavar="N", help="start a Dask LocalCluster of N workers and use it")
+    sw.add_argument("--save-runs", action="store_true", help="also write every run's CSV and JSON under runs/")
+    sw.add_argument("--retry-failed", action="store_true", help="on resume, run again the rows that are not ok")
+    sw.add_argument("--fresh", action="store_true", help="discard the table in --out and start again")
+    sw.add_argument("--strict", action="store_true", help="exit 1 if any run is not ok")
+    sw.add_argument("--dry-run", type=int, nargs="?", const=0, metavar="N",
+                    help="list the runs (the first N) without running them")
+    sw.add_argument("--reproduce", type=int, metavar="I", help="print the slfm run command that repeats run I")
+    sw.add_argument("--run", action="store_true", help="with --reproduce: also run it, into <out>/reproduced/")
+    sw.add_argument("--fmu", action="append", metavar="COMP=PATH", help="replace a component's FMU in every run")
+    sw.add_argument("--map", action="append", metavar="COMP=MAP.toml", help="name/unit map of a component")
+    sw.add_argument("--param", action="append", metavar="COMP.VAR=VALUE", help="set a parameter in every run")
+    sw.add_argument("--start", action="append", metavar="COMP.VAR=VALUE", help="set a start value in every run")
+    sw.add_argument("--scale", action="append", metavar="COMP.VAR=FACTOR", help="scale a source in every run")
+    sw.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")
+    sw.set_defaults(func=_cmd_sweep, seed=None)
     i = sub.add_parser("info", help="list an FMU's variables: causality, type, unit, start, description")
     i.add_argument("fmu")
     i.set_defaults(func=_cmd_info)
@@ -164,7 +253,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("slfm: interrupted", file=sys.stderr)
         rc = 130
-    if argv is None and args.command == "run" and not os.environ.get("SLFM_FULL_EXIT"):
+    if argv is None and args.command in ("run", "sweep") and not os.environ.get("SLFM_FULL_EXIT"):
         _exit_now(rc)
     return rc
 

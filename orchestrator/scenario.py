@@ -235,7 +235,8 @@ def parse_scenario(text: str, path, overrides: dict | None = None) -> Scenario:
     except tomllib.TOMLDecodeError as exc:
         # tomllib's message ends in "(at line L, column C)"
         raise ScenarioError(path, None, _NOVALUE, f"malformed TOML: {exc}") from None
-    r.keys(doc, "", ("experiment", "components", "connections", "sources", "record"),
+    # [sweep] is read by `slfm sweep` (orchestrator/sweep/design.py); a run ignores it
+    r.keys(doc, "", ("experiment", "components", "connections", "sources", "record", "sweep"),
            required=("experiment", "components"))
     base = path.resolve().parent
     exp = _experiment(r, r.table(doc["experiment"], "experiment"))
@@ -552,13 +553,48 @@ def parse_cli_value(text: str):
         return text
 
 
-def apply_overrides(sc: Scenario, overrides: dict) -> None:
-    """``{"fmu": {comp: path}, "param": {"comp.var": value}, "start": {...}}``;
-    FMU paths are relative to the working directory, values as in the file."""
+OVERRIDES = ("fmu", "param", "start", "map", "scale", "seed")
+
+
+def scale_source(sc: Scenario, ref: str, factor, key: str) -> None:
+    """Multiply the values of the source that drives ``ref`` (``comp.var``) by ``factor``."""
     r = _Reader(sc.path)
-    unknown = set(overrides) - {"fmu", "param", "start", "map"}
+    comp, var = r.ref(ref, key)
+    try:
+        f = float(parse_cli_value(factor) if isinstance(factor, str) else factor)
+    except (TypeError, ValueError):
+        raise ScenarioError(key, ref, factor, "a scale factor must be a number") from None
+    if not math.isfinite(f) or isinstance(factor, bool):
+        raise ScenarioError(key, ref, factor, "a scale factor must be a finite number")
+    for src in sc.sources:
+        if src.target == (comp, var):
+            src.value, src.before, src.after = src.value * f, src.before * f, src.after * f
+            src.values = [v * f for v in src.values]
+            return
+    driven = [f"{c}.{v}" for c, v in (s.target for s in sc.sources)]
+    raise ScenarioError(key, ref, factor, f"no source drives {ref} in {sc.path}{suggest(ref, driven)}"
+                        + (f" (sources drive: {', '.join(driven)})" if driven else " (it has no sources)"))
+
+
+def apply_overrides(sc: Scenario, overrides: dict) -> None:
+    """``{"fmu": {comp: path}, "param": {"comp.var": value}, "start": {...},
+    "map": {comp: map}, "scale": {"comp.var": factor}, "seed": int}``;
+    FMU paths are relative to the working directory, values as in the file;
+    ``scale`` multiplies the source that drives the input; ``seed`` replaces
+    experiment.seed."""
+    r = _Reader(sc.path)
+    unknown = set(overrides) - set(OVERRIDES)
     if unknown:
-        raise ScenarioError(sc.path, "overrides", sorted(unknown), "allowed: fmu, param, start, map")
+        raise ScenarioError(sc.path, "overrides", sorted(unknown), f"allowed: {', '.join(OVERRIDES)}")
+    seed = overrides.get("seed")
+    if seed is not None:
+        try:
+            seed = parse_cli_value(seed) if isinstance(seed, str) else seed
+            if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**31:
+                raise TypeError
+        except TypeError:
+            raise ScenarioError("--seed", "seed", overrides["seed"], "must be an integer in 0 .. 2**31-1") from None
+        sc.experiment.seed = seed
     names = list(sc.components)
     for comp, p in (overrides.get("fmu") or {}).items():
         if comp not in sc.components:
@@ -579,4 +615,7 @@ def apply_overrides(sc: Scenario, overrides: dict) -> None:
             v = vals[var]
             v.key = f"--{kind} {ref}"
             getattr(sc.components[comp], attr)[var] = v
-    sc.overrides = {k: {kk: str(vv) for kk, vv in (v or {}).items()} for k, v in overrides.items()}
+    for ref, factor in (overrides.get("scale") or {}).items():
+        scale_source(sc, ref, factor, f"--scale {ref}")
+    sc.overrides = {k: (str(v) if k == "seed" else {kk: str(vv) for kk, vv in (v or {}).items()})
+                    for k, v in overrides.items() if v is not None}

@@ -154,5 +154,22 @@ def free_motion_metrics(data: np.ndarray, settle: float = 0.5, window: tuple[flo
                              steady_errors=steady, residual_vibration=rv)
 
 
+def free_mask(data: np.ndarray, release: float = 0.5) -> np.ndarray:
+    """Samples of free motion: no contact force, outside the contact windows and
+    ``release`` s after them (the arm springs back off the wall)."""
+    t = col(data, "time")
+    free = col(data, "plant.f_e") <= 0
+    for t0, t1 in contact_windows(data):
+        free &= ~((t >= t0) & (t <= t1 + release))
+    return free
+
+
+def tip_free_rms(data: np.ndarray, release: float = 0.5) -> float:
+    """RMS of y - y_d over the free-motion samples [rad]."""
+    free = free_mask(data, release)
+    e = col(data, "plant.y")[free] - col(data, "traj.y_d")[free]
+    return float(np.sqrt(np.mean(e**2))) if e.size else math.nan
+
+
 def as_dict(obj) -> dict:
     return asdict(obj)

@@ -36,7 +36,7 @@ from components.params import Physical
 from components.ttarc.model import Gains
 
 from . import gamma as G
-from .metrics import col, contact_metrics, contact_windows, free_motion_metrics
+from .metrics import col, contact_metrics, free_mask, free_motion_metrics, tip_free_rms
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / "scenarios"
@@ -194,21 +194,6 @@ DEFAULTS = {"ttarc.Gamma": 0.5, "ttarc.fast_on": 1, "ttarc.adapt_on": 1, "obs.en
             "traj.a_max": math.radians(240.0)}
 
 
-def _free(data: np.ndarray) -> np.ndarray:
-    """Samples of free motion: no contact force, outside the contact windows and RELEASE s after them."""
-    t = col(data, "time")
-    free = col(data, "plant.f_e") <= 0
-    for t0, t1 in contact_windows(data):
-        free &= ~((t >= t0) & (t <= t1 + RELEASE))
-    return free
-
-
-def _tip_free_rms(data: np.ndarray) -> float:
-    free = _free(data)
-    e = col(data, "plant.y")[free] - col(data, "traj.y_d")[free]
-    return float(np.sqrt(np.mean(e**2))) if e.size else math.nan
-
-
 def _contacts(data: np.ndarray, K_d: float, gamma: float, p: Physical) -> list[dict]:
     t = col(data, "time")
     out = []
@@ -254,13 +239,13 @@ def _run(scenario: str, param: dict | None = None, ideal: bool = False, label: s
     if data.size > 10:
         fm = free_motion_metrics(data)
         m.tracking_rms, m.residual_vibration = fm.tracking_rms, fm.residual_vibration
-        m.tip_free_rms = _tip_free_rms(data)
+        m.tip_free_rms = tip_free_rms(data, RELEASE)
         u = np.abs(col(data, "ttarc.u"))
         u_max = float(r.meta["components"]["ttarc"]["parameters"].get("u_max", NOMINAL.u_max))
         sat = u >= u_max * (1 - 1e-9)
         m.max_u, m.sat_frac = float(np.max(u)), float(np.mean(sat))
         m.t_first_sat = float(data["time"][np.argmax(sat)]) if sat.any() else None
-        free = _free(data)
+        free = free_mask(data, RELEASE)
         m.max_alpha = float(np.max(np.abs(col(data, "plant.alpha")[free]))) if free.any() else math.nan
         if K_d is not None and r.status == "ok":
             gamma = float(param.get("ttarc.Gamma", r.meta["components"]["ttarc"]["parameters"].get("Gamma", 0.5)))

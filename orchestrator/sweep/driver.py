@@ -1,0 +1,317 @@
+"""The sweep loop: hand runs to an executor, write each row as it comes back.
+
+Kept apart from what a run does (worker.py), where it runs (executors.py) and
+how the rows are stored (table.py).  Watching a sweep (the progress bar, a
+test that interrupts it) is an observer, as for a single run.
+
+Resume: rows already in ``table.csv`` are not run again (``retry_failed``
+re-runs those whose status is not "ok").  ``sweep.json`` holds the sweep's
+fingerprint (base scenario's sha256, base overrides, seed, samples, factors,
+metric set); a resume with a different one is refused, naming the file.
+
+Ctrl-C: no new run starts, the runs already running finish and are recorded
+(a second Ctrl-C stops at once), the table is sorted, and ``KeyboardInterrupt``
+goes up to the caller (``slfm sweep`` exits 130).
+"""
+from __future__ import annotations
+
+import json
+import shlex
+import time
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..scenario import Scenario, ScenarioError
+from . import worker
+from .design import Design, Run, describe
+from .table import LAST, LEAD, TAIL, Table
+
+
+class SweepObserver:
+    def started(self, info: dict) -> None:
+        """``info``: n_runs, n_todo, executor (a description), workers, table."""
+
+    def row(self, row: dict) -> None:
+        """A run's row, just written to the table."""
+
+    def finished(self, status: str) -> None:
+        """"ok" or "interrupted"; always called."""
+
+
+class SweepProgress(SweepObserver):
+    """A tqdm bar over runs: runs per second (or seconds per run) and time left."""
+
+    def __init__(self):
+        self.bar = None
+        self.failed = 0
+
+    def started(self, info: dict) -> None:
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=info["n_todo"], unit="run", desc="sweep", dynamic_ncols=True, smoothing=0.1)
+
+    def row(self, row: dict) -> None:
+        if row.get("status") != "ok":
+            self.failed += 1
+            self.bar.set_postfix(failed=self.failed, refresh=False)
+        self.bar.update(1)
+
+    def finished(self, status: str) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+@dataclass
+class SweepResult:
+    table: Path
+    n_runs: int
+    n_computed: int
+    n_from_table: int
+    n_failed: int
+    wall_s: float            # the loop: first submission to last row
+    setup_s: float           # starting and warming the workers
+    executor: str
+    rows: dict = field(default_factory=dict)   # run index -> {column: text}, the final table
+
+    @property
+    def runs_per_minute(self) -> float:
+        return 60.0 * self.n_computed / self.wall_s if self.wall_s > 0 else float("nan")
+
+
+def metric_columns(design: Design, sc: Scenario) -> tuple[str, list[str], int, list[str]]:
+    """(metric set, its columns, contact windows, recorded columns) of this sweep."""
+    from ..analysis import summary
+    from ..interface import wire
+
+    w = wire(sc)
+    recorded = [f"{c}.{v.name}" for c, v in w.record]
+    kind = design.metrics
+    if kind == "auto":
+        kind = "paper" if summary.has_paper_columns(recorded) else "signals"
+    if kind == "paper":
+        missing = [c for c in summary.PAPER_REQUIRES if c not in recorded]
+        if missing:
+            raise ScenarioError(sc.path, "record.variables", ", ".join(missing),
+                                "the paper metrics need these recorded (or use metrics = \"signals\")")
+        n_w = summary.source_windows(sc)
+        return kind, summary.paper_columns(n_w), n_w, recorded
+    return kind, summary.signal_columns(recorded), 0, recorded
+
+
+def columns_of(design: Design, metric_cols: list[str]) -> list[str]:
+    return LEAD + design.value_columns() + TAIL + metric_cols + LAST
+
+
+def _fingerprint_check(path: Path, fp: dict, fresh: bool) -> None:
+    if path.exists() and not fresh:
+        try:
+            old = json.loads(path.read_text(encoding="utf-8")).get("fingerprint")
+        except (json.JSONDecodeError, OSError):
+            old = None
+        if old != fp:
+            diff = sorted(k for k in fp if old is None or old.get(k) != fp[k])
+            raise ScenarioError(path, "fingerprint", ", ".join(diff) or "unreadable",
+                                "this directory holds a different sweep (these differ); "
+                                "use another --out, or --fresh to discard its table")
+
+
+def make_executor(kind: str, workers: int | None, scheduler: str | None, warm_job: worker.Job):
+    from .executors import DaskPool, LocalPool
+
+    if kind == "dask":
+        return DaskPool(scheduler=scheduler, local_workers=workers)
+    return LocalPool(workers, warm_job)
+
+
+def run_sweep(design: Design, sc: Scenario, out_dir, *, executor: str = "local", workers: int | None = None,
+              scheduler: str | None = None, save_runs: bool = False, retry_failed: bool = False,
+              fresh: bool = False, observers: list[SweepObserver] | None = None,
+              max_inflight: int | None = None) -> SweepResult:
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    kind, mcols, n_windows, recorded = metric_columns(design, sc)
+    cols = columns_of(design, mcols)
+    for i, plot in enumerate(design.plots):
+        for m in plot["values"]:
+            if m not in mcols:
+                raise ScenarioError(design.source, f"sweep.plot[{i}].values", m,
+                                    f"not a metric of this sweep ({kind}: {', '.join(mcols)})")
+    fp = design.fingerprint(sc.text)
+    meta_path = out / "sweep.json"
+    _fingerprint_check(meta_path, fp, fresh)
+    table = Table(out / "table.csv", cols)
+    if fresh and table.path.exists():
+        table.path.unlink()
+    meta_path.write_text(json.dumps({"fingerprint": fp, "description": describe(design),
+                                     "scenario": str(design.scenario), "sweep_file": design.source,
+                                     "n_runs": design.n_runs, "columns": cols,
+                                     "reproduce": reproduce_command(design, design.runs()[0]) + "   # run 0"},
+                                    indent=2) + "\n", encoding="utf-8")
+    have = table.read()
+    keep = {i for i, r in have.items() if not (retry_failed and r[cols.index("status")] != "ok")}
+    runs = design.runs()
+    todo = [r for r in runs if r.index not in keep]
+    base = worker.Job(scenario=str(sc.path.resolve()), scenario_sha256=fp["scenario_sha256"],
+                      base_overrides=design.base_overrides, metrics=kind, n_windows=n_windows, recorded=recorded,
+                      save_dir=str(out / "runs") if save_runs else None)
+    observers = list(observers or [])
+    t_setup = time.perf_counter()
+    computed = failed = 0
+    ex = _Holder()
+    status = "ok"
+    t_loop = t_setup
+    table.open()
+    try:
+        if todo:
+            ex.pool = make_executor(executor, workers, scheduler, base)
+            ex.pool.warm(base)
+        t_loop = time.perf_counter()
+        for ob in observers:
+            ob.started({"n_runs": len(runs), "n_todo": len(todo), "table": table.path,
+                        "executor": ex.describe(), "workers": ex.pool.workers if ex.pool else 0})
+        if todo:
+            computed, failed = _loop(ex, todo, base, table, observers, max_inflight or 2 * ex.pool.workers,
+                                     lambda: make_executor(executor, workers, scheduler, base))
+    except KeyboardInterrupt:
+        status = "interrupted"
+        raise
+    finally:
+        wall = time.perf_counter() - t_loop
+        for ob in observers:
+            try:
+                ob.finished(status)
+            except Exception:  # noqa: BLE001 - an observer must not hide the sweep's own result
+                pass
+        if ex.pool is not None:
+            ex.pool.close(cancel=True)
+        table.finalise()
+    rows = {i: dict(zip(cols, r)) for i, r in table.read().items()}
+    return SweepResult(table.path, len(runs), computed, len(runs) - len(todo),
+                       sum(1 for r in rows.values() if r["status"] != "ok"), wall, t_loop - t_setup,
+                       ex.describe(), rows)
+
+
+class _Holder:
+    """The current executor (replaced when a local pool breaks)."""
+
+    pool = None
+
+    def describe(self) -> str:
+        return self.pool.describe() if self.pool is not None else "none (every run was in the table)"
+
+
+def _job(base: worker.Job, r: Run) -> worker.Job:
+    return worker.Job(**{**base.__dict__, "index": r.index, "seed": r.seed, "overrides": r.overrides})
+
+
+def _loop(holder: _Holder, todo: list[Run], base: worker.Job, table: Table, observers, inflight: int, restart):
+    queue = list(reversed(todo))
+    pending: dict = {}
+    attempts: dict[int, int] = {}
+    computed = failed = 0
+    stopping = False
+
+    def submit():
+        while queue and len(pending) < inflight and not stopping:
+            r = queue.pop()
+            pending[holder.pool.submit(worker.run, _job(base, r))] = r
+
+    def record(r: Run, row: dict):
+        nonlocal computed, failed
+        row = {**row, **r.values, "run": r.index, "seed": r.seed}
+        table.append(row)
+        computed += 1
+        failed += row.get("status") != "ok"
+        for ob in observers:
+            ob.row(row)
+
+    submit()
+    while pending:
+        try:
+            done, _ = holder.pool.wait(list(pending), timeout=1.0)
+        except KeyboardInterrupt:
+            if stopping:
+                raise
+            stopping = True   # let the running ones finish; a second Ctrl-C ends at once
+            for f in list(pending):
+                if f.cancel():
+                    del pending[f]
+            continue
+        broken = []
+        for f in done:
+            r = pending.pop(f)
+            try:
+                row = f.result()
+            except BrokenProcessPool:
+                broken.append(r)
+                continue
+            except Exception as exc:  # noqa: BLE001 - e.g. Dask's KilledWorker: the run's own failure
+                row = {"status": "error", "error": f"{type(exc).__name__}: {exc}", "wall_time_s": None}
+            record(r, row)
+        if broken:
+            # a worker process died (an FMU crashed it): every run it held is lost;
+            # run each once more in a fresh pool, and record a second death as the run's error
+            broken += list(pending.values())
+            pending.clear()
+            holder.pool.close(cancel=True)
+            holder.pool = None
+            holder.pool = restart()
+            for r in broken:
+                attempts[r.index] = attempts.get(r.index, 0) + 1
+                if attempts[r.index] >= 2:
+                    record(r, {"status": "error", "error": "the worker process died during this run (twice)",
+                               "wall_time_s": None})
+                else:
+                    queue.append(r)
+        submit()
+    if stopping:
+        raise KeyboardInterrupt("sweep interrupted")
+    return computed, failed
+
+
+def reproduce_command(design: Design, r: Run) -> str:
+    """The ``slfm run`` line that repeats run ``r`` alone."""
+    parts = ["slfm", "run", _rel(design.scenario)]
+    bo = design.base_overrides
+    for comp, path in (bo.get("fmu") or {}).items():
+        parts += ["--fmu", f"{comp}={path}"]
+    for comp, path in (bo.get("map") or {}).items():
+        parts += ["--map", f"{comp}={path}"]
+    for kind in ("param", "start"):
+        for ref, v in {**(bo.get(kind) or {}), **(r.overrides.get(kind) or {})}.items():
+            parts += [f"--{kind}", f"{ref}={_cli(v)}"]
+    scales = dict(bo.get("scale") or {})
+    for ref, v in (r.overrides.get("scale") or {}).items():   # a worker applies both: their product
+        scales[ref] = float(scales[ref]) * v if ref in scales else v
+    for ref, v in scales.items():
+        parts += ["--scale", f"{ref}={_cli(v)}"]
+    parts += ["--seed", str(r.seed)]
+    return " ".join(shlex.quote(p) for p in parts)
+
+
+def _rel(path: Path) -> str:
+    import os
+
+    rel = os.path.relpath(path)
+    return rel if not rel.startswith("..") else str(path)
+
+
+def _cli(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+def reproduce(design: Design, index: int, out_dir=None):
+    """Run ``index`` of the sweep alone (a plain ``run_scenario``, fresh FMUs); its Result."""
+    from ..api import run_scenario
+    from ..scenario import load_scenario
+
+    runs = design.runs()
+    if not 0 <= index < len(runs):
+        raise ScenarioError("--reproduce", "run", index, f"the sweep has runs 0 .. {len(runs) - 1}")
+    base = load_scenario(design.scenario, {k: v for k, v in design.base_overrides.items() if v} or None)
+    return run_scenario(base, runs[index].overrides, out_dir=out_dir)   # as a worker applies them
