@@ -14,6 +14,7 @@ Bad input (the scenario, an override, an FMU that does not fit) raises
 from __future__ import annotations
 
 import copy
+import functools
 import hashlib
 import platform
 import sys
@@ -53,7 +54,8 @@ def check_scenario(path_or_scenario, overrides: dict | None = None, *, fmu=None,
     return wire(_scenario(path_or_scenario, _merge(overrides, fmu, param, start)))
 
 
-def versions() -> dict:
+@functools.cache
+def _versions() -> tuple:
     from importlib import metadata
 
     out = {"python": sys.version.split()[0], "platform": platform.platform()}
@@ -62,7 +64,12 @@ def versions() -> dict:
             out[pkg] = metadata.version(pkg)
         except metadata.PackageNotFoundError:
             out[pkg] = None
-    return out
+    return tuple(out.items())
+
+
+def versions() -> dict:
+    """Python, platform and package versions (read once per process: they do not change under it)."""
+    return dict(_versions())
 
 
 def _sha256(path: Path) -> str:

@@ -64,15 +64,29 @@ class FmuInfo:
         return [v.name for v in self.vars.values() if v.causality == "output"]
 
 
+_READ: dict[tuple, FmuInfo] = {}
+
+
 def read_fmu(path: Path, scenario_file=None, key: str | None = None) -> FmuInfo:
     """The FMU's interface; a missing or unreadable FMU is a ScenarioError
-    naming the scenario key that points at it."""
-    from fmpy import read_model_description
-
+    naming the scenario key that points at it.  Kept per process by file, time
+    and size (a sweep worker wires hundreds of runs over the same FMUs; a
+    rebuilt FMU is read again); callers never modify an FmuInfo."""
     where = scenario_file if scenario_file is not None else path
     path = Path(path)
     if not path.is_file():
         raise ScenarioError(where, key, str(path), "FMU file not found")
+    st = path.stat()
+    cache_key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+    if cache_key not in _READ:
+        _READ[cache_key] = _read_fmu(path, where, key)
+    info = _READ[cache_key]
+    return info if info.path == path else FmuInfo(path, info.guid, info.model_name, info.model_identifier,
+                                                  info.description, info.vars, info.md)
+
+
+def _read_fmu(path: Path, where, key) -> FmuInfo:
+    from fmpy import read_model_description
     try:
         md = read_model_description(str(path), validate=False)
     except (zipfile.BadZipFile, KeyError, OSError, Exception) as exc:  # noqa: BLE001 - any unreadable FMU is bad input

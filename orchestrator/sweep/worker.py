@@ -26,7 +26,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-REUSE = "reinstantiate"   # or "reset": both give bit-identical runs; see benchmarks/sweep_reuse.py
+REUSE = "reset"   # or "reinstantiate": both bit-identical; reset is faster (benchmarks/sweep_reuse.py)
 
 _LOCK = threading.Lock()
 _STATE: dict = {}
