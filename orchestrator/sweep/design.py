@@ -58,6 +58,8 @@ class Factor:
     args: tuple = ()
     target: str = "param"                      # "param" or "source", resolved against the scenario
     base: float | None = None                  # the value a factor multiplies (parameters)
+    where: object = None                       # the file or flag it was written in
+    raw: object = None                         # the spec as written
 
     @property
     def column(self) -> str:
@@ -218,7 +220,7 @@ def parse_grid(name: str, raw, where, key) -> Factor:
             raise _err(where, key, v, "grid values must be finite")
         if isinstance(v, (list, dict)):
             raise _err(where, key, v, "a grid value is a number, a boolean or a string such as '5 N/m'")
-    return Factor(ref, factor, key, values=values)
+    return Factor(ref, factor, key, values=values, where=where, raw=raw)
 
 
 def parse_vary(name: str, raw, where, key) -> Factor:
@@ -241,7 +243,7 @@ def parse_vary(name: str, raw, where, key) -> Factor:
         raise _err(where, key, raw, "loguniform needs low > 0")
     if dist == "normal" and b < 0:
         raise _err(where, key, raw, "normal needs std >= 0")
-    return Factor(ref, factor, key, dist=dist, args=(a, b))
+    return Factor(ref, factor, key, dist=dist, args=(a, b), where=where, raw=raw)
 
 
 def _cli_items(items, flag: str, parse) -> list[Factor]:
@@ -362,29 +364,29 @@ def resolve(d: Design, sc: Scenario) -> None:
     for f in d.factors:
         comp, var = f.ref.split(".", 1)
         if comp not in w.comps:
-            raise _err(d.source, f.key, f.ref, f"unknown component {comp!r}{suggest(comp, w.comps)} "
+            raise _err(f.where, f.key, f.raw, f"unknown component {comp!r}{suggest(comp, w.comps)} "
                                                f"(components: {', '.join(w.comps)})")
         info = w.comps[comp].info
         v = info.vars.get(var)
         if f.ref in driven:
             if not f.factor:
-                raise _err(d.source, f.key, f.ref, f"{f.ref} is driven by a source in {sc.path}: vary it as a "
+                raise _err(f.where, f.key, f.raw, f"{f.ref} is driven by a source in {sc.path}: vary it as a "
                                                    f"factor ({f.ref}*=...), which scales the source's values")
             f.target = "source"
             continue
         if v is None or v.causality != "parameter":
             pool = [n for n, x in info.vars.items() if x.causality == "parameter"]
             what = "has no variable" if v is None else f"has {var!r} as an {v.causality}, not a parameter:"
-            raise _err(d.source, f.key, f.ref, f"{info.path.name} {what} {var!r}{suggest(var, pool)}"
+            raise _err(f.where, f.key, f.raw, f"{info.path.name} {what} {var!r}{suggest(var, pool)}"
                                                + ("" if v is None else " (only parameters and source-driven inputs)"))
         if f.factor:
             if v.type != "Real":
-                raise _err(d.source, f.key, f.ref, f"{f.ref} is {v.type}: a factor applies to a Real parameter")
+                raise _err(f.where, f.key, f.raw, f"{f.ref} is {v.type}: a factor applies to a Real parameter")
             set_ = {pv.name: val for pv, val, _ in w.comps[comp].parameters}
             try:
                 f.base = float(set_[var] if var in set_ else v.start)
             except (TypeError, ValueError):
-                raise _err(d.source, f.key, f.ref, f"{f.ref} has no numeric base value to multiply") from None
+                raise _err(f.where, f.key, f.raw, f"{f.ref} has no numeric base value to multiply") from None
 
 
 def describe(d: Design) -> str:
