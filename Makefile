@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 SOURCES := $(shell find components -name '*.py' -o -name '*.c' -o -name '*.h' | grep -v __pycache__)
 
-.PHONY: all venv fmus demo study test lint bench clean
+.PHONY: all venv fmus demo study sweeps sweep-gamma sweep-robust test lint bench bench-sweep clean
 
 all: demo
 
@@ -30,6 +30,18 @@ demo: fmus
 study: fmus
 	$(BIN)/slfm study
 
+# The sweep studies (docs/sweeps.md): results/sweeps/<name>/{table.csv,summary.md,*.png}.
+# WORKERS=N sets the local pool (default: all cores); an interrupted study resumes.
+SWEEP_ARGS := $(if $(WORKERS),--workers $(WORKERS),)
+sweep-gamma: fmus
+	$(BIN)/slfm sweep scenarios/sweeps/gamma_pfd.toml $(SWEEP_ARGS)
+
+sweep-robust: fmus
+	$(BIN)/slfm sweep scenarios/sweeps/robust_soft.toml $(SWEEP_ARGS)
+	$(BIN)/slfm sweep scenarios/sweeps/robust_stiff.toml $(SWEEP_ARGS)
+
+sweeps: sweep-gamma sweep-robust
+
 test: fmus
 	$(BIN)/python -m pytest -q
 
@@ -41,6 +53,10 @@ bench: fmus
 	$(BIN)/python benchmarks/master_overhead.py
 	$(BIN)/python benchmarks/block_steps.py
 	$(BIN)/python benchmarks/plant_step.py
+
+bench-sweep: fmus
+	$(BIN)/python benchmarks/sweep_reuse.py
+	$(BIN)/python benchmarks/sweep_throughput.py
 
 clean:
 	rm -rf fmus/*.fmu fmus/native fmus/.built results build *.egg-info

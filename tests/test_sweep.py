@@ -321,3 +321,18 @@ def test_cli_run_reproduces_a_row(short_soft, tmp_path):
     rows = list(csv.reader(io.StringIO((tmp_path / "alone" / "short_soft.csv").read_text())))
     e_r = np.array([float(r[rows[0].index("ttarc.e_r")]) for r in rows[1:]])
     assert repr(float(np.sqrt(np.mean(e_r**2)))) == res.rows[0]["tracking_rms"]
+
+
+def test_scale_and_seed_overrides(short_soft):
+    from orchestrator.scenario import load_scenario
+
+    sc = load_scenario(short_soft, {"scale": {"plant.env_K_e": 1.5}, "seed": 77})
+    src = next(s for s in sc.sources if s.target == ("plant", "env_K_e"))
+    assert src.values == [0.0, 3.0, 0.0, 3.0, 0.0]
+    assert sc.experiment.seed == 77 and sc.overrides["seed"] == "77"
+    with pytest.raises(ScenarioError, match=r"--scale plant.theta: .*no source drives plant.theta.*sources drive: "):
+        load_scenario(short_soft, {"scale": {"plant.theta": 2}})
+    with pytest.raises(ScenarioError, match=r"--seed: seed = -3: must be an integer in 0 .. 2\*\*31-1"):
+        load_scenario(short_soft, {"seed": -3})
+    p = slfm("run", short_soft, "--scale", "plant.env_K_e=x2")
+    assert p.returncode == 2 and "a scale factor must be a number" in p.stderr
