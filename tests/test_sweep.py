@@ -117,7 +117,7 @@ def test_a_sweep_file_with_a_bad_key_is_named(tmp_path, short_soft):
 
 
 def test_the_shipped_sweep_files_load():
-    for name, n in (("gamma_pfd", 48), ("robust_soft", 200), ("robust_stiff", 200)):
+    for name, n in (("gamma_pfd", 144), ("robust_soft", 200), ("robust_stiff", 200)):
         d, _ = load_design(ROOT / "scenarios" / "sweeps" / f"{name}.toml")
         assert d.n_runs == n and len(d.runs()) == n and d.plots
 

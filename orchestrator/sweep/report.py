@@ -72,10 +72,14 @@ def heatmap(rows: list[dict], plot: dict, path: Path) -> tuple[Path, list[str]]:
     xs = sorted({r[plot["x"]] for r in rows}, key=_key)
     ys = sorted({r[plot["y"]] for r in rows}, key=_key)
     vals = plot["values"]
-    fig, axes = plt.subplots(1, len(vals), figsize=(4.6 * len(vals) + 0.8, 0.45 * len(ys) + 2.4),
+    ncol = len(vals) if len(vals) <= 3 else math.ceil(len(vals) / 2)
+    nrow = math.ceil(len(vals) / ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(4.6 * ncol + 0.8, (0.32 * len(ys) + 1.9) * nrow),
                              constrained_layout=True, squeeze=False)
+    for ax in axes.flat[len(vals):]:
+        ax.set_visible(False)
     md = []
-    for ax, metric in zip(axes[0], vals):
+    for ax, metric in zip(axes.flat, vals):
         z = np.full((len(ys), len(xs)), np.nan)
         notes = {}
         for i, y in enumerate(ys):
@@ -118,6 +122,28 @@ def heatmap(rows: list[dict], plot: dict, path: Path) -> tuple[Path, list[str]]:
     return path, md
 
 
+def sensitivity(rows: list[dict], plot: dict, factors: list[str]) -> list[str]:
+    """Pearson correlation of each plotted metric with each Monte Carlo factor, per group:
+    which unknown drives which spread."""
+    by = plot.get("by")
+    groups = _groups(rows, by)
+    md = ["Correlation (Pearson r over the ok runs) of each metric with each varied factor:", "",
+          "| metric | " + (f"{by} | " if by else "") + " | ".join(factors) + " |",
+          "|---|" + ("---|" if by else "") + "---|" * len(factors)]
+    for metric in plot["values"]:
+        for g, grs in groups.items():
+            ok = [r for r in grs if r["status"] == "ok"]
+            y = np.array([_num(r[metric]) for r in ok])
+            cells = []
+            for f in factors:
+                x = np.array([_num(r[f]) for r in ok])
+                sel = np.isfinite(x) & np.isfinite(y)
+                good = sel.sum() > 2 and np.std(x[sel]) > 0 and np.std(y[sel]) > 0
+                cells.append(f"{np.corrcoef(x[sel], y[sel])[0, 1]:+.2f}" if good else "-")
+            md.append(f"| {metric} | " + (f"{_label(g)} | " if by else "") + " | ".join(cells) + " |")
+    return md + [""]
+
+
 def distribution(rows: list[dict], plot: dict, path: Path) -> tuple[Path, list[str]]:
     import matplotlib
 
@@ -136,7 +162,7 @@ def distribution(rows: list[dict], plot: dict, path: Path) -> tuple[Path, list[s
         ax = axes[k // ncol][k % ncol]
         all_ok = np.array([_num(r[metric]) for r in rows if r["status"] == "ok"])
         all_ok = all_ok[np.isfinite(all_ok)]
-        bins = np.histogram_bin_edges(all_ok, bins=30) if all_ok.size > 1 else 10
+        bins = np.histogram_bin_edges(all_ok, bins=20) if all_ok.size > 1 else 10
         for gi, (g, grs) in enumerate(groups.items()):
             x = np.array([_num(r[metric]) for r in grs if r["status"] == "ok"])
             s = _stats(x)
@@ -152,7 +178,8 @@ def distribution(rows: list[dict], plot: dict, path: Path) -> tuple[Path, list[s
                 md.append(f"| {metric} | " + (f"{_label(g)} | " if by else "") + f"0 / {len(grs)} | - | - | - | - | - |")
         ax.set_xlabel(metric)
         ax.set_ylabel("runs")
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=6.5, loc="best", framealpha=0.85)
+        ax.margins(y=0.25)   # room for the legend above the bars
         ax.grid(alpha=0.3)
     for k in range(len(vals), nrow * ncol):
         axes[k // ncol][k % ncol].set_visible(False)
@@ -183,6 +210,8 @@ def write_report(design: Design, res: SweepResult, out: Path) -> list[Path]:
         name = f"{plot['kind']}_{k}.png" if len(design.plots) > 1 else f"{plot['kind']}.png"
         fn = heatmap if plot["kind"] == "heatmap" else distribution
         png, md = fn(rows, plot, out / name)
+        if plot["kind"] == "distribution" and design.vary:
+            md += sensitivity(rows, plot, [f.column for f in design.vary])
         written.append(png)
         lines += [f"## {plot.get('title') or plot['kind']}", "", f"![{plot['kind']}]({name})", ""] + md
     bad = [r for r in rows if r["status"] != "ok"]
