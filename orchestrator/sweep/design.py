@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import hashlib
 import itertools
-import json
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -147,9 +146,12 @@ class Design:
         rng = np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(1, j)))
         return tuple(f.draw(rng) for f in self.vary)
 
-    def fingerprint(self, scenario_text: str) -> dict:
-        """What makes two sweeps the same sweep (a resume must match it)."""
-        return {"scenario_sha256": hashlib.sha256(scenario_text.encode()).hexdigest(),
+    def fingerprint(self, sc: Scenario) -> dict:
+        """What makes two sweeps the same sweep (a resume must match it): the scenario's
+        file and experiment (which an API caller may have changed in memory), the
+        overrides for every run, the seed, the samples, the factors, the metric set."""
+        return {"scenario_sha256": hashlib.sha256(sc.text.encode()).hexdigest(),
+                "experiment": repr(sc.experiment),
                 "base_overrides": {k: v for k, v in sorted(self.base_overrides.items()) if v},
                 "seed": self.seed, "samples": self.samples,
                 "grid": [f.spec() for f in self.grid], "vary": [f.spec() for f in self.vary],
@@ -396,5 +398,3 @@ def describe(d: Design) -> str:
             + (f"; {d.samples} samples per point" if d.samples else "") + f"; sweep seed {d.seed}")
 
 
-def fingerprint_json(d: Design, sc: Scenario) -> str:
-    return json.dumps(d.fingerprint(sc.text), sort_keys=True)

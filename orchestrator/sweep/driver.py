@@ -4,10 +4,15 @@ Kept apart from what a run does (worker.py), where it runs (executors.py) and
 how the rows are stored (table.py).  Watching a sweep (the progress bar, a
 test that interrupts it) is an observer, as for a single run.
 
+The base Scenario is used as given (it is sent to the workers with each run),
+so an API caller may change it in memory (``benchmarks/sweep_throughput.py``
+cuts the runs short); ``reproduce`` reads the file again.
+
 Resume: rows already in ``table.csv`` are not run again (``retry_failed``
 re-runs those whose status is not "ok").  ``sweep.json`` holds the sweep's
-fingerprint (base scenario's sha256, base overrides, seed, samples, factors,
-metric set); a resume with a different one is refused, naming the file.
+fingerprint (base scenario's sha256 and experiment, base overrides, seed,
+samples, factors, metric set); a resume with a different one is refused,
+naming the file.
 
 Ctrl-C: no new run starts, the runs already running finish and are recorded
 (a second Ctrl-C stops at once), the table is sorted, and ``KeyboardInterrupt``
@@ -137,7 +142,7 @@ def run_sweep(design: Design, sc: Scenario, out_dir, *, executor: str = "local",
             if m not in mcols:
                 raise ScenarioError(design.source, f"sweep.plot[{i}].values", m,
                                     f"not a metric of this sweep ({kind}: {', '.join(mcols)})")
-    fp = design.fingerprint(sc.text)
+    fp = design.fingerprint(sc)
     meta_path = out / "sweep.json"
     _fingerprint_check(meta_path, fp, fresh)
     table = Table(out / "table.csv", cols)
@@ -152,8 +157,7 @@ def run_sweep(design: Design, sc: Scenario, out_dir, *, executor: str = "local",
     keep = {i for i, r in have.items() if not (retry_failed and r[cols.index("status")] != "ok")}
     runs = design.runs()
     todo = [r for r in runs if r.index not in keep]
-    base = worker.Job(scenario=str(sc.path.resolve()), scenario_sha256=fp["scenario_sha256"],
-                      base_overrides=design.base_overrides, metrics=kind, n_windows=n_windows, recorded=recorded,
+    base = worker.Job(scenario=sc, base_overrides={}, metrics=kind, n_windows=n_windows, recorded=recorded,
                       save_dir=str(out / "runs") if save_runs else None)
     observers = list(observers or [])
     t_setup = time.perf_counter()

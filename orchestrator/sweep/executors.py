@@ -8,8 +8,8 @@ loop is the same code for both.
 Local pool: ``spawn``ed processes (a fork would copy the driver's threads and
 any library it loaded), each started with Ctrl-C ignored (see worker.py) and
 warmed by its initializer.  Dask: workers must import this project (its venv)
-and read the scenario and FMU paths the driver gives (a shared file system);
-a worker that reads a different scenario file refuses the run (sha256).  A
+and open the FMU paths the scenario names (a shared file system, or the same
+checkout at the same path); the scenario itself travels with each run.  A
 ``LocalCluster`` gets one thread per worker process.
 """
 from __future__ import annotations
@@ -21,12 +21,16 @@ import os
 
 from . import worker
 
+SINGLE_THREAD_BLAS = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+
 
 class LocalPool:
     kind = "local"
 
     def __init__(self, workers: int | None = None, warm_job: worker.Job | None = None):
         self.workers = int(workers or os.cpu_count() or 1)
+        for k, v in SINGLE_THREAD_BLAS.items():   # inherited by the spawned workers (one run per core)
+            os.environ.setdefault(k, v)
         ctx = multiprocessing.get_context("spawn")
         self._ready = ctx.Value("i", 0)   # workers that finished their initializer
         self._ex = cf.ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=_init_worker,
@@ -72,6 +76,26 @@ def _noop(i: int) -> int:
     return os.getpid()
 
 
+# What a LocalCluster's workers run with (issue 8's "within 10 % of the local pool"):
+# a run holds the GIL nearly all the time, and every periodic callback of a Dask
+# worker's event loop takes it from the run: the statistical profiler (a stack
+# sample every 10 ms), the GIL monitor, the event-loop tick (20 ms), the memory
+# monitor (100 ms) and the system monitor (500 ms).  Our runs neither need
+# profiling nor spill memory, so the first two are off and the others slowed.
+# Dask's default MALLOC_TRIM_THRESHOLD_ of 64 KiB (memory handed back to the OS
+# on every large free) is not set.  BLAS stays single-threaded, as in the local
+# pool.  Figures: docs/sweeps.md, benchmarks/sweep_throughput.py.  A remote
+# cluster's workers are started by their owner: docs/sweeps.md gives the settings.
+LOCAL_WORKER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.system-monitor.gil.enabled": False,
+    "distributed.admin.tick.interval": "500ms",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.nanny.pre-spawn-environ": SINGLE_THREAD_BLAS,
+}
+
+
 class DaskPool:
     kind = "dask"
 
@@ -82,8 +106,11 @@ class DaskPool:
             raise RuntimeError(f"the Dask executor needs the 'distributed' package: {exc}") from None
         self.cluster = None
         if scheduler is None:
-            self.cluster = LocalCluster(n_workers=int(local_workers or os.cpu_count() or 1), threads_per_worker=1,
-                                        processes=True, dashboard_address=None, silence_logs=logging.ERROR)
+            import dask
+
+            with dask.config.set(LOCAL_WORKER_CONFIG):
+                self.cluster = LocalCluster(n_workers=int(local_workers or os.cpu_count() or 1), threads_per_worker=1,
+                                            processes=True, dashboard_address=None, silence_logs=logging.ERROR)
             self.client = Client(self.cluster)
         else:
             try:

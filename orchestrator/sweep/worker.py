@@ -1,7 +1,8 @@
 """What runs in a worker process: one run of a sweep, reduced to its row.
 
-A worker keeps, for its whole life, the parsed base scenario and one loaded
-instance of each FMU (:class:`~orchestrator.slave.ReusedSlaves`): between runs
+The base scenario travels with each run (a few kilobytes: the driver's parsed
+Scenario, so a remote worker needs no copy of the file, only the FMUs at the
+same paths).  A worker keeps, for its whole life, one loaded instance of each FMU (:class:`~orchestrator.slave.ReusedSlaves`): between runs
 an instance is recycled, not freed, so a run pays neither the library load nor
 the FMU's first-time imports (about 1.3 s for the five Python FMUs), only the
 recycling (see benchmarks/sweep_reuse.py for the figures behind ``REUSE``).
@@ -17,7 +18,6 @@ an unexpected exception becomes the row's status and error.
 from __future__ import annotations
 
 import copy
-import hashlib
 import math
 import os
 import signal
@@ -34,8 +34,7 @@ _STATE: dict = {}
 
 @dataclass
 class Job:
-    scenario: str                 # path of the base scenario, as the driver resolved it
-    scenario_sha256: str          # the worker checks it reads the same file
+    scenario: object              # the base Scenario, as the driver holds it (sent with every run)
     base_overrides: dict
     index: int = -1
     seed: int | None = None
@@ -55,23 +54,13 @@ def _pool():
 
 
 def _base(job: Job):
-    """The parsed base scenario, read once per worker and checked against the driver's copy."""
-    from ..scenario import ScenarioError, load_scenario
+    """The base scenario with the sweep's overrides (--fmu, --param ... for every run) applied."""
+    from ..scenario import apply_overrides
 
-    key = (job.scenario, job.scenario_sha256, repr(sorted(job.base_overrides.items())))
-    sc = _STATE.get("scenarios", {}).get(key)
-    if sc is None:
-        path = Path(job.scenario)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise ScenarioError(path, None, None, f"this worker ({os.uname().nodename}) cannot read the "
-                                                  f"scenario: {exc.strerror}") from None
-        if hashlib.sha256(text.encode()).hexdigest() != job.scenario_sha256:
-            raise ScenarioError(path, None, None, f"this worker ({os.uname().nodename}) reads a different "
-                                                  "file than the sweep's driver (sha256 differs)")
-        sc = load_scenario(path, {k: v for k, v in job.base_overrides.items() if v} or None)
-        _STATE.setdefault("scenarios", {})[key] = sc
+    if not any(job.base_overrides.values()):
+        return job.scenario          # run_scenario works on a copy
+    sc = copy.deepcopy(job.scenario)
+    apply_overrides(sc, {k: v for k, v in job.base_overrides.items() if v})
     return sc
 
 
