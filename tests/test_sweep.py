@@ -336,3 +336,31 @@ def test_scale_and_seed_overrides(short_soft):
         load_scenario(short_soft, {"seed": -3})
     p = slfm("run", short_soft, "--scale", "plant.env_K_e=x2")
     assert p.returncode == 2 and "a scale factor must be a number" in p.stderr
+
+
+def test_a_running_scheduler_and_per_run_files(short_soft, tmp_path):
+    """--scheduler tcp://...: the Client-to-an-address path, on a cluster started here;
+    --save-runs: each run's CSV and JSON beside the table."""
+    import logging
+
+    from distributed import LocalCluster
+
+    d, sc = load_design(short_soft, grid=["ttarc.Gamma=0.3,0.5"])
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None,
+                      silence_logs=logging.ERROR) as cluster:
+        res = run_sweep(d, sc, tmp_path / "remote", executor="dask", scheduler=cluster.scheduler_address,
+                        save_runs=True)
+    assert res.executor == f"Dask cluster at {cluster.scheduler_address} of 1 worker"
+    assert [res.rows[i]["status"] for i in range(2)] == ["ok", "ok"]
+    for i in range(2):
+        files = sorted(p.name for p in (tmp_path / "remote" / "runs" / f"run_{i:05d}").iterdir())
+        assert files == ["short_soft.csv", "short_soft.json"]
+    local = run_sweep(d, sc, tmp_path / "local", workers=1)
+    assert table_without_wall(local.table) == table_without_wall(res.table)
+
+
+def test_cli_unreachable_scheduler_is_one_line(short_soft):
+    p = slfm("sweep", short_soft, "--grid", "ttarc.Gamma=0.3", "--scheduler", "tcp://127.0.0.1:9")
+    assert p.returncode == 2, p.stderr
+    assert "--scheduler tcp://127.0.0.1:9: cannot reach the Dask scheduler" in p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1
