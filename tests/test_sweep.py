@@ -221,8 +221,8 @@ def test_failing_runs_are_rows_and_the_others_finish(short_soft, tmp_path):
 
 
 def test_nan_and_a_dying_worker_are_recorded(test_fmus, tmp_path):
-    """A NaN output fails its run; an FMU that kills its worker process is retried
-    once in a fresh pool, then recorded; every other run finishes."""
+    """A NaN output fails its run; the runs lost with a worker that an FMU killed are
+    run again one at a time, the killer is recorded, every other run finishes."""
     sc = write_scenario(tmp_path, test_fmus, """
         [experiment]
         stop = 0.05
@@ -240,7 +240,7 @@ def test_nan_and_a_dying_worker_are_recorded(test_fmus, tmp_path):
     rows = [res.rows[i] for i in range(4)]
     assert [r["status"] for r in rows] == ["ok", "failed", "error", "ok"]
     assert "output y = nan at t = 0.02 s" in rows[1]["error"]
-    assert rows[2]["error"] == "the worker process died during this run (twice)"
+    assert rows[2]["error"] == "the worker process died during this run (run alone, after a first loss)"
     assert float(rows[0]["f.y:final"]) == 1.0 and float(rows[3]["t_end"]) == pytest.approx(0.05)
 
 

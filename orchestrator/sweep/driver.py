@@ -211,14 +211,22 @@ def _job(base: worker.Job, r: Run) -> worker.Job:
 
 def _loop(holder: _Holder, todo: list[Run], base: worker.Job, table: Table, observers, inflight: int, restart):
     queue = list(reversed(todo))
+    solo: list[Run] = []      # runs lost with a broken pool: run one at a time to find the culprit
+    suspects: set[int] = set()
     pending: dict = {}
-    attempts: dict[int, int] = {}
     computed = failed = 0
     stopping = False
 
     def submit():
-        while queue and len(pending) < inflight and not stopping:
-            r = queue.pop()
+        while not stopping:
+            if solo:
+                if pending:
+                    return
+                r = solo.pop()
+            elif queue and len(pending) < inflight:
+                r = queue.pop()
+            else:
+                return
             pending[holder.pool.submit(worker.run, _job(base, r))] = r
 
     def record(r: Run, row: dict):
@@ -242,32 +250,34 @@ def _loop(holder: _Holder, todo: list[Run], base: worker.Job, table: Table, obse
                 if f.cancel():
                     del pending[f]
             continue
-        broken = []
+        lost = []
         for f in done:
             r = pending.pop(f)
             try:
                 row = f.result()
             except BrokenProcessPool:
-                broken.append(r)
+                lost.append(r)
                 continue
             except Exception as exc:  # noqa: BLE001 - e.g. Dask's KilledWorker: the run's own failure
                 row = {"status": "error", "error": f"{type(exc).__name__}: {exc}", "wall_time_s": None}
             record(r, row)
-        if broken:
-            # a worker process died (an FMU crashed it): every run it held is lost;
-            # run each once more in a fresh pool, and record a second death as the run's error
-            broken += list(pending.values())
+        if lost:
+            # a worker process died (an FMU crashed it) and took the pool with it: every run it
+            # held is lost.  Each is run again alone in a fresh pool; one that kills its worker
+            # while alone is the culprit and recorded as such; the others get their rows.
+            alone = len(lost) == 1 and not pending and lost[0].index in suspects
+            lost += list(pending.values())
             pending.clear()
             holder.pool.close(cancel=True)
             holder.pool = None
             holder.pool = restart()
-            for r in broken:
-                attempts[r.index] = attempts.get(r.index, 0) + 1
-                if attempts[r.index] >= 2:
-                    record(r, {"status": "error", "error": "the worker process died during this run (twice)",
-                               "wall_time_s": None})
-                else:
-                    queue.append(r)
+            if alone:
+                record(lost[0], {"status": "error", "error": "the worker process died during this run "
+                                 "(run alone, after a first loss)", "wall_time_s": None})
+            else:
+                for r in sorted(lost, key=lambda r: r.index, reverse=True):
+                    suspects.add(r.index)
+                    solo.append(r)
         submit()
     if stopping:
         raise KeyboardInterrupt("sweep interrupted")

@@ -122,6 +122,8 @@ class DaskPool:
             self.client.wait_for_workers(1, timeout=30)
             self.addresses = sorted(self.client.scheduler_info()["workers"])
         self.workers = len(self.addresses)
+        where = "local Dask cluster" if self.cluster is not None else f"Dask cluster at {scheduler}"
+        self._description = f"{where} of {self.workers} worker{'s' if self.workers != 1 else ''}"
 
     def warm(self, job: worker.Job) -> None:
         """One warm-up task pinned to each worker, run like any task (in its task thread)."""
@@ -154,5 +156,4 @@ class DaskPool:
                 self.cluster.close()
 
     def describe(self) -> str:
-        where = "local Dask cluster" if self.cluster is not None else f"Dask cluster at {self.client.scheduler.address}"
-        return f"{where} of {self.workers} worker{'s' if self.workers != 1 else ''}"
+        return self._description

@@ -26,7 +26,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-REUSE = "reset"   # or "reinstantiate": both bit-identical; reset is faster (benchmarks/sweep_reuse.py)
+REUSE = "reset"   # or "reinstantiate": both bit-identical, within noise of each other (benchmarks/sweep_reuse.py)
 
 _LOCK = threading.Lock()
 _STATE: dict = {}
