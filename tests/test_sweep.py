@@ -364,3 +364,31 @@ def test_cli_unreachable_scheduler_is_one_line(short_soft):
     assert p.returncode == 2, p.stderr
     assert "--scheduler tcp://127.0.0.1:9: cannot reach the Dask scheduler" in p.stderr
     assert len(p.stderr.strip().splitlines()) == 1
+
+
+def test_cli_ctrl_c_keeps_the_finished_runs_and_resumes(short_soft, tmp_path):
+    """A real SIGINT to the whole process group (as a terminal's Ctrl-C): exit 130, one line,
+    the finished runs in the table; the same command then computes only the rest."""
+    import os
+    import signal
+    import time
+
+    out = tmp_path / "int"
+    args = [sys.executable, "-m", "orchestrator.cli", "sweep", str(short_soft), "--grid",
+            "ttarc.Gamma=linspace:0.3,0.7,24", "--out", str(out), "--workers", "2", "--quiet"]
+    # a shell's background job ignores SIGINT, and Python keeps it ignored: restore it
+    p = subprocess.Popen(args, cwd=ROOT, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=lambda: (os.setsid(), signal.signal(signal.SIGINT, signal.SIG_DFL)))
+    table = out / "table.csv"
+    t_end = time.monotonic() + 120
+    while time.monotonic() < t_end and not (table.exists() and table.read_text().count("\n") >= 2):
+        time.sleep(0.05)
+    os.killpg(p.pid, signal.SIGINT)
+    err = p.communicate(timeout=120)[1]
+    assert p.returncode == 130, err
+    assert "sweep interrupted; the table keeps every finished run" in err and len(err.strip().splitlines()) == 1
+    n = table.read_text().count("\n") - 1
+    assert 1 <= n < 24
+    again = slfm(*args[3:])
+    assert again.returncode == 0, again.stderr
+    assert table.read_text().count("\n") - 1 == 24
