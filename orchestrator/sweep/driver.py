@@ -157,7 +157,7 @@ def run_sweep(design: Design, sc: Scenario, out_dir, *, executor: str = "local",
     keep = {i for i, r in have.items() if not (retry_failed and r[cols.index("status")] != "ok")}
     runs = design.runs()
     todo = [r for r in runs if r.index not in keep]
-    base = worker.Job(scenario=sc, base_overrides={}, metrics=kind, n_windows=n_windows, recorded=recorded,
+    base = worker.Job(scenario=sc, metrics=kind, n_windows=n_windows, recorded=recorded,
                       save_dir=str(out / "runs") if save_runs else None)
     observers = list(observers or [])
     t_setup = time.perf_counter()

@@ -34,8 +34,7 @@ _STATE: dict = {}
 
 @dataclass
 class Job:
-    scenario: object              # the base Scenario, as the driver holds it (sent with every run)
-    base_overrides: dict
+    scenario: object              # the base Scenario, the sweep's own overrides applied (sent with every run)
     index: int = -1
     seed: int | None = None
     overrides: dict = field(default_factory=dict)
@@ -54,14 +53,7 @@ def _pool():
 
 
 def _base(job: Job):
-    """The base scenario with the sweep's overrides (--fmu, --param ... for every run) applied."""
-    from ..scenario import apply_overrides
-
-    if not any(job.base_overrides.values()):
-        return job.scenario          # run_scenario works on a copy
-    sc = copy.deepcopy(job.scenario)
-    apply_overrides(sc, {k: v for k, v in job.base_overrides.items() if v})
-    return sc
+    return job.scenario          # run_scenario works on a copy
 
 
 def ignore_interrupts() -> None:
