@@ -199,7 +199,8 @@ class Slave:
                 if dll.fmi2Terminate(self.c) > 1:
                     return False
             if how == "reset":
-                if self.state != "instantiated" and dll.fmi2Reset(self.c) > 1:
+                # also from "instantiated": a run refused while setting parameters leaves them set
+                if dll.fmi2Reset(self.c) > 1:
                     return False
             else:
                 dll.fmi2FreeInstance(self.c)
