@@ -36,7 +36,8 @@ from components.params import Physical
 from components.ttarc.model import Gains
 
 from . import gamma as G
-from .metrics import col, contact_metrics, free_mask, free_motion_metrics, tip_free_rms
+from .metrics import col, contact_metrics
+from .summary import RELEASE, paper_summary, saturated
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / "scenarios"
@@ -58,7 +59,6 @@ LOOP_EXTRA = ((0.0, {"ttarc.fast_on": 0}, "0 (fast_on=0)"), (0.0, {"ttarc.adapt_
 REF_A_MAX_DEG = (240.0, 300.0)
 SENS_RUNS = ((0.0, {"ttarc.fast_on": 0}, "0 (fast_on=0)"), (0.3, {}, "0.3"), (0.5, {}, "0.5"), (0.7, {}, "0.7"))
 UNSTABLE_SAT = 0.2   # u saturated this fraction of the run or more: a saturated limit cycle, not control
-RELEASE = 0.5                          # s after a contact window left out of the free-motion tip error
 
 # off-nominal plant of the adaptation ablation: a 20 g payload and a link 25 %
 # stiffer than the controller's nominal EI (which is then 20 % low)
@@ -237,16 +237,11 @@ def _run(scenario: str, param: dict | None = None, ideal: bool = False, label: s
     t_end = float(data["time"][-1]) if data.size else 0.0
     m = RunMetrics(label, r.status, r.error, t_end, wall)
     if data.size > 10:
-        fm = free_motion_metrics(data)
-        m.tracking_rms, m.residual_vibration = fm.tracking_rms, fm.residual_vibration
-        m.tip_free_rms = tip_free_rms(data, RELEASE)
-        u = np.abs(col(data, "ttarc.u"))
-        u_max = float(r.meta["components"]["ttarc"]["parameters"].get("u_max", NOMINAL.u_max))
-        sat = u >= u_max * (1 - 1e-9)
-        m.max_u, m.sat_frac = float(np.max(u)), float(np.mean(sat))
+        s = paper_summary(r, n_windows=0)   # the per-run metrics a sweep tabulates
+        m.tracking_rms, m.residual_vibration, m.tip_free_rms = s["tracking_rms"], s["residual_vibration"], s["tip_free_rms"]
+        m.max_u, m.sat_frac, m.max_alpha = s["max_u"], s["sat_frac"], s["max_alpha_free"]
+        sat = saturated(r)
         m.t_first_sat = float(data["time"][np.argmax(sat)]) if sat.any() else None
-        free = free_mask(data, RELEASE)
-        m.max_alpha = float(np.max(np.abs(col(data, "plant.alpha")[free]))) if free.any() else math.nan
         if K_d is not None and r.status == "ok":
             gamma = float(param.get("ttarc.Gamma", r.meta["components"]["ttarc"]["parameters"].get("Gamma", 0.5)))
             m.contacts = _contacts(data, K_d, gamma, p_plant)

@@ -60,6 +60,13 @@ def _param(meta: dict, comp: str, name: str, default=None):
     return meta.get("components", {}).get(comp, {}).get("parameters", {}).get(name, default)
 
 
+def saturated(result) -> np.ndarray:
+    """Samples at which |u| is at the TTARC's voltage limit (its u_max as the run read it back)."""
+    meta = result.meta
+    u_max = float(_param(meta, "ttarc", "u_max", _param(meta, "plant", "u_max", Physical().u_max)))
+    return np.abs(col(result.data, "ttarc.u")) >= u_max * (1 - 1e-9)
+
+
 def paper_summary(result, n_windows: int) -> dict:
     """The ``paper`` metrics of one run; a quantity the run did not reach is NaN."""
     data, meta = result.data, result.meta
@@ -76,9 +83,7 @@ def paper_summary(result, n_windows: int) -> dict:
     free = free_mask(data, RELEASE)
     if free.any():
         row["max_alpha_free"] = float(np.max(np.abs(col(data, "plant.alpha")[free])))
-    u = np.abs(col(data, "ttarc.u"))
-    u_max = float(_param(meta, "ttarc", "u_max", _param(meta, "plant", "u_max", Physical().u_max)))
-    row["max_u"], row["sat_frac"] = float(np.max(u)), float(np.mean(u >= u_max * (1 - 1e-9)))
+    row["max_u"], row["sat_frac"] = float(np.max(np.abs(col(data, "ttarc.u")))), float(np.mean(saturated(result)))
     if n_windows and result.status == "ok":
         p = Physical(**{k: float(_param(meta, "plant", k, v[0])) for k, v in PHYSICAL.items()})
         K_d, gamma = _param(meta, "imp", "K_d"), _param(meta, "ttarc", "Gamma")

@@ -148,20 +148,20 @@ def run_sweep(design: Design, sc: Scenario, out_dir, *, executor: str = "local",
     table = Table(out / "table.csv", cols)
     if fresh and table.path.exists():
         table.path.unlink()
+    runs = design.runs()
     meta_path.write_text(json.dumps({"fingerprint": fp, "description": describe(design),
                                      "scenario": str(design.scenario), "sweep_file": design.source,
                                      "n_runs": design.n_runs, "columns": cols,
-                                     "reproduce": reproduce_command(design, design.runs()[0]) + "   # run 0"},
+                                     "reproduce": reproduce_command(design, runs[0]) + "   # run 0"},
                                     indent=2) + "\n", encoding="utf-8")
     have = table.read()
     keep = {i for i, r in have.items() if not (retry_failed and r[cols.index("status")] != "ok")}
-    runs = design.runs()
     todo = [r for r in runs if r.index not in keep]
     base = worker.Job(scenario=sc, metrics=kind, n_windows=n_windows, recorded=recorded,
                       save_dir=str(out / "runs") if save_runs else None)
     observers = list(observers or [])
     t_setup = time.perf_counter()
-    computed = failed = 0
+    computed = 0
     ex = _Holder()
     status = "ok"
     t_loop = t_setup
@@ -175,7 +175,7 @@ def run_sweep(design: Design, sc: Scenario, out_dir, *, executor: str = "local",
             ob.started({"n_runs": len(runs), "n_todo": len(todo), "table": table.path,
                         "executor": ex.describe(), "workers": ex.pool.workers if ex.pool else 0})
         if todo:
-            computed, failed = _loop(ex, todo, base, table, observers, max_inflight or 2 * ex.pool.workers,
+            computed = _loop(ex, todo, base, table, observers, max_inflight or 2 * ex.pool.workers,
                                      lambda: make_executor(executor, workers, scheduler, base))
     except KeyboardInterrupt:
         status = "interrupted"
@@ -189,8 +189,8 @@ def run_sweep(design: Design, sc: Scenario, out_dir, *, executor: str = "local",
                 pass
         if ex.pool is not None:
             ex.pool.close(cancel=True)
-        table.finalise()
-    rows = {i: dict(zip(cols, r)) for i, r in table.read().items()}
+        final = table.finalise()
+    rows = {i: dict(zip(cols, r)) for i, r in final.items()}
     return SweepResult(table.path, len(runs), computed, len(runs) - len(todo),
                        sum(1 for r in rows.values() if r["status"] != "ok"), wall, t_loop - t_setup,
                        ex.describe(), rows)
@@ -214,7 +214,7 @@ def _loop(holder: _Holder, todo: list[Run], base: worker.Job, table: Table, obse
     solo: list[Run] = []      # runs lost with a broken pool: run one at a time to find the culprit
     suspects: set[int] = set()
     pending: dict = {}
-    computed = failed = 0
+    computed = 0
     stopping = False
 
     def submit():
@@ -230,11 +230,10 @@ def _loop(holder: _Holder, todo: list[Run], base: worker.Job, table: Table, obse
             pending[holder.pool.submit(worker.run, _job(base, r))] = r
 
     def record(r: Run, row: dict):
-        nonlocal computed, failed
+        nonlocal computed
         row = {**row, **r.values, "run": r.index, "seed": r.seed}
         table.append(row)
         computed += 1
-        failed += row.get("status") != "ok"
         for ob in observers:
             ob.row(row)
 
@@ -281,7 +280,7 @@ def _loop(holder: _Holder, todo: list[Run], base: worker.Job, table: Table, obse
         submit()
     if stopping:
         raise KeyboardInterrupt("sweep interrupted")
-    return computed, failed
+    return computed
 
 
 def reproduce_command(design: Design, r: Run) -> str:

@@ -92,8 +92,8 @@ class Table:
             self._fh.close()
             self._fh = None
 
-    def finalise(self) -> None:
-        """Rewrite sorted by run index, atomically."""
+    def finalise(self) -> dict[int, list[str]]:
+        """Rewrite sorted by run index, atomically; the rows, by run index."""
         self.close()
         rows = self.read()
         tmp = self.path.with_name(self.path.name + ".tmp")
@@ -105,3 +105,4 @@ class Table:
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, self.path)
+        return rows

@@ -2,9 +2,10 @@
 
 The base scenario travels with each run (a few kilobytes: the driver's parsed
 Scenario, so a remote worker needs no copy of the file, only the FMUs at the
-same paths).  A worker keeps, for its whole life, one loaded instance of each FMU (:class:`~orchestrator.slave.ReusedSlaves`): between runs
-an instance is recycled, not freed, so a run pays neither the library load nor
-the FMU's first-time imports (about 1.3 s for the five Python FMUs), only the
+same paths).  A worker keeps, for its whole life, one loaded instance of each
+FMU (:class:`~orchestrator.slave.ReusedSlaves`): between runs an instance is
+recycled, not freed, so a run pays neither the library load nor the FMU's
+first-time imports (about 1.3 s for the five Python FMUs), only the
 recycling (see benchmarks/sweep_reuse.py for the figures behind ``REUSE``).
 
 Runs are serialised per process (one lock): our FMU instances and their log
@@ -52,10 +53,6 @@ def _pool():
     return _STATE["pool"]
 
 
-def _base(job: Job):
-    return job.scenario          # run_scenario works on a copy
-
-
 def ignore_interrupts() -> None:
     """Worker start-up: Ctrl-C is the driver's to handle (it lets running runs finish)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -67,7 +64,7 @@ def warm(job: Job) -> int:
     from ..api import run_scenario
 
     with _LOCK:
-        sc = copy.deepcopy(_base(job))
+        sc = copy.deepcopy(job.scenario)
         sc.experiment.stop = sc.experiment.start + sc.experiment.step
         sc.experiment.n_steps = 1
         run_scenario(sc, slaves_from=_pool())
@@ -84,9 +81,8 @@ def run(job: Job) -> dict:
         t0 = time.perf_counter()
         row = {"run": job.index, "seed": job.seed}
         try:
-            sc = _base(job)
             out = Path(job.save_dir) / f"run_{job.index:05d}" if job.save_dir else None
-            r = run_scenario(sc, job.overrides, out_dir=out, slaves_from=_pool())
+            r = run_scenario(job.scenario, job.overrides, out_dir=out, slaves_from=_pool())   # runs on a copy
             row.update(paper_summary(r, job.n_windows) if job.metrics == "paper" else signal_summary(r, job.recorded))
             row["status"], row["error"] = r.status, r.error
             if r.status == "ok" and not all(math.isfinite(v) for k, v in row.items()
@@ -99,8 +95,3 @@ def run(job: Job) -> dict:
         row["wall_time_s"] = time.perf_counter() - t0
         return row
 
-
-def pool_counts() -> tuple[int, int]:
-    """(instances created, runs served by a recycled instance) in this worker."""
-    p = _STATE.get("pool")
-    return (p.created, p.reused) if p is not None else (0, 0)
