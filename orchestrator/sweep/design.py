@@ -79,10 +79,8 @@ class Factor:
 
 @dataclass
 class Run:
-    index: int
+    index: int                  # grid point index // samples, sample index % samples
     seed: int
-    point: int                  # grid point
-    sample: int | None          # Monte Carlo sample (None without samples)
     values: dict                # column -> value as the table records it
     overrides: dict             # for run_scenario: param, scale, seed
 
@@ -138,8 +136,7 @@ class Design:
                     else:
                         param[f.ref] = v
                 seed = run_seed(self.seed, i)
-                out.append(Run(i, seed, p, j if self.samples else None, values,
-                               {"param": param, "scale": scale, "seed": seed}))
+                out.append(Run(i, seed, values, {"param": param, "scale": scale, "seed": seed}))
         return out
 
     def _draws(self, j: int) -> tuple:
@@ -258,9 +255,9 @@ def _cli_items(items, flag: str, parse) -> list[Factor]:
     return out
 
 
-def _int(where, key, raw, lo: int, hi: int | None = None) -> int:
-    if isinstance(raw, bool) or not isinstance(raw, int) or raw < lo or (hi is not None and raw > hi):
-        raise _err(where, key, raw, f"must be an integer >= {lo}" + (f" and <= {hi}" if hi is not None else ""))
+def _int(where, key, raw, lo: int) -> int:
+    if isinstance(raw, bool) or not isinstance(raw, int) or raw < lo:
+        raise _err(where, key, raw, f"must be an integer >= {lo}")
     return raw
 
 
