@@ -164,6 +164,24 @@ def _cmd_sweep(args) -> int:
     return 1 if res.n_failed and args.strict else 0
 
 
+def _cmd_conform(args) -> int:
+    from orchestrator.conform import conform
+
+    params = {}
+    for item in args.param or []:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip():
+            raise CliError(f"--param {item!r}: expected NAME=VALUE (a contract name of the block)")
+        params[name.strip()] = value.strip()
+    fmu = Path(args.fmu)
+    out = Path(args.out) if args.out else Path("results") / "conform" / f"{fmu.stem}-{args.kind}"
+    report = conform(args.kind, fmu, map_file=args.map, params=params, out_dir=out)
+    for line in report.lines():
+        print(line)
+    print(f"{report.summary()} -> {', '.join(str(f) for f in report.files)}")
+    return 0 if report.ok else 1
+
+
 def _cmd_info(args) -> int:
     from orchestrator.interface import describe, read_fmu
 
@@ -235,6 +253,16 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--scale", action="append", metavar="COMP.VAR=FACTOR", help="scale a source in every run")
     sw.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")
     sw.set_defaults(func=_cmd_sweep, seed=None)
+    from orchestrator.conform import KINDS
+
+    c = sub.add_parser("conform", help="run a block's behavioural contract on an FMU (docs/conformance.md)")
+    c.add_argument("kind", choices=KINDS, help="the block the FMU claims to be")
+    c.add_argument("fmu", help="the FMU under test")
+    c.add_argument("--map", metavar="MAP.toml", help="name/unit map of the FMU (the body of a [components.<c>.map])")
+    c.add_argument("--param", action="append", metavar="NAME=VALUE",
+                   help="set a parameter the FMU declares, or state one it does not (used by the oracles)")
+    c.add_argument("--out", help="report directory (default: results/conform/<fmu stem>-<kind>/)")
+    c.set_defaults(func=_cmd_conform)
     i = sub.add_parser("info", help="list an FMU's variables: causality, type, unit, start, description")
     i.add_argument("fmu")
     i.set_defaults(func=_cmd_info)

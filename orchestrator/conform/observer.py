@@ -1,0 +1,71 @@
+"""The force observer's contract (docs/conformance.md), on data of our reference
+plant (its nominal model's parameters, default sensors): no false contact in
+free motion, the detection delay at a wall, the steady force accuracy."""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from components.params import Physical
+
+from .contract import REFERENCE, Dut, Interface, Panel, check, column, run_failed, table
+
+INTERFACE = Interface(
+    inputs={"u": "V", "theta_meas": "rad", "alpha_meas": "rad"},
+    outputs={"theta_hat": "rad", "dtheta_hat": "rad/s", "alpha_hat": "rad", "dalpha_hat": "rad/s", "f_e_hat": "N",
+             "contact": "1", "y_e_hat": "rad", "K_e_hat": "N/m"})
+PHYSICAL = tuple(f.name for f in dataclasses.fields(Physical))
+PARAMS = PHYSICAL
+
+# the plant's voltage: away from the wall and back (free motion), then into it and held, then away
+WALL_K, WALL_Y = 20.0, math.radians(-15.0)
+U_TIMES = [0.0, 0.4, 0.8, 1.6, 2.8, 3.2]
+U_VALUES = [0.5, -0.5, 0.0, -0.8, 0.8, 0.0]
+STOP, SEED = 3.6, 7
+PUSH_END = 2.8
+DETECT_MAX = 0.1        # s after the true onset
+FORCE_TOL = 0.05        # relative: mean f_e_hat against the true mean, steady window
+STEADY_AFTER = 0.5      # s after the onset the steady window begins (it ends 0.1 s before PUSH_END)
+
+
+def run_contract(dut: Dut) -> tuple[list, list[Panel]]:
+    vals, _ = dut.values(PHYSICAL)
+    plant = {**vals, "seed": SEED}
+    conns = [("ref_plant.u_applied", ["observer.u"]), ("ref_plant.theta_meas", ["observer.theta_meas"]),
+             ("ref_plant.alpha_meas", ["observer.alpha_meas"])]
+    res = dut.run("wall_data", stop=STOP, others={"ref_plant": (REFERENCE["plant"], plant)}, connections=conns,
+                  sources={"ref_plant.u": table(U_TIMES, U_VALUES), "ref_plant.env_K_e": WALL_K,
+                           "ref_plant.env_y_e": WALL_Y},
+                  record=["ref_plant.f_e", "ref_plant.y"], order=["ref_plant", "observer"])
+    names = (("no_false_contact", "no contact reported in free motion (samples with contact = 1)"),
+             ("detection_delay", f"contact detected within {DETECT_MAX:g} s of the true onset (delay)"),
+             ("force_accuracy", "steady force: mean f_e_hat against the true mean f_e (error)"))
+    if res.status != "ok":
+        return [run_failed(p, w, res) for p, w in names], []
+    t = column(res, "time")
+    f, f_hat = column(res, "ref_plant.f_e"), column(res, "observer.f_e_hat")
+    contact = column(res, "observer.contact") > 0.5
+    touching = np.flatnonzero(f > 0)
+    out = []
+    if not len(touching):
+        return [check(p, w, None, False, "", why="the reference plant never touched the wall (its parameters?)")
+                for p, w in names], []
+    onset = t[touching[0]]
+    free = t < onset
+    n_false = int(np.count_nonzero(contact[free]))
+    out.append(check("no_false_contact", names[0][1], n_false, n_false == 0, "= 0", "samples",
+                     why=f"free motion 0 .. {onset:.3f} s, peak |f_e_hat| {np.max(np.abs(f_hat[free])):.3g} N"))
+    seen = np.flatnonzero(contact & (t >= onset))
+    delay = float(t[seen[0]] - onset) if len(seen) else math.inf
+    out.append(check("detection_delay", names[1][1], delay if len(seen) else None, delay <= DETECT_MAX,
+                     f"<= {DETECT_MAX:g} s", "s", why="" if len(seen) else "never detected"))
+    win = (t >= onset + STEADY_AFTER) & (t <= PUSH_END - 0.1)
+    f_true, f_est = float(f[win].mean()), float(f_hat[win].mean())
+    err = (f_est - f_true) / f_true
+    out.append(check("force_accuracy", names[2][1], 100 * err, abs(err) <= FORCE_TOL, f"|.| <= {100 * FORCE_TOL:g} %",
+                     "%", why=f"{f_est:.4g} N vs {f_true:.4g} N over {onset + STEADY_AFTER:.2f} .. {PUSH_END - 0.1:.2f} s"))
+    panel = Panel("observer on our plant's data: wall at -15 deg, 20 N/m", "N", [
+        ("true f_e", t, f), ("f_e_hat", t, f_hat), ("contact x 0.1", t, 0.1 * contact)])
+    return out, [panel]
