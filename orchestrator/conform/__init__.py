@@ -10,12 +10,12 @@ from __future__ import annotations
 # the kinds of block with a contract: each has a module here with INTERFACE, PARAMS, run_contract
 KINDS = ("plant", "ttarc", "impedance", "observer", "trajectory")
 
-__all__ = ["KINDS", "Report", "conform"]
+__all__ = ["KINDS", "Report", "conform", "detect_kind"]
 
 
 def __getattr__(name):
     # the runner imports the master and numpy: only when asked (the CLI's parser needs KINDS alone)
-    if name in ("Report", "conform"):
+    if name in ("Report", "conform", "detect_kind"):
         from . import runner
 
         return getattr(runner, name)

@@ -20,10 +20,19 @@ import numpy as np
 from orchestrator.api import check_scenario, run_scenario
 from orchestrator.interface import FmuInfo
 from orchestrator.scenario import ScenarioError, parse_cli_value
+from orchestrator.ssp import _toml  # the scenario writer's TOML values (one writer of them)
 from orchestrator.units import UnitError, parse_quantity
 
 ROOT = Path(__file__).resolve().parents[2]
-REFERENCE = {"plant": ROOT / "fmus" / "FlexibleLinkPlant.fmu", "trajectory": ROOT / "fmus" / "Trajectory.fmu"}
+_REFERENCE = {"plant": "FlexibleLinkPlant.fmu", "trajectory": "Trajectory.fmu"}
+
+
+def reference(block: str) -> Path:
+    """Our own FMU of ``block``, which some contracts put around the FMU under test."""
+    path = ROOT / "fmus" / _REFERENCE[block]
+    if not path.is_file():
+        raise ScenarioError("conform", None, str(path), f"our reference {block} is not built (run make fmus)")
+    return path
 
 PASS, FAIL, NOT_CHECKED = "pass", "FAIL", "not checked"
 
@@ -224,22 +233,6 @@ def _si(name: str, raw) -> float:
     return float(value)
 
 
-def _toml(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        return repr(v)
-    if isinstance(v, (str, Path)):
-        return '"' + str(v).replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(v, dict):
-        return "{ " + ", ".join(f"{k} = {_toml(x)}" for k, x in v.items()) + " }"
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml(x) for x in v) + "]"
-    raise TypeError(type(v))
-
-
 def scenario_text(components: dict, *, stop: float, step: float, sources: dict | None = None,
                   connections: list | None = None, record: list[str] | None = None,
                   order: list[str] | None = None) -> str:
@@ -250,7 +243,7 @@ def scenario_text(components: dict, *, stop: float, step: float, sources: dict |
         lines.append(f"order = {_toml(list(order))}")
     lines.append("")
     for name, (fmu, params) in components.items():
-        lines += [f"[components.{name}]", f"fmu = {_toml(Path(fmu))}"]
+        lines += [f"[components.{name}]", f"fmu = {_toml(str(fmu))}"]
         if params:
             lines.append(f"parameters = {_toml(params)}")
         lines.append("")

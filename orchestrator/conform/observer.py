@@ -10,7 +10,7 @@ import numpy as np
 
 from components.params import Physical
 
-from .contract import REFERENCE, Dut, Interface, Panel, check, column, run_failed, table
+from .contract import Dut, Interface, Panel, check, column, reference, run_failed, table
 
 INTERFACE = Interface(
     inputs={"u": "V", "theta_meas": "rad", "alpha_meas": "rad"},
@@ -35,7 +35,7 @@ def run_contract(dut: Dut) -> tuple[list, list[Panel]]:
     plant = {**vals, "seed": SEED}
     conns = [("ref_plant.u_applied", ["observer.u"]), ("ref_plant.theta_meas", ["observer.theta_meas"]),
              ("ref_plant.alpha_meas", ["observer.alpha_meas"])]
-    res = dut.run("wall_data", stop=STOP, others={"ref_plant": (REFERENCE["plant"], plant)}, connections=conns,
+    res = dut.run("wall_data", stop=STOP, others={"ref_plant": (reference("plant"), plant)}, connections=conns,
                   sources={"ref_plant.u": table(U_TIMES, U_VALUES), "ref_plant.env_K_e": WALL_K,
                            "ref_plant.env_y_e": WALL_Y},
                   record=["ref_plant.f_e", "ref_plant.y"], order=["ref_plant", "observer"])

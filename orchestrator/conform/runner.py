@@ -52,6 +52,19 @@ class Report:
                 f"{len(self.not_checked)} not checked")
 
 
+def detect_kind(fmu) -> str | None:
+    """The kind whose contract names the FMU has as they are (no map), if one fits."""
+    from orchestrator.interface import read_fmu
+
+    info = read_fmu(Path(fmu))
+    for kind in KINDS:
+        itf = importlib.import_module(f"{__package__}.{kind}").INTERFACE
+        if all(info.vars.get(n) is not None and info.vars[n].causality == c
+               for names, c in ((itf.inputs, "input"), (itf.outputs, "output")) for n in names):
+            return kind
+    return None
+
+
 def conform(kind: str, fmu, map_file=None, params: dict | None = None, out_dir=None,
             figure: bool = True) -> Report:
     """Run the ``kind`` contract on ``fmu``; with ``out_dir`` the report (report.md, a

@@ -11,7 +11,7 @@ import numpy as np
 from components.onemode import one_mode
 from components.params import Physical
 
-from .contract import REFERENCE, Dut, Interface, Panel, check, column, not_checked, run_failed
+from .contract import Dut, Interface, Panel, check, column, not_checked, reference, run_failed
 
 INTERFACE = Interface(
     inputs={"y_r": "rad", "dy_r": "rad/s", "ddy_r": "rad/s2", "theta": "rad", "dtheta": "rad/s", "alpha": "rad",
@@ -87,7 +87,7 @@ def _closed_loop(dut: Dut, panels: list) -> list:
              *[(f"ref_plant.{v}", [f"ttarc.{v}"]) for v in ("theta", "dtheta", "alpha", "dalpha", "f_e")],
              ("ttarc.u", ["ref_plant.u"])]
     res = dut.run("closed_loop", stop=LOOP_STOP,
-                  others={"ref_plant": (REFERENCE["plant"], plant_params), "ref_traj": (REFERENCE["trajectory"], traj)},
+                  others={"ref_plant": (reference("plant"), plant_params), "ref_traj": (reference("trajectory"), traj)},
                   connections=conns, sources={"ref_plant.env_K_e": 0.0, "ref_plant.env_y_e": 0.0},
                   record=["ref_plant.theta", "ref_plant.alpha", "ref_plant.u_applied", "ref_traj.y_d"], order=["ttarc", "ref_plant", "ref_traj"])
     if res.status != "ok":
