@@ -115,6 +115,7 @@ def _one_error_line(capsys) -> str:
     ("rename_only", "theta is in 'deg', the contract's unit is 'rad'"),
     ("unknown_param", "declares no parameter wobble"),
     ("missing_map", "map file not found"),
+    ("not_an_fmu", "not a readable FMU"),
 ])
 def test_bad_input_exits_2_with_one_line(vendor_fmus, tmp_path, capsys, case, problem):
     vendor, mapfile = str(vendor_fmus["good"]), tmp_path / "map.toml"
@@ -127,9 +128,11 @@ def test_bad_input_exits_2_with_one_line(vendor_fmus, tmp_path, capsys, case, pr
     mapfile.write_text(text)
     args = {"wrong_kind": [str(FMU_DIR / "Trajectory.fmu")], "no_map": [vendor],
             "unknown_param": [vendor, "--map", str(mapfile), "--param", "wobble=1"],
-            "missing_map": [vendor, "--map", str(tmp_path / "nothing.toml")]}.get(case, [vendor, "--map", str(mapfile)])
+            "missing_map": [vendor, "--map", str(tmp_path / "nothing.toml")],
+            "not_an_fmu": [str(mapfile)]}.get(case, [vendor, "--map", str(mapfile)])
     assert main(["conform", "plant", *args, "--out", str(tmp_path / "out")]) == 2
     assert problem in _one_error_line(capsys)
+    assert not (tmp_path / "out").exists()  # nothing ran, nothing written
 
 
 def test_unknown_kind_is_refused_by_the_parser(capsys):

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from orchestrator.api import check_scenario, run_scenario
-from orchestrator.interface import FmuInfo
+from orchestrator.interface import FmuInfo, read_fmu
 from orchestrator.scenario import ScenarioError, parse_cli_value
 from orchestrator.ssp import _toml  # the scenario writer's TOML values (one writer of them)
 from orchestrator.units import UnitError, parse_quantity
@@ -97,6 +97,7 @@ class Interface:
 
     inputs: dict[str, str]
     outputs: dict[str, str]
+    discrete: tuple[str, ...] = ()   # names that may also be Integer or Boolean (a 0/1 flag)
 
 
 class Dut:
@@ -109,19 +110,23 @@ class Dut:
 
     def __init__(self, kind: str, fmu, interface: Interface, contract_params: tuple[str, ...],
                  map_file=None, params: dict | None = None, work_dir=None):
+        read_fmu(Path(fmu))  # an FMU that cannot be read is named as it was given
         self.kind, self.fmu = kind, Path(fmu).resolve()
         self.map_file = Path(map_file).resolve() if map_file is not None else None
-        self._tmp = None
-        if work_dir is None:
-            self._tmp = tempfile.TemporaryDirectory(prefix="slfm_conform_")
-            work_dir = self._tmp.name
-        self.work_dir = Path(work_dir)
-        self.work_dir.mkdir(parents=True, exist_ok=True)
         self.runs: dict[str, Any] = {}
         self.scenarios: dict[str, Path] = {}
-        self.info = self._mapped_info()
-        self._check_interface(interface)
-        self.set_params, self.sheet = self._split_params(params or {}, contract_params)
+        # the interface check's scenario in a scratch folder; the runs' where asked (the report's)
+        self._tmp = tempfile.TemporaryDirectory(prefix="slfm_conform_")
+        self._interface_file = Path(self._tmp.name) / "interface.toml"
+        try:
+            self.info = self._mapped_info()
+            self._check_interface(interface)
+            self.set_params, self.sheet = self._split_params(params or {}, contract_params)
+        except BaseException:
+            self.close()
+            raise
+        self.work_dir = Path(work_dir) if work_dir is not None else Path(self._tmp.name)
+        self.work_dir.mkdir(parents=True, exist_ok=True)
 
     # -- the interface ----------------------------------------------------------------
     def _overrides(self, params: dict | None = None) -> dict:
@@ -133,7 +138,7 @@ class Dut:
     def _mapped_info(self) -> FmuInfo:
         """The FMU's variables under contract names: the map applied by the scenario
         machinery (a map that does not fit raises its ScenarioError here)."""
-        path = self.work_dir / "interface.toml"
+        path = self._interface_file
         path.write_text(scenario_text({self.kind: (self.fmu, {})}, stop=0.001, step=0.001,
                                       record=[f"{self.kind}.*"]))
         return check_scenario(path, self._overrides()).comps[self.kind].info
@@ -144,9 +149,10 @@ class Dut:
         for names, causality in ((itf.inputs, "input"), (itf.outputs, "output")):
             for name, unit in names.items():
                 v = self.info.vars.get(name)
-                if v is None or v.causality != causality or v.type != "Real":
+                types = ("Real", "Integer", "Boolean") if name in itf.discrete else ("Real",)
+                if v is None or v.causality != causality or v.type not in types:
                     missing.append(f"{causality} {name}")
-                elif v.unit is not None and v.unit != unit:
+                elif v.type == "Real" and v.unit is not None and v.unit != unit:
                     wrong.append(f"{name} is in {v.unit!r}, the contract's unit is {unit!r}")
         if missing:
             raise ScenarioError(where, None, str(self.fmu.name),
@@ -170,7 +176,7 @@ class Dut:
                                     f"{self.fmu.name} declares no parameter {name} and the {self.kind} contract "
                                     f"uses none of that name (parameters: {', '.join(sorted(declared)) or 'none'})")
         if set_:  # checked exactly like a scenario's --param (type, unit) before any run
-            check_scenario(self.work_dir / "interface.toml", self._overrides(set_))
+            check_scenario(self._interface_file, self._overrides(set_))
         for name, raw in set_.items():
             sheet[name] = _si(name, raw)
         return set_, sheet
@@ -217,8 +223,7 @@ class Dut:
         return res
 
     def close(self) -> None:
-        if self._tmp is not None:
-            self._tmp.cleanup()
+        self._tmp.cleanup()
 
 
 def _si(name: str, raw) -> float:

@@ -15,7 +15,8 @@ from .contract import Dut, Interface, Panel, check, column, reference, run_faile
 INTERFACE = Interface(
     inputs={"u": "V", "theta_meas": "rad", "alpha_meas": "rad"},
     outputs={"theta_hat": "rad", "dtheta_hat": "rad/s", "alpha_hat": "rad", "dalpha_hat": "rad/s", "f_e_hat": "N",
-             "contact": "1", "y_e_hat": "rad", "K_e_hat": "N/m"})
+             "contact": "1", "y_e_hat": "rad", "K_e_hat": "N/m"},
+    discrete=("contact",))
 PHYSICAL = tuple(f.name for f in dataclasses.fields(Physical))
 PARAMS = PHYSICAL
 

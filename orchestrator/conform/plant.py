@@ -66,6 +66,8 @@ def measured_frequency(t: np.ndarray, x: np.ndarray) -> float:
     """The dominant angular frequency of ``x``: the FFT peak, refined by a least-squares sine fit."""
     from scipy.optimize import minimize_scalar
 
+    if len(x) < 8 or not np.ptp(x) > 0:
+        return math.nan  # nothing oscillates
     t = t - t[0]
     dt = t[1] - t[0]
     n = 16 * len(x)
