@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from conftest import FMU_DIR, fmu_file
 
@@ -148,3 +149,34 @@ def test_plugin_failure_names_each_failed_property(vendor_fmus):
     with pytest.raises(pytest.fail.Exception) as ei:
         assert_conforms(report)
     assert "plant.force_sign: " in str(ei.value) and "measured" in str(ei.value)
+
+
+# -- the other contracts can fail: our own blocks with a defect put in by a map -------
+@pytest.mark.parametrize("kind, model, map_text, broken", [
+    ("impedance", "Impedance", 'f_e = { name = "f_e", factor = -1.0 }', "steady_offset"),
+    ("observer", "ForceObserver", 'f_e_hat = { name = "f_e_hat", factor = 1.2 }', "force_accuracy"),
+    ("trajectory", "Trajectory", 'dy_d = { name = "dy_d", factor = 57.29577951308232 }', "derivatives"),
+])
+def test_a_defect_behind_a_map_fails_its_property(tmp_path, kind, model, map_text, broken):
+    mapfile = tmp_path / "defect.toml"
+    mapfile.write_text(map_text + "\n")
+    report = conform(kind, FMU_DIR / f"{model}.fmu", map_file=mapfile)
+    assert report.outcome(broken).status == FAIL, report.lines()
+
+
+def test_ttarc_with_its_sign_flipped_is_unstable_on_our_plant(tmp_path):
+    mapfile = tmp_path / "flip.toml"
+    mapfile.write_text('u = { name = "u", factor = -1.0 }\n')
+    report = conform("ttarc", FMU_DIR / "TTARC.fmu", map_file=mapfile)
+    assert {"u_sign_up", "u_sign_down", "closed_loop_stable", "tracking"} <= {o.prop for o in report.failed}
+    assert report.outcome("gamma_negative_refused").status == PASS
+
+
+def test_best_lag_finds_a_one_step_delay():
+    from orchestrator.conform.observer import best_lag
+
+    t = np.arange(2000) * 1e-3
+    x = np.sin(7 * t) + 0.3 * np.sin(31 * t)
+    assert best_lag(x, x) == 0
+    assert best_lag(np.concatenate([[0.0], x[:-1]]), x) == 1
+    assert best_lag(x[2:], x[:-2]) == -2

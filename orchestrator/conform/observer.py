@@ -29,6 +29,17 @@ PUSH_END = 2.8
 DETECT_MAX = 0.1        # s after the true onset
 FORCE_TOL = 0.05        # relative: mean f_e_hat against the true mean, steady window
 STEADY_AFTER = 0.5      # s after the onset the steady window begins (it ends 0.1 s before PUSH_END)
+STATE_RMS = 1e-3        # rad: RMS of theta_hat - theta and of alpha_hat - alpha over the run
+LAGS = range(-2, 4)     # steps tried when looking for the lag of theta_hat behind theta
+
+
+def best_lag(est: np.ndarray, true: np.ndarray) -> int:
+    """The shift k (steps) for which est[i] matches true[i - k] best (RMS)."""
+    def rms(k):
+        e = est[k:] - true[:len(true) - k] if k >= 0 else est[:k] - true[-k:]
+        return float(np.sqrt(np.mean(e**2)))
+
+    return min(LAGS, key=rms)
 
 
 def run_contract(dut: Dut) -> tuple[list, list[Panel]]:
@@ -39,10 +50,12 @@ def run_contract(dut: Dut) -> tuple[list, list[Panel]]:
     res = dut.run("wall_data", stop=STOP, others={"ref_plant": (reference("plant"), plant)}, connections=conns,
                   sources={"ref_plant.u": table(U_TIMES, U_VALUES), "ref_plant.env_K_e": WALL_K,
                            "ref_plant.env_y_e": WALL_Y},
-                  record=["ref_plant.f_e", "ref_plant.y"], order=["ref_plant", "observer"])
+                  record=["ref_plant.f_e", "ref_plant.theta", "ref_plant.alpha"], order=["ref_plant", "observer"])
     names = (("no_false_contact", "no contact reported in free motion (samples with contact = 1)"),
              ("detection_delay", f"contact detected within {DETECT_MAX:g} s of the true onset (delay)"),
-             ("force_accuracy", "steady force: mean f_e_hat against the true mean f_e (error)"))
+             ("force_accuracy", "steady force: mean f_e_hat against the true mean f_e (error)"),
+             ("state_accuracy", "state estimate: RMS of theta_hat - theta and alpha_hat - alpha (the larger)"),
+             ("estimate_timing", "estimates belong to the time they are reported at: lag of theta_hat behind theta"))
     if res.status != "ok":
         return [run_failed(p, w, res) for p, w in names], []
     t = column(res, "time")
@@ -67,6 +80,13 @@ def run_contract(dut: Dut) -> tuple[list, list[Panel]]:
     err = (f_est - f_true) / f_true
     out.append(check("force_accuracy", names[2][1], 100 * err, abs(err) <= FORCE_TOL, f"|.| <= {100 * FORCE_TOL:g} %",
                      "%", why=f"{f_est:.4g} N vs {f_true:.4g} N over {onset + STEADY_AFTER:.2f} .. {PUSH_END - 0.1:.2f} s"))
+    th, al = column(res, "ref_plant.theta"), column(res, "ref_plant.alpha")
+    rms = max(float(np.sqrt(np.mean((column(res, f"observer.{v}_hat") - x) ** 2))) for v, x in (("theta", th),
+                                                                                            ("alpha", al)))
+    out.append(check("state_accuracy", names[3][1], rms, rms <= STATE_RMS, f"<= {STATE_RMS:g} rad", "rad"))
+    lag = best_lag(column(res, "observer.theta_hat"), th)
+    out.append(check("estimate_timing", names[4][1], lag, lag == 0, "= 0 steps", "steps",
+                     why=f"best of {LAGS.start} .. {LAGS.stop - 1} steps"))
     panel = Panel("observer on our plant's data: wall at -15 deg, 20 N/m", "N", [
         ("true f_e", t, f), ("f_e_hat", t, f_hat), ("contact x 0.1", t, 0.1 * contact)])
     return out, [panel]
