@@ -211,14 +211,15 @@ class Dut:
             record: list[str] | None = None, order: list[str] | None = None):
         """One scenario around the FMU; ``params`` (the run's own) win over the given ones."""
         own = {k: v for k, v in (params or {}).items() if self.declares(k)}
-        comps = {self.kind: (self.fmu, own), **(others or {})}
+        # the given parameters go into the file too, so that it repeats the run with only --map
+        given = {k: parse_cli_value(v) if isinstance(v, str) else v for k, v in self.set_params.items()}
+        comps = {self.kind: (self.fmu, {**given, **own}), **(others or {})}
         text = scenario_text(comps, stop=stop, step=step, sources=sources or {}, connections=connections or [],
                              record=[f"{self.kind}.*", *(record or [])], order=order)
         path = self.work_dir / f"{name}.toml"
         path.write_text(text)
         self.scenarios[name] = path
-        given = {k: v for k, v in self.set_params.items() if k not in own}
-        res = run_scenario(path, self._overrides(given))
+        res = run_scenario(path, self._overrides())
         self.runs[name] = res
         return res
 
