@@ -13,6 +13,9 @@ from fmu_driver import FmuDriver  # noqa: E402
 
 FMU_DIR = ROOT / "fmus"
 
+# the conformance kit's fixture (slfm_conform) and its --slfm-conform-out option
+pytest_plugins = ["orchestrator.conform.pytest_plugin"]
+
 
 def fmu_file(model: str) -> Path:
     """Path of a built FMU; builds all FMUs once if it is missing or stale."""

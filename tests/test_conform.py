@@ -17,8 +17,6 @@ from orchestrator.cli import main
 from orchestrator.conform import KINDS, conform, detect_kind
 from orchestrator.conform.contract import FAIL, NOT_CHECKED, PASS
 
-pytest_plugins = ["orchestrator.conform.pytest_plugin"]
-
 ROOT = Path(__file__).resolve().parents[1]
 VENDOR = ROOT / "tests" / "conform_vendor"
 VENDOR_MAP = VENDOR / "vendor_map.toml"
@@ -117,6 +115,7 @@ def _one_error_line(capsys) -> str:
     ("unknown_param", "declares no parameter wobble"),
     ("missing_map", "map file not found"),
     ("not_an_fmu", "not a readable FMU"),
+    ("sheet_unit", "m_p is in 'kg', not 'rad'"),
 ])
 def test_bad_input_exits_2_with_one_line(vendor_fmus, tmp_path, capsys, case, problem):
     vendor, mapfile = str(vendor_fmus["good"]), tmp_path / "map.toml"
@@ -130,7 +129,8 @@ def test_bad_input_exits_2_with_one_line(vendor_fmus, tmp_path, capsys, case, pr
     args = {"wrong_kind": [str(FMU_DIR / "Trajectory.fmu")], "no_map": [vendor],
             "unknown_param": [vendor, "--map", str(mapfile), "--param", "wobble=1"],
             "missing_map": [vendor, "--map", str(tmp_path / "nothing.toml")],
-            "not_an_fmu": [str(mapfile)]}.get(case, [vendor, "--map", str(mapfile)])
+            "not_an_fmu": [str(mapfile)],
+            "sheet_unit": [vendor, "--map", str(mapfile), "--param", "m_p=5 deg"]}.get(case, [vendor, "--map", str(mapfile)])
     assert main(["conform", "plant", *args, "--out", str(tmp_path / "out")]) == 2
     assert problem in _one_error_line(capsys)
     assert not (tmp_path / "out").exists()  # nothing ran, nothing written

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from components.params import PHYSICAL
 from orchestrator.api import check_scenario, run_scenario
 from orchestrator.interface import FmuInfo, read_fmu
 from orchestrator.scenario import ScenarioError, parse_cli_value
@@ -24,6 +25,8 @@ from orchestrator.ssp import _toml  # the scenario writer's TOML values (one wri
 from orchestrator.units import UnitError, parse_quantity
 
 ROOT = Path(__file__).resolve().parents[2]
+# the shared physical parameters and their SI units (components/params.py)
+PHYSICAL_UNITS: dict[str, str] = {name: unit for name, (_, unit, _) in PHYSICAL.items()}
 _REFERENCE = {"plant": "FlexibleLinkPlant.fmu", "trajectory": "Trajectory.fmu"}
 
 
@@ -108,7 +111,7 @@ class Dut:
     declare but the contract uses is a data-sheet value (``m_p = 0`` for a
     vendor plant without payload), used by the oracles only."""
 
-    def __init__(self, kind: str, fmu, interface: Interface, contract_params: tuple[str, ...],
+    def __init__(self, kind: str, fmu, interface: Interface, contract_params: dict[str, str | None],
                  map_file=None, params: dict | None = None, work_dir=None):
         read_fmu(Path(fmu))  # an FMU that cannot be read is named as it was given
         self.kind, self.fmu = kind, Path(fmu).resolve()
@@ -163,14 +166,14 @@ class Dut:
             raise ScenarioError(where, None, str(self.fmu.name), f"{'; '.join(wrong)}: give the unit in the map "
                                 "(name = ..., unit = ...)")
 
-    def _split_params(self, params: dict, known: tuple[str, ...]) -> tuple[dict, dict]:
+    def _split_params(self, params: dict, known: dict[str, str | None]) -> tuple[dict, dict]:
         declared = {n for n, v in self.info.vars.items() if v.causality == "parameter"}
         set_, sheet = {}, {}
         for name, raw in params.items():
             if name in declared:
                 set_[name] = raw
             elif name in known:
-                sheet[name] = _si(name, raw)
+                sheet[name] = _si(name, raw, known[name])
             else:
                 raise ScenarioError("--param", name, raw,
                                     f"{self.fmu.name} declares no parameter {name} and the {self.kind} contract "
@@ -227,13 +230,16 @@ class Dut:
         self._tmp.cleanup()
 
 
-def _si(name: str, raw) -> float:
+def _si(name: str, raw, unit: str | None = None) -> float:
+    """A --param value in SI; a quantity must be in the contract's unit of ``name`` (when known)."""
     value = parse_cli_value(raw) if isinstance(raw, str) else raw
     if isinstance(value, str):
         try:
-            value, _ = parse_quantity(value)
+            value, si = parse_quantity(value)
         except UnitError as exc:
             raise ScenarioError("--param", name, raw, str(exc)) from None
+        if unit is not None and si != unit:
+            raise ScenarioError("--param", name, raw, f"{name} is in {unit!r}, not {si!r}")
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         raise ScenarioError("--param", name, raw, "must be a finite number or a quantity such as '25 deg'")
     return float(value)

@@ -11,7 +11,7 @@ from .contract import Dut, Interface, Panel, check, column, not_checked, run_fai
 
 INTERFACE = Interface(inputs={"y_d": "rad", "dy_d": "rad/s", "ddy_d": "rad/s2", "f_e": "N"},
                       outputs={"y_r": "rad", "dy_r": "rad/s", "ddy_r": "rad/s2"})
-PARAMS = ("M_d", "B_d", "K_d", "l")
+PARAMS = {"M_d": "kg", "B_d": "N.s/m", "K_d": "N/m", "l": "m"}
 
 FORCE, T_FORCE, STOP = 0.1, 0.5, 2.0      # N from 0.5 s on
 Y_D = math.radians(-20.0)                 # the reference the force acts around (held from T_FORCE)

@@ -3,22 +3,18 @@ plant (its nominal model's parameters, default sensors): no false contact in
 free motion, the detection delay at a wall, the steady force accuracy."""
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
 
-from components.params import Physical
-
-from .contract import Dut, Interface, Panel, check, column, reference, run_failed, table
+from .contract import PHYSICAL_UNITS, Dut, Interface, Panel, check, column, reference, run_failed, table
 
 INTERFACE = Interface(
     inputs={"u": "V", "theta_meas": "rad", "alpha_meas": "rad"},
     outputs={"theta_hat": "rad", "dtheta_hat": "rad/s", "alpha_hat": "rad", "dalpha_hat": "rad/s", "f_e_hat": "N",
              "contact": "1", "y_e_hat": "rad", "K_e_hat": "N/m"},
     discrete=("contact",))
-PHYSICAL = tuple(f.name for f in dataclasses.fields(Physical))
-PARAMS = PHYSICAL
+PARAMS = PHYSICAL_UNITS
 
 # the plant's voltage: away from the wall and back (free motion), then into it and held, then away
 WALL_K, WALL_Y = 20.0, math.radians(-15.0)
@@ -43,7 +39,7 @@ def best_lag(est: np.ndarray, true: np.ndarray) -> int:
 
 
 def run_contract(dut: Dut) -> tuple[list, list[Panel]]:
-    vals, _ = dut.values(PHYSICAL)
+    vals, _ = dut.values(PHYSICAL_UNITS)
     plant = {**vals, "seed": SEED}
     conns = [("ref_plant.u_applied", ["observer.u"]), ("ref_plant.theta_meas", ["observer.theta_meas"]),
              ("ref_plant.alpha_meas", ["observer.alpha_meas"])]

@@ -11,14 +11,13 @@ import numpy as np
 from components.beam import modal_model
 from components.params import Physical
 
-from .contract import Dut, Interface, Panel, check, column, not_checked, run_failed, table
+from .contract import PHYSICAL_UNITS, Dut, Interface, Panel, check, column, not_checked, run_failed, table
 
 INTERFACE = Interface(
     inputs={"u": "V", "env_K_e": "N/m", "env_y_e": "rad"},
     outputs={"theta": "rad", "dtheta": "rad/s", "alpha": "rad", "dalpha": "rad/s", "y": "rad", "f_e": "N",
              "theta_meas": "rad", "alpha_meas": "rad", "u_applied": "V"})
-PHYSICAL = tuple(f.name for f in dataclasses.fields(Physical))
-PARAMS = PHYSICAL + ("n_modes", "env_dir")
+PARAMS = {**PHYSICAL_UNITS, "n_modes": None, "env_dir": None}
 LOSSES = ("kappa_2", "b_v", "A_f", "xi")
 
 # the runs

@@ -10,7 +10,7 @@ import numpy as np
 from .contract import Dut, Interface, Panel, check, column, not_checked, run_failed
 
 INTERFACE = Interface(inputs={}, outputs={"y_d": "rad", "dy_d": "rad/s", "ddy_d": "rad/s2"})
-PARAMS = ("y_low", "y_high", "v_max", "a_max", "t_first", "half_period")
+PARAMS = {"y_low": "rad", "y_high": "rad", "v_max": "rad/s", "a_max": "rad/s2", "t_first": "s", "half_period": "s"}
 
 STEP = 1e-3
 DEFAULT_STOP = 5.0        # s, when the FMU does not declare its timing

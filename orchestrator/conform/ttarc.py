@@ -11,14 +11,13 @@ import numpy as np
 from components.onemode import one_mode
 from components.params import Physical
 
-from .contract import Dut, Interface, Panel, check, column, not_checked, reference, run_failed
+from .contract import PHYSICAL_UNITS, Dut, Interface, Panel, check, column, not_checked, reference, run_failed
 
 INTERFACE = Interface(
     inputs={"y_r": "rad", "dy_r": "rad/s", "ddy_r": "rad/s2", "theta": "rad", "dtheta": "rad/s", "alpha": "rad",
             "dalpha": "rad/s", "f_e": "N"},
     outputs={"u": "V", "e_r": "rad", "s_r": "rad/s", "u_slow": "V", "u_fast": "V"})
-PHYSICAL = tuple(f.name for f in dataclasses.fields(Physical))
-PARAMS = PHYSICAL + ("Gamma",)
+PARAMS = {**PHYSICAL_UNITS, "Gamma": "1"}
 GAMMA_MODEL = ("l", "EI", "rho_A", "J_h", "m_p")
 
 SIGN_ERROR = 0.02              # rad: reference above / below the arm at rest
@@ -80,7 +79,7 @@ def _closed_loop(dut: Dut, panels: list) -> list:
     what_stable = "closed loop on our plant: |u| stays below the plant's u_max (max |u|)"
     what_track = "tracking of one 40 deg move: RMS of y_G - y_r, y_G = theta + Gamma alpha of our plant"
     what_settle = f"settling: max |y_G - y_r| over the last {SETTLE:g} s"
-    vals, _ = dut.values(PHYSICAL)
+    vals, _ = dut.values(PHYSICAL_UNITS)
     plant_params = {k: v for k, v in vals.items()}   # the plant is the controller's nominal model
     traj = {"t_first": LOOP_FIRST, "half_period": LOOP_STOP, "y_low": 0.0, "y_high": LOOP_HIGH}
     conns = [("ref_traj.y_d", ["ttarc.y_r"]), ("ref_traj.dy_d", ["ttarc.dy_r"]), ("ref_traj.ddy_d", ["ttarc.ddy_r"]),
