@@ -18,13 +18,13 @@ PARAMS = PHYSICAL_UNITS
 
 # the plant's voltage: away from the wall and back (free motion), then into it and held, then away
 WALL_K, WALL_Y = 20.0, math.radians(-15.0)
-U_TIMES = [0.0, 0.4, 0.8, 1.6, 2.8, 3.2]
+U_TIMES = [0.0, 0.4, 0.8, 1.6, 3.6, 4.0]
 U_VALUES = [0.5, -0.5, 0.0, -0.8, 0.8, 0.0]
-STOP, SEED = 3.6, 7
-PUSH_END = 2.8
+STOP, SEED = 4.4, 7
+PUSH_END = 3.6
 DETECT_MAX = 0.1        # s after the true onset
 FORCE_TOL = 0.05        # relative: mean f_e_hat against the true mean, steady window
-STEADY_AFTER = 0.5      # s after the onset the steady window begins (it ends 0.1 s before PUSH_END)
+STEADY_AFTER = 0.8      # s after the onset the steady window begins (it ends 0.1 s before PUSH_END)
 STATE_RMS = 1e-3        # rad: RMS of theta_hat - theta and of alpha_hat - alpha over the run
 LAGS = range(-2, 4)     # steps tried when looking for the lag of theta_hat behind theta
 
