@@ -112,9 +112,26 @@ def run_contract(dut: Dut) -> tuple[list, list[Panel]]:
         panels.append(Panel("voltage pulse: +1 V for 0.2 s", "rad", [
             ("theta, h = 1 ms", t1, th1), ("theta, h = 2 ms", column(r2, "time"), column(r2, "plant.theta")),
             ("alpha x 10, h = 1 ms", t1, 10 * column(r1, "plant.alpha"))]))
+    out.append(_saturation(dut, env))
     out += _wall(dut, env, panels)
     out += _lossless(dut, env, panels)
     return out, panels
+
+
+def _saturation(dut: Dut, env: dict):
+    what = "u_applied is u clipped to +-u_max: u = +-1.5 u_max for 5 ms each (max error, relative to u_max)"
+    u_max = dut.value("u_max")
+    if u_max is None:
+        return not_checked("saturation", what, "needs u_max, which the FMU does not declare (give --param u_max=VALUE)")
+    res = dut.run("saturation", stop=0.01, params=env, record=["plant.u"],
+                  sources={"plant.u": table([0.0, 0.005], [1.5 * u_max, -1.5 * u_max]), "plant.env_K_e": 0.0,
+                           "plant.env_y_e": 0.0})
+    if res.status != "ok":
+        return run_failed("saturation", what, res)
+    # the voltage applied over the step that ends at t_k+1 is the request at t_k, clipped
+    want = np.clip(column(res, "plant.u")[:-1], -u_max, u_max)
+    err = float(np.max(np.abs(column(res, "plant.u_applied")[1:] - want)) / u_max)
+    return check("saturation", what, err, err <= 1e-9, "<= 1e-9")
 
 
 def _wall(dut: Dut, env: dict, panels: list) -> list:

@@ -53,8 +53,8 @@ def write_report(report, out: Path, figure: bool = True) -> list[Path]:
         files.append(fig)
         lines += ["", f"![runs]({fig.name})"]
     if report.scenarios:
-        lines += ["", "Runs (scenario files; repeat one with `slfm run FILE`"
-                  + (f" `--map {report.kind}={report.map_file}`" if report.map_file else "") + "):", ""]
+        again = "slfm run FILE" + (f" --map {report.kind}={report.map_file}" if report.map_file else "")
+        lines += ["", f"Runs (scenario files; repeat one with `{again}`):", ""]
         lines += [f"- `{name}`: `{p.relative_to(out) if p.is_relative_to(out) else p}`"
                   for name, p in report.scenarios.items()]
     md = out / "report.md"
