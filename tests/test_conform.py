@@ -32,8 +32,9 @@ def vendor_fmus(tmp_path_factory) -> dict[str, Path]:
 
 
 # -- our own FMUs, Python and native --------------------------------------------------
-OWN = sorted({f"{m}.fmu" for m in CATALOG} | {f"native/{p.name}" for p in (FMU_DIR / "native").glob("*.fmu")}
-             | {"native/FlexibleLinkPlant.fmu"})
+# whatever fmus/ and fmus/native/ hold (native twins of more blocks come), and at least what the build makes
+OWN = sorted({f"{m}.fmu" for m in CATALOG} | {"native/FlexibleLinkPlant.fmu"}
+             | {p.relative_to(FMU_DIR).as_posix() for p in [*FMU_DIR.glob("*.fmu"), *FMU_DIR.glob("native/*.fmu")]})
 
 
 @pytest.mark.parametrize("name", OWN)
