@@ -13,7 +13,6 @@ import math
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -37,6 +36,7 @@ def reference(block: str) -> Path:
         raise ScenarioError("conform", None, str(path), f"our reference {block} is not built (run make fmus)")
     return path
 
+
 PASS, FAIL, NOT_CHECKED = "pass", "FAIL", "not checked"
 
 
@@ -53,9 +53,9 @@ class Outcome:
     why: str = ""        # for "not checked", and a remark otherwise
 
     def line(self, kind: str) -> str:
-        head = f"{self.status.upper() if self.status != FAIL else FAIL:<11} {kind}.{self.prop}: {self.what}"
+        head = f"{self.status.upper():<11} {kind}.{self.prop}: {self.what}"
         if self.status == NOT_CHECKED:
-            return f"{head}: not checked: {self.why}"
+            return f"{head}: {self.why}"
         return f"{head}: measured {fmt(self.measured)}{' ' + self.unit if self.unit else ''}, limit {self.limit}" + (
             f" ({self.why})" if self.why else "")
 
@@ -116,7 +116,6 @@ class Dut:
         read_fmu(Path(fmu))  # an FMU that cannot be read is named as it was given
         self.kind, self.fmu = kind, Path(fmu).resolve()
         self.map_file = Path(map_file).resolve() if map_file is not None else None
-        self.runs: dict[str, Any] = {}
         self.scenarios: dict[str, Path] = {}
         # the interface check's scenario in a scratch folder; the runs' where asked (the report's)
         self._tmp = tempfile.TemporaryDirectory(prefix="slfm_conform_")
@@ -223,7 +222,6 @@ class Dut:
         path.write_text(text)
         self.scenarios[name] = path
         res = run_scenario(path, self._overrides())
-        self.runs[name] = res
         return res
 
     def close(self) -> None:
