@@ -117,6 +117,7 @@ def _one_error_line(capsys) -> str:
     ("missing_map", "map file not found"),
     ("not_an_fmu", "not a readable FMU"),
     ("sheet_unit", "m_p is in 'kg', not 'rad'"),
+    ("no_equals", "expected NAME=VALUE"),
 ])
 def test_bad_input_exits_2_with_one_line(vendor_fmus, tmp_path, capsys, case, problem):
     vendor, mapfile = str(vendor_fmus["good"]), tmp_path / "map.toml"
@@ -131,7 +132,8 @@ def test_bad_input_exits_2_with_one_line(vendor_fmus, tmp_path, capsys, case, pr
             "unknown_param": [vendor, "--map", str(mapfile), "--param", "wobble=1"],
             "missing_map": [vendor, "--map", str(tmp_path / "nothing.toml")],
             "not_an_fmu": [str(mapfile)],
-            "sheet_unit": [vendor, "--map", str(mapfile), "--param", "m_p=5 deg"]}.get(case, [vendor, "--map", str(mapfile)])
+            "sheet_unit": [vendor, "--map", str(mapfile), "--param", "m_p=5 deg"],
+            "no_equals": [vendor, "--map", str(mapfile), "--param", "m_p"]}.get(case, [vendor, "--map", str(mapfile)])
     assert main(["conform", "plant", *args, "--out", str(tmp_path / "out")]) == 2
     assert problem in _one_error_line(capsys)
     assert not (tmp_path / "out").exists()  # nothing ran, nothing written
