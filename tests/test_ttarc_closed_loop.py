@@ -10,6 +10,7 @@ t_k and the reference at t_k and returns u, which the plant holds over
 """
 from __future__ import annotations
 
+import dataclasses
 import xml.etree.ElementTree as ET
 import zipfile
 from dataclasses import dataclass
@@ -20,7 +21,7 @@ import pytest
 from components.params import Physical
 from components.plant.model import PlantModel, Sensors
 from components.trajectory.model import TrajectoryModel
-from components.ttarc.model import PARAM_NAMES, Gains, TTARCModel
+from components.ttarc.model import PARAM_NAMES, Gains, TTARCModel, old_design
 
 H = 1e-3
 T_END = 9.0
@@ -105,8 +106,10 @@ def test_tracking_paper_trajectory_three_modes():
 
 
 def test_tracking_without_fast_feedback_is_tight():
-    """The slow loop alone (the prototype's 1e-4 rad class)."""
-    r = cached("nofast", gains=Gains(fast_on=0))
+    """The slow loop alone (the prototype's 1e-4 rad class), with the friction
+    compensated on the measured velocity (old design): on the reference velocity
+    the uncompensated part near reversals costs about 1.5x (docs/settling.md)."""
+    r = cached("nofast_old", gains=old_design(fast_on=0))
     print(f"\nfast_on = 0: RMS(e) = {r.rms():.3e} rad, steady = {[f'{x:.2e}' for x in r.steady()]} rad")
     assert r.rms() < 2e-4
     assert max(r.steady()) < 2e-4
@@ -269,7 +272,7 @@ def test_fmu_closed_loop_matches_pure_models(ttarc_fmu, plant_fmu, driver):
     for k in range(n):
         t = k * H
         y_r, dy_r, ddy_r = TRAJ.evaluate(t)
-        inputs = dict(zip(states, plant.get(*states)), y_r=y_r, dy_r=dy_r, ddy_r=ddy_r)
+        inputs = dict(zip(states, plant.get(*states)), y_r=y_r, dy_r=dy_r, ddy_r=ddy_r, ddy_d=ddy_r)
         if k == k_save:
             st = ctrl.fmu.getFMUstate()
             blob = ctrl.fmu.serializeFMUstate(st)
@@ -299,21 +302,27 @@ def test_fmu_parameters_reach_the_model(ttarc_fmu, driver):
     phys = dict(EI=0.09, m_p=0.01, kappa_1=0.12, b_v=0.01, A_f=0.02, u_max=6.0)
     gains = Gains(Gamma=0.3, k1=15.0, k_r=25.0, h_s=1.0, eps=0.1, mu_f=0.4, p_fd=-50.0, fast_on=1,
                   adapt_on=1, adapt_ignore_fast=0, theta_uncertainty=0.3, d_max=5.0,
-                  rates=(50.0, 300.0, 20.0, 10.0, 5.0, 2.0, 800.0))
+                  rates=(50.0, 300.0, 20.0, 10.0, 5.0, 2.0, 800.0), p_w=-7.0, f_dead=0.01)
+    switches = ("fast_in_reference", "friction_on_reference")
     params = dict(phys, Gamma=gains.Gamma, k1=gains.k1, k_r=gains.k_r, h_s=gains.h_s, eps=gains.eps,
                   mu_f=gains.mu_f, p_fd=gains.p_fd, fast_on=gains.fast_on, adapt_on=gains.adapt_on,
                   adapt_ignore_fast=gains.adapt_ignore_fast, theta_uncertainty=gains.theta_uncertainty,
-                  d_max=gains.d_max, **{f"gamma_{n}": r for n, r in zip(PARAM_NAMES, gains.rates)})
-    d = driver(ttarc_fmu, "params", **params)
-    m = TTARCModel(Physical(**phys), gains)
-    names = ("y_r", "dy_r", "ddy_r", "theta", "dtheta", "alpha", "dalpha", "f_e")
-    rng = np.random.default_rng(3)
-    x = np.zeros(8)
-    for _k in range(300):
-        x = 0.97 * x + rng.normal(0, [0.01, 0.05, 0.3, 0.01, 0.05, 0.002, 0.03, 0.02])
-        d.step(H, **dict(zip(names, x)))
-        o = m.step(H, *x)
-        got = d.get("u", "e_r", "s_r", "u_slow", "u_fast", "y_G", "s_adapt", *[f"{n}_hat" for n in PARAM_NAMES])
-        assert got == [o.u, o.e, o.s, o.u_slow, o.u_fast, o.y_G, o.s_adapt, *o.estimates.tolist()]
+                  d_max=gains.d_max, p_w=gains.p_w, f_dead=gains.f_dead,
+                  **{f"gamma_{n}": r for n, r in zip(PARAM_NAMES, gains.rates)})
+    names = ("y_r", "dy_r", "ddy_r", "theta", "dtheta", "alpha", "dalpha", "f_e", "ddy_d")
+    for label, flags in (("new", (1, 1)), ("old", (0, 0)), ("mixed", (1, 0))):
+        g = dataclasses.replace(gains, **dict(zip(switches, flags)))
+        d = driver(ttarc_fmu, f"params_{label}", **params, **dict(zip(switches, flags)))
+        m = TTARCModel(Physical(**phys), g)
+        rng = np.random.default_rng(3)
+        x = np.zeros(9)
+        for _k in range(300):
+            x = 0.97 * x + rng.normal(0, [0.01, 0.05, 0.3, 0.01, 0.05, 0.002, 0.03, 0.02, 0.3])
+            d.step(H, **dict(zip(names, x)))
+            o = m.step(H, *x)
+            got = d.get("u", "e_r", "s_r", "u_slow", "u_fast", "y_G", "s_adapt", "z_f",
+                        *[f"{n}_hat" for n in PARAM_NAMES])
+            assert got == [o.u, o.e, o.s, o.u_slow, o.u_fast, o.y_G, o.s_adapt, o.z_f, *o.estimates.tolist()]
+        assert (o.z_f != 0.0) == bool(g.fast_in_reference)
     assert d.get("Gamma_star") == m.gamma_star
     assert d.get("K_f1", "K_f2") == list(m.fast_gains(float(o.estimates[0]))[:2])

@@ -20,6 +20,7 @@ from components.ttarc.model import (
     TTARCModel,
     fast_gains,
     nominal_parameters,
+    old_design,
     parameter_bounds,
 )
 
@@ -133,24 +134,38 @@ def test_adapt_off_freezes_estimates():
 
 # -- the law: s' = u_s + u_f on the nominal one-mode model ------------------------------------------
 @pytest.mark.parametrize("gamma", [0.0, 0.5, 0.8])
-def test_sliding_dynamics_identity_on_nominal_model(gamma):
+@pytest.mark.parametrize("design", ["old", "new"])
+def test_sliding_dynamics_identity_on_nominal_model(gamma, design):
     """With exact estimates, substituting u into the one-mode model (eq. 4)
-    gives s' = y_G'' - x2eq' = u_s + u_f (eq. 13 without parameter error)."""
+    gives s' = y_G'' - x2eq' = u_s + u_f (eq. 13 without parameter error).
+    New design: s is taken about y_r + z (u_f = 0, the fast loop is in z'') and
+    the friction is compensated on y_r', so s' = u_s + c_fric (tanh(l theta') - tanh(l y_r'))."""
     p = Physical(u_max=1e3)  # no clipping for these random states
-    g = Gains(Gamma=gamma)
+    g = old_design(Gamma=gamma) if design == "old" else Gains(Gamma=gamma)
     c = TTARCModel(p, g)
+    th = c.nominal
+    w = -g.p_w
     rng = np.random.default_rng(1)
     for _ in range(50):
-        y_r, dy_r, ddy_r = rng.normal(0, [0.3, 1.0, 3.0])
+        y_r, dy_r, ddy_r, ddy_d = rng.normal(0, [0.3, 1.0, 3.0, 3.0])
         theta, dtheta, alpha, dalpha, f_e = rng.normal(0, [0.3, 1.0, 0.02, 0.5, 0.3])
-        o, _ = c.evaluate(y_r, dy_r, ddy_r, theta, dtheta, alpha, dalpha, f_e)
+        c.z, c.v = rng.normal(0, [0.01, 0.1])
+        o, _ = c.evaluate(y_r, dy_r, ddy_r, theta, dtheta, alpha, dalpha, f_e, ddy_d)
         assert not o.saturated
         ddth, ddal = c.m.accelerations(o.u, alpha, dtheta, dalpha, f_e)
-        de = dtheta + gamma * dalpha - dy_r
-        s_dot = ddth + gamma * ddal - (ddy_r - g.k1 * de)
+        if design == "old":
+            dref, ddref, mismatch = dy_r, ddy_r, 0.0
+            u_f = o.u_fast * c.theta_hat[IK_U]
+        else:
+            cc = g.mu_f * c.fast_gains()[1]
+            dref = dy_r + c.v - o.q_f
+            ddref = ddy_r - 2 * w * c.v + 2 * w * o.q_f - w * w * c.z - cc * dalpha
+            mismatch = th[4] * (math.tanh(p.lambda_v * dtheta) - math.tanh(p.lambda_v * dy_r))
+            u_f = 0.0
+        de = dtheta + gamma * dalpha - dref
+        s_dot = ddth + gamma * ddal - (ddref - g.k1 * de)
         u_s = -g.k_r * o.s - g.h_s * max(-1.0, min(1.0, o.s / g.eps))
-        u_f = o.u_fast * c.theta_hat[IK_U]
-        assert s_dot == pytest.approx(u_s + u_f, rel=1e-9, abs=1e-9)
+        assert s_dot == pytest.approx(u_s + u_f + mismatch, rel=1e-9, abs=1e-9)
 
 
 def test_u_is_sum_of_slow_and_fast_and_clipped():
@@ -240,6 +255,9 @@ def test_state_restore_is_bit_identical():
 
 def test_param_names_match_regressor():
     assert PARAM_NAMES == ("K_u", "c_alpha", "c_dtheta", "c_dalpha", "c_fric", "c_fe", "d")
-    c = TTARCModel(Physical(), Gains())
+    c = TTARCModel(Physical(), old_design())
     _, phi = c.evaluate(0, 0, 0, 0, 0.5, 0.01, 0.2, 0.3)
     assert phi[1:].tolist() == [0.01, 0.5, 0.2, math.tanh(100 * 0.5), 0.3, 1.0]
+    # the new design's friction regressor is that of the reference velocity
+    _, phi = TTARCModel(Physical(), Gains()).evaluate(0, 0.004, 0, 0, 0.5, 0.01, 0.2, 0.3)
+    assert phi[4] == math.tanh(100 * 0.004)

@@ -47,6 +47,13 @@ class TTARC(SlfmSlave):
               type=int),
         param("adapt_ignore_fast", _G.adapt_ignore_fast, None,
               "1: adaptation driven by s minus the modelled response of s to u_f", type=int),
+        param("fast_in_reference", _G.fast_in_reference, None,
+              "1: the fast loop's damping enters through the slow loop's reference (docs/settling.md), "
+              "0: u_f added to u beside the slow law (the paper's form)", type=int),
+        param("p_w", _G.p_w, "1/s", "double pole of the washout of the reference correction z (< 0)"),
+        param("f_dead", _G.f_dead, "N", "dead zone of |f_e| in the fast loop's quasi-static deflection"),
+        param("friction_on_reference", _G.friction_on_reference, None,
+              "1: friction compensation on the reference velocity, 0: on the measured hub velocity", type=int),
         param("theta_uncertainty", _G.theta_uncertainty, "1",
               "relative uncertainty of each nominal zeta_k, sets the projection bounds"),
         param("d_max", _G.d_max, "rad/s2", "projection bound of |d_hat|"),
@@ -58,6 +65,8 @@ class TTARC(SlfmSlave):
         inp("y_r", 0.0, "rad", "reference of y_G"),
         inp("dy_r", 0.0, "rad/s", "first derivative of y_r"),
         inp("ddy_r", 0.0, "rad/s2", "second derivative of y_r"),
+        inp("ddy_d", 0.0, "rad/s2", "desired acceleration before the impedance filter (the trajectory's ddy_d); "
+            "sets the quasi-static deflection of the fast loop with fast_in_reference = 1"),
         inp("theta", 0.0, "rad", "hub angle"),
         inp("dtheta", 0.0, "rad/s", "hub angular velocity"),
         inp("alpha", 0.0, "rad", "tip deflection angle"),
@@ -70,6 +79,7 @@ class TTARC(SlfmSlave):
         out("u_fast", "V", "fast part: vibration feedback"),
         out("y_G", "rad", "redefined output theta + Gamma alpha"),
         out("s_adapt", "rad/s", "signal driving the adaptation"),
+        out("z_f", "rad", "the fast loop's correction of the slow loop's reference (0 with fast_in_reference = 0)"),
         *[out(f"{name}_hat", unit, f"estimate of the {desc}")
           for name, (unit, _r, desc) in ESTIMATES.items()],
         out("Gamma_star", "1", "critical Gamma l/(a1 phi_1e) of the nominal one-mode model"),
@@ -83,7 +93,9 @@ class TTARC(SlfmSlave):
         phys = Physical.from_object(self)
         gains = Gains(Gamma=self.Gamma, k1=self.k1, k_r=self.k_r, h_s=self.h_s, eps=self.eps, mu_f=self.mu_f,
                       p_fd=self.p_fd, fast_on=self.fast_on, adapt_on=self.adapt_on,
-                      adapt_ignore_fast=self.adapt_ignore_fast, theta_uncertainty=self.theta_uncertainty,
+                      adapt_ignore_fast=self.adapt_ignore_fast, fast_in_reference=self.fast_in_reference,
+                      p_w=self.p_w, f_dead=self.f_dead, friction_on_reference=self.friction_on_reference,
+                      theta_uncertainty=self.theta_uncertainty,
                       d_max=self.d_max, rates=tuple(float(getattr(self, f"gamma_{n}")) for n in PARAM_NAMES))
         self.model = TTARCModel(phys, gains)
         self.Gamma_star = self.model.gamma_star
@@ -110,7 +122,8 @@ class TTARC(SlfmSlave):
                      "dynamics are unstable", Fmi2Status.warning)
 
     def _read(self):
-        return (self.y_r, self.dy_r, self.ddy_r, self.theta, self.dtheta, self.alpha, self.dalpha, self.f_e)
+        return (self.y_r, self.dy_r, self.ddy_r, self.theta, self.dtheta, self.alpha, self.dalpha, self.f_e,
+                self.ddy_d)
 
     def step(self, t: float, h: float) -> None:
         self._publish(self.model.step(h, *self._read()))
@@ -119,6 +132,7 @@ class TTARC(SlfmSlave):
         self.u, self.e_r, self.s_r = o.u, o.e, o.s
         self.u_slow, self.u_fast, self.y_G = o.u_slow, o.u_fast, o.y_G
         self.s_adapt = o.s_adapt
+        self.z_f = o.z_f
         self.saturated = int(o.saturated)
         for name, v in zip(PARAM_NAMES, o.estimates):
             setattr(self, f"{name}_hat", float(v))

@@ -42,6 +42,25 @@ u_f is correlated with s.  With ``adapt_ignore_fast = 1`` the law integrates
 through the slow loop (``k_s = k_r + h_s/eps``, the small-signal gain of
 u_s).  The Lyapunov argument above holds unchanged for ``s - s_f``, which
 obeys the same error equation without the u_f term.
+
+The new default design (issue 16, docs/settling.md), three switches that each
+restore the paper's form when 0 (``OLD_DESIGN``):
+
+- ``fast_in_reference``: with y_G held by the slow loop, the zero dynamics
+  ``alpha'' = K_cl alpha + N2 y_G''`` cannot be damped by a u_f that the slow loop
+  cancels (at 25 rad/s it returns u_f to y_G'' attenuated and turned by ~97 deg, so
+  the damping becomes stiffness).  The fast loop therefore shapes the slow loop's
+  reference: y_r + z with ``z'' + 2w z' + w^2 z = -c eta'``, ``c = mu_f K_f2``,
+  ``w = -p_w``, ``eta = alpha - alpha_s``; above w this is ``y_G'' = y_r'' - c alpha'``
+  (a damper on the zero dynamics), below it z returns to 0, and its DC gain is 0, so
+  steady contact forces are untouched.  ``alpha_s = -(N2 y_d'' + n_fe f_q)/K_cl`` is
+  the quasi-static deflection of the desired motion and of the contact force
+  (``f_q``: f_e outside a dead zone ``f_dead``); with the impedance's y_r'' in its
+  place the loop through the observer's force estimate was unstable.
+- ``friction_on_reference``: the friction compensation and its regressor use
+  tanh(lambda_v y_r') (desired compensation): at rest it is exactly 0 instead of
+  flipping by 2 A_f/kappa_1 = 0.16 V with the sign of the noisy theta' estimate.
+- ``mu_f`` 0.3 and ``gamma_K_u`` 100 (old: 0.2 and 1000).
 """
 from __future__ import annotations
 
@@ -70,7 +89,7 @@ class Gains:
     k_r: float = 30.0           # linear robust gain [1/s]
     h_s: float = 0.5            # smooth switching robust gain [rad/s2]
     eps: float = 0.05           # boundary layer of sat(s/eps) [rad/s]
-    mu_f: float = 0.2           # scaling of the fast (vibration) feedback
+    mu_f: float = 0.3           # scaling of the fast (vibration) feedback (0.2 in the old design)
     p_fd: float = -40.0         # desired double pole of the fast subsystem [1/s]
     fast_on: int = 1
     adapt_on: int = 1
@@ -78,9 +97,18 @@ class Gains:
     d_max: float = 20.0         # bound of |d^| [rad/s2] (nominal d is 0)
     # adaptation rates, one per PARAM_NAMES entry; 0 freezes that estimate.
     # Units: [estimate] / ([regressor] rad/s).  K_u: 1/(s2 V2); d: 1/s2.
-    rates: tuple = (1000.0, 0.0, 1000.0, 0.0, 200.0, 0.0, 5000.0)
+    # (gamma_K_u was 1000 in the old design; docs/settling.md says why 100)
+    rates: tuple = (100.0, 0.0, 1000.0, 0.0, 200.0, 0.0, 5000.0)
     # 1: drive the adaptation with s - s_f, s_f the modelled response of s to u_f
     adapt_ignore_fast: int = 1
+    # 1: the fast loop's damping shapes the reference of the slow loop, which then
+    # cannot cancel it; 0: u_f is added to u beside the slow law (the paper's form)
+    fast_in_reference: int = 1
+    p_w: float = -5.0           # double pole of the washout that returns z to 0 [1/s]
+    f_dead: float = 0.07        # |f_e| below this is noise to the fast loop's quasi-static deflection [N]
+    # 1: friction compensation and its regressor on the reference velocity y_r'
+    # (desired compensation); 0: on the measured hub velocity theta' (the paper's form)
+    friction_on_reference: int = 1
 
     def check(self) -> None:
         for f in fields(self):
@@ -100,7 +128,11 @@ class Gains:
             raise ValueError(f"parameter mu_f = {self.mu_f!r} must be >= 0")
         if self.p_fd >= 0:
             raise ValueError(f"parameter p_fd = {self.p_fd!r} must be < 0 (a stable fast pole)")
-        for name in ("fast_on", "adapt_on", "adapt_ignore_fast"):
+        if self.f_dead < 0:
+            raise ValueError(f"parameter f_dead = {self.f_dead!r} must be >= 0")
+        if self.p_w >= 0:
+            raise ValueError(f"parameter p_w = {self.p_w!r} must be < 0 (a stable washout pole)")
+        for name in ("fast_on", "adapt_on", "adapt_ignore_fast", "fast_in_reference", "friction_on_reference"):
             if getattr(self, name) not in (0, 1):
                 raise ValueError(f"parameter {name} = {getattr(self, name)!r} must be 0 or 1")
         if self.theta_uncertainty < 0:
@@ -112,6 +144,17 @@ class Gains:
         for name, r in zip(PARAM_NAMES, self.rates):
             if r < 0:
                 raise ValueError(f"parameter gamma_{name} = {r!r} must be >= 0")
+
+
+# The design before issue 16, as FMU parameter values (docs/settling.md).
+OLD_DESIGN = {"fast_in_reference": 0, "friction_on_reference": 0, "mu_f": 0.2, "gamma_K_u": 1000.0}
+
+
+def old_design(**changes) -> Gains:
+    """The Gains of OLD_DESIGN (plus ``changes``)."""
+    rates = (OLD_DESIGN["gamma_K_u"],) + Gains().rates[1:]
+    kw = {k: v for k, v in OLD_DESIGN.items() if k != "gamma_K_u"}
+    return Gains(**{**kw, "rates": rates, **changes})
 
 
 def nominal_parameters(m: OneMode, gamma: float) -> np.ndarray:
@@ -166,6 +209,8 @@ class Output:
     y_G: float = 0.0        # redefined output [rad]
     saturated: int = 0
     s_adapt: float = 0.0    # the signal the adaptation integrates [rad/s]
+    z_f: float = 0.0        # the fast loop's correction z of the slow loop's reference [rad]
+    q_f: float = 0.0        # c eta, the input of the reference correction [rad/s]
     estimates: np.ndarray = field(default_factory=lambda: np.zeros(len(PARAM_NAMES)))
 
 
@@ -188,8 +233,11 @@ class TTARCModel:
         self.rates = np.array(gains.rates, dtype=float) * gains.adapt_on
         self.zeta5 = float(self.m.zeta[5])
         self.K_cl = self.m.K_cl(gains.Gamma)
+        # alpha'' = K_cl alpha + N2 y_G'' + n_fe f_e on the one-mode model with u eliminated
+        self.n_fe = float(self.m.zeta[12] - self.zeta5 / self.nominal[IK_U] * self.nominal[5])
         self.theta_hat = self.nominal.copy()
         self.s_f = 0.0
+        self.z, self.v = 0.0, 0.0  # reference correction of the fast loop, and z' + c eta
         # small-signal gain of u_s (inside the boundary layer)
         self.k_s = gains.k_r + gains.h_s / gains.eps
         self.out = Output(estimates=self.theta_hat.copy())
@@ -198,51 +246,91 @@ class TTARCModel:
         k = self.theta_hat[IK_U] if K_u_hat is None else K_u_hat
         return fast_gains(self.zeta5, k, self.K_cl, self.g.p_fd)
 
-    def evaluate(self, y_r, dy_r, ddy_r, theta, dtheta, alpha, dalpha, f_e) -> tuple[Output, np.ndarray]:
-        """The control law at one instant; returns the output and the regressor, changes nothing."""
+    def evaluate(self, y_r, dy_r, ddy_r, theta, dtheta, alpha, dalpha, f_e,
+                 ddy_d: float | None = None) -> tuple[Output, np.ndarray]:
+        """The control law at one instant; returns the output and the regressor, changes nothing.
+
+        ``ddy_d`` is the desired acceleration before the impedance filter (default:
+        ``ddy_r``); only the new fast loop uses it (docs/settling.md)."""
         g = self.g
         th = self.theta_hat
+        k_u = th[IK_U]
+        fast = bool(g.fast_on and g.mu_f > 0)
+        kf1, kf2, n2 = fast_gains(self.zeta5, k_u, self.K_cl, g.p_fd)
+        q_f = 0.0
+        if g.fast_in_reference:
+            # The slow loop tracks y_r + z, z'' + 2w z' + w^2 z = -c eta', c = mu_f K_f2:
+            # above w the fast loop's damping reaches y_G'' instead of being cancelled by
+            # the slow loop, and the washout returns z to 0.  eta = alpha - alpha_s, with
+            # alpha_s = -N2 y_d''/K_cl the quasi-static deflection of the desired motion
+            # (docs/settling.md).  In the state v = z' + c eta no derivative of eta is needed.
+            w = -g.p_w
+            c = g.mu_f * kf2 if fast else 0.0
+            # the force's part in a dead zone: in free motion f_e_hat is noise, and
+            # feeding it in would let the observer's error reach z
+            f_q = math.copysign(max(0.0, abs(f_e) - g.f_dead), f_e)
+            q_f = c * (alpha + (n2 * (ddy_r if ddy_d is None else ddy_d) + self.n_fe * f_q) / self.K_cl)
+            dz = self.v - q_f
+            ddz = -2.0 * w * self.v + 2.0 * w * q_f - w * w * self.z - c * dalpha
+            ref, dref, ddref = y_r + self.z, dy_r + dz, ddy_r + ddz
+            u_f = 0.0
+        else:
+            ddz = 0.0
+            ref, dref, ddref = y_r, dy_r, ddy_r
+            u_f = -g.mu_f * (kf1 * alpha + kf2 * dalpha) if fast else 0.0
         y_G = theta + g.Gamma * alpha
-        e = y_G - y_r
-        de = dtheta + g.Gamma * dalpha - dy_r
+        e = y_G - ref
+        de = dtheta + g.Gamma * dalpha - dref
         s = de + g.k1 * e
-        dx2eq = ddy_r - g.k1 * de
-        fric = math.tanh(self.p.lambda_v * dtheta)
+        dx2eq = ddref - g.k1 * de
+        # desired compensation: at rest the reference velocity is 0, so the
+        # measured velocity's noise cannot flip the compensation (docs/settling.md)
+        fric = math.tanh(self.p.lambda_v * (dy_r if g.friction_on_reference else dtheta))
         comp = th[1] * alpha + th[2] * dtheta + th[3] * dalpha + th[4] * fric + th[5] * f_e + th[6]
         u_s = -g.k_r * s - g.h_s * min(1.0, max(-1.0, s / g.eps))
-        k_u = th[IK_U]
-        if g.fast_on and g.mu_f > 0:
-            kf1, kf2, _ = fast_gains(self.zeta5, k_u, self.K_cl, g.p_fd)
-            u_f = -g.mu_f * (kf1 * alpha + kf2 * dalpha)
-        else:
-            u_f = 0.0
-        u_slow = (-comp + dx2eq + u_s) / k_u
-        u_fast = u_f / k_u
+        u_slow = (-comp + dx2eq - ddz + u_s) / k_u
+        u_fast = (u_f + ddz) / k_u
         u_req = u_slow + u_fast
         umax = self.p.u_max
         u = min(umax, max(-umax, u_req))
         s_adapt = s - self.s_f if g.adapt_ignore_fast else s
-        out = Output(u=u, e=e, s=s, u_slow=u_slow, u_fast=u_fast, y_G=y_G,
-                     saturated=int(u != u_req), s_adapt=s_adapt, estimates=th.copy())
+        out = Output(u=u, e=y_G - y_r, s=s, u_slow=u_slow, u_fast=u_fast, y_G=y_G,
+                     saturated=int(u != u_req), s_adapt=s_adapt, z_f=self.z, q_f=q_f, estimates=th.copy())
         phi = np.array([u, alpha, dtheta, dalpha, fric, f_e, 1.0])
         return out, phi
 
-    def step(self, h: float, y_r, dy_r, ddy_r, theta, dtheta, alpha, dalpha, f_e) -> Output:
+    def step(self, h: float, y_r, dy_r, ddy_r, theta, dtheta, alpha, dalpha, f_e,
+             ddy_d: float | None = None) -> Output:
         """u for [t, t+h] from the inputs at t, then one Euler step of the projected adaptation."""
         if not (h > 0 and math.isfinite(h)):
             raise ValueError(f"step size h = {h!r} must be > 0")
-        out, phi = self.evaluate(y_r, dy_r, ddy_r, theta, dtheta, alpha, dalpha, f_e)
+        out, phi = self.evaluate(y_r, dy_r, ddy_r, theta, dtheta, alpha, dalpha, f_e, ddy_d)
         # While the voltage saturates, s grows for want of authority, not from
         # parameter error: adapting then would only wind the estimates up.
         if not out.saturated:
             self.adapt(h, phi, out.s_adapt)
-        # s_f' = -k_s s_f + u_f, exact for u_f held over the step: the part of
-        # s the fast loop causes through the slow loop (see module doc).
-        k_s = self.k_s
-        decay = math.exp(-k_s * h)
-        self.s_f = decay * self.s_f + (1.0 - decay) / k_s * out.u_fast * out.estimates[IK_U]
+        if self.g.fast_in_reference:
+            self._advance_reference(h, out.q_f)
+        else:
+            # s_f' = -k_s s_f + u_f, exact for u_f held over the step: the part of
+            # s the fast loop causes through the slow loop (see module doc).
+            k_s = self.k_s
+            decay = math.exp(-k_s * h)
+            self.s_f = decay * self.s_f + (1.0 - decay) / k_s * out.u_fast * out.estimates[IK_U]
         self.out = out
         return out
+
+    def _advance_reference(self, h: float, q: float) -> None:
+        """``z' = v - q``, ``v' = -2w v - w^2 z + 2w q`` over [t, t+h] with q = c eta held:
+        exact, from the closed-form exponential of the critically damped pair."""
+        w = -self.g.p_w
+        E = math.exp(-w * h)
+        wh = w * h
+        g1 = (1.0 - E * (1.0 + wh)) / (w * w)   # int_0^h tau e^(-w tau)
+        i1 = (1.0 - E) / w + w * g1             # first row of int e^(A tau) [1, 0]
+        z, v = self.z, self.v
+        self.z = E * ((1.0 + wh) * z + h * v) - i1 * q + g1 * 2.0 * w * q
+        self.v = E * (-w * wh * z + (1.0 - wh) * v) + w * w * g1 * q + h * E * 2.0 * w * q
 
     def adapt(self, h: float, phi: np.ndarray, s: float) -> None:
         np.clip(self.theta_hat + h * self.rates * phi * s, self.lo, self.hi, out=self.theta_hat)
@@ -251,11 +339,12 @@ class TTARCModel:
     def get_state(self) -> dict:
         out = {f.name: getattr(self.out, f.name) for f in fields(Output)}
         out["estimates"] = self.out.estimates.copy()
-        return {"theta_hat": self.theta_hat.copy(), "s_f": self.s_f, "out": out}
+        return {"theta_hat": self.theta_hat.copy(), "s_f": self.s_f, "z": self.z, "v": self.v, "out": out}
 
     def set_state(self, st: dict) -> None:
         self.theta_hat = np.array(st["theta_hat"], dtype=float)
         self.s_f = float(st["s_f"])
+        self.z, self.v = float(st["z"]), float(st["v"])
         out = dict(st["out"])
         out["estimates"] = np.array(out["estimates"], dtype=float)
         self.out = Output(**out)

@@ -154,6 +154,47 @@ def free_motion_metrics(data: np.ndarray, settle: float = 0.5, window: tuple[flo
                              steady_errors=steady, residual_vibration=rv)
 
 
+# The rest windows of the settling metric start this long after a move ends.
+SETTLE_DELAY = 0.2
+
+
+@dataclass
+class SettlingMetrics:
+    windows: list[tuple[float, float]]  # rest windows: SETTLE_DELAY after a free move ends -> next move
+    alpha_p2p: list[float]              # peak-to-peak of plant.alpha in each window [rad]
+    u_p2p: list[float]                  # peak-to-peak of ttarc.u in each window [V]
+
+    @property
+    def alpha_p2p_max(self) -> float:
+        return max(self.alpha_p2p) if self.alpha_p2p else math.nan
+
+    @property
+    def u_p2p_max(self) -> float:
+        return max(self.u_p2p) if self.u_p2p else math.nan
+
+
+def settling_metrics(data: np.ndarray, delay: float = SETTLE_DELAY) -> SettlingMetrics:
+    """Does the arm come to rest between moves (issue 16)?  Peak-to-peak of the true
+    tip deflection and of the voltage from ``delay`` after each move that ends in free
+    motion until the next move starts (or the run ends).  A window that overlaps an
+    interval with the environment present, or that has any contact force, is left out."""
+    t = col(data, "time")
+    alpha, u, f = col(data, "plant.alpha"), col(data, "ttarc.u"), col(data, "plant.f_e")
+    env = contact_windows(data) if "plant.env_K_e" in data.dtype.names else []
+    moves = transitions(data)
+    out = SettlingMetrics([], [], [])
+    for i, (_start, end) in enumerate(moves):
+        a = end + delay
+        b = moves[i + 1][0] if i + 1 < len(moves) else float(t[-1])
+        sel = (t >= a) & (t < b) if i + 1 < len(moves) else (t >= a) & (t <= b)
+        if sel.sum() < 2 or any(w0 < b and a < w1 for w0, w1 in env) or np.any(f[sel] > 0):
+            continue
+        out.windows.append((float(a), float(b)))
+        out.alpha_p2p.append(float(np.ptp(alpha[sel])))
+        out.u_p2p.append(float(np.ptp(u[sel])))
+    return out
+
+
 def free_mask(data: np.ndarray, release: float = 0.5) -> np.ndarray:
     """Samples of free motion: no contact force, outside the contact windows and
     ``release`` s after them (the arm springs back off the wall)."""

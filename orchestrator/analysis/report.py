@@ -5,7 +5,7 @@ import math
 from pathlib import Path
 
 from . import figures
-from .metrics import contact_metrics, free_motion_metrics
+from .metrics import SETTLE_DELAY, contact_metrics, free_motion_metrics, settling_metrics
 
 DEG = 180.0 / math.pi
 PAPER_FORCE = {"paper_soft": "0.189", "paper_stiff": "about 0.5"}
@@ -58,7 +58,11 @@ def write(name: str, result, out: Path) -> list[Path]:
               f"- tracking RMS of y_G - y_r over the run: {fm.tracking_rms:.3e} rad",
               f"- tip RMS of y - y_d over the run: {fm.tip_rms:.3e} rad",
               "- |y - y_d| 0.5 s after each transition: " + ", ".join(f"{e:.2e}" for e in fm.steady_errors) + " rad",
-              f"- residual vibration (RMS alpha 0.1-1.0 s after each move): {fm.residual_vibration:.3e} rad", ""]
+              f"- residual vibration (RMS alpha 0.1-1.0 s after each move): {fm.residual_vibration:.3e} rad"]
+    st = settling_metrics(data)
+    lines += [f"- at rest ({SETTLE_DELAY:.1f} s after each free move until the next): "
+              "alpha p2p " + ", ".join(f"{math.degrees(a):.3f}" for a in st.alpha_p2p) + " deg, u p2p "
+              + ", ".join(f"{x:.3f}" for x in st.u_p2p) + " V" if st.windows else "- at rest: no free rest window", ""]
     path = out / "report.md"
     path.write_text("\n".join(lines) + "\n")
     written.append(path)

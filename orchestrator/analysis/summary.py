@@ -3,7 +3,8 @@
 Two metric sets, chosen per sweep (``metrics`` in the sweep file):
 
 ``paper``  (the compliance-control scenarios: traj, imp, ttarc, plant, obs)
-    tracking and tip errors, residual vibration, control effort, and per
+    tracking and tip errors, residual vibration, settling at rest (the largest
+    peak-to-peak of alpha and u between moves, metrics.settling_metrics), control effort, and per
     contact window the steady force against the oracle of DESIGN.md section 11
     evaluated for the plant the run actually simulated (its physical
     parameters read back from the plant FMU, the K_e and y_e it saw, the
@@ -22,7 +23,7 @@ import numpy as np
 
 from components.params import PHYSICAL, Physical
 
-from .metrics import col, contact_metrics, free_mask, free_motion_metrics, tip_free_rms
+from .metrics import col, contact_metrics, free_mask, free_motion_metrics, settling_metrics, tip_free_rms
 
 PAPER_REQUIRES = ("traj.y_d", "traj.dy_d", "ttarc.u", "ttarc.e_r", "plant.y", "plant.alpha", "plant.f_e",
                   "plant.env_K_e", "plant.env_y_e")
@@ -44,7 +45,7 @@ def source_windows(sc) -> int:
 
 def paper_columns(n_windows: int) -> list[str]:
     cols = ["t_end", "tracking_rms", "tip_rms", "tip_free_rms", "residual_vibration", "max_alpha_free",
-            "max_u", "sat_frac"]
+            "rest_alpha_p2p", "rest_u_p2p", "max_u", "sat_frac"]
     for w in range(1, n_windows + 1):
         cols += [f"f_ss_{w}", f"f_oracle_{w}", f"f_err_pct_{w}"]
     if n_windows:
@@ -80,6 +81,8 @@ def paper_summary(result, n_windows: int) -> dict:
     row["tracking_rms"], row["tip_rms"] = fm.tracking_rms, fm.tip_rms
     row["residual_vibration"] = fm.residual_vibration
     row["tip_free_rms"] = tip_free_rms(data, RELEASE)
+    st = settling_metrics(data)
+    row["rest_alpha_p2p"], row["rest_u_p2p"] = st.alpha_p2p_max, st.u_p2p_max
     free = free_mask(data, RELEASE)
     if free.any():
         row["max_alpha_free"] = float(np.max(np.abs(col(data, "plant.alpha")[free])))

@@ -1,0 +1,63 @@
+"""Does the arm settle between moves (issue 16)?  The paper's three scenarios through
+the built FMUs (five FMUs, observer in the loop, default sensor noise and encoder
+quantiser), with the new default TTARC design and with the old one, and the
+linearised sampled loop that explains the difference.  Prints the numbers quoted in
+docs/settling.md.
+
+    .venv/bin/python benchmarks/settling.py            # scenarios and the linear analysis
+    .venv/bin/python benchmarks/settling.py --linear   # the linear analysis only (1 s)
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from components.params import Physical  # noqa: E402
+from components.ttarc.analysis import sampled_loop_poles  # noqa: E402
+from components.ttarc.model import OLD_DESIGN, Gains, old_design  # noqa: E402
+from orchestrator.analysis.metrics import contact_metrics, free_motion_metrics, settling_metrics  # noqa: E402
+from orchestrator.api import run_scenario  # noqa: E402
+
+SCENARIOS = (("free_motion", None), ("paper_soft", 5.0), ("paper_stiff", 2.0))
+DESIGNS = (("new (defaults)", {}), ("old", OLD_DESIGN))
+GAINS = {"new (defaults)": Gains(), "old": old_design()}
+
+
+def linear() -> None:
+    print("linearised sampled loop (3-mode plant, h = 1 ms, adaptation frozen): the least damped poles")
+    for label, _kw in DESIGNS:
+        for hub, slope in (("hub sliding (friction saturated)", 0.0), ("hub at rest (tanh friction linear)", 1.0)):
+            lam = sampled_loop_poles(GAINS[label], Physical(), friction_slope=slope)
+            pairs = sorted((x for x in lam if x.imag > 1.0 and abs(x.imag) < 200), key=lambda x: -x.real)[:2]
+            print(f"  {label:15s} {hub:36s} " + "  ".join(f"{x.real:6.2f} {x.imag:+6.1f}j 1/s" for x in pairs))
+
+
+def scenarios() -> None:
+    print(f"{'scenario':12s} {'design':15s} {'rest alpha p2p [deg]':28s} {'rest u p2p [V]':24s} "
+          f"{'RMS e_r':>9s} {'RMS y-y_d':>9s}  force error [%]")
+    for name, K_d in SCENARIOS:
+        for label, kw in DESIGNS:
+            r = run_scenario(ROOT / "scenarios" / f"{name}.toml", param={f"ttarc.{k}": v for k, v in kw.items()})
+            st = settling_metrics(r.data)
+            fm = free_motion_metrics(r.data)
+            err = ([f"{m.error_pct:+.2f}" for m in contact_metrics(r.data, K_d=K_d, gamma=0.5)] if K_d else [])
+            print(f"{name:12s} {label:15s} {' '.join(f'{math.degrees(a):.3f}' for a in st.alpha_p2p):28s} "
+                  f"{' '.join(f'{u:.3f}' for u in st.u_p2p):24s} {fm.tracking_rms:9.2e} {fm.tip_rms:9.2e}  "
+                  f"{' '.join(err)}", flush=True)
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--linear", action="store_true", help="the linear analysis only")
+    args = ap.parse_args()
+    np.set_printoptions(precision=3)
+    linear()
+    if not args.linear:
+        scenarios()

@@ -1,0 +1,74 @@
+"""The TTARC's loop linearised about rest, sampled at the communication step
+(docs/settling.md): why the old design's vibration feedback adds no damping and
+the new one does.  Plain numpy, no FMI."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..beam import modal_model
+from ..linalg import expm_taylor
+from ..params import Physical
+from ..plant.model import LinearPart
+from .model import Gains, TTARCModel
+
+
+def sampled_loop_poles(g: Gains, plant: Physical, ctrl: Physical = Physical(), n_modes: int = 3,
+                       h: float = 1e-3, friction_slope: float = 0.0) -> np.ndarray:
+    """Poles (log z / h, 1/s) of the N-mode plant under the law held over each step
+    of length h: ideal state sensing, estimates frozen at nominal, u_s inside its
+    boundary layer, the friction compensation cancelling the plant's Coulomb term
+    (``friction_slope = 0``, the hub sliding) or, with the compensation on the
+    reference velocity at rest, the plant's tanh friction acting as the damper
+    ``A_f lambda_v`` it is near zero speed (``friction_slope = 1``).  States: the
+    plant's, then s_f (old design) or the reference correction z, v (new design)."""
+    modes = modal_model(plant, n_modes)
+    lin = LinearPart(plant, modes, friction_slope)
+    c = TTARCModel(ctrl, g)
+    n, m = lin.n, 2 * lin.n
+    pe = modes.phi_e / plant.l
+    x = {k: np.zeros(m + 2) for k in ("th", "al", "dth", "dal", "z", "v")}
+    x["th"][0], x["dth"][n] = 1.0, 1.0
+    x["al"][1:n], x["dal"][n + 1:m] = pe, pe
+    x["z"][m], x["v"][m + 1] = 1.0, 1.0
+    k = c.nominal
+    k_s = g.k_r + g.h_s / g.eps
+    kf1, kf2, _ = c.fast_gains()
+    fast = g.fast_on * (g.mu_f > 0)
+    w = -g.p_w
+    if g.fast_in_reference:
+        cc = g.mu_f * kf2 * fast
+        q = cc * x["al"]                       # at rest y_r'' = 0, so eta = alpha
+        dz = x["v"] - q
+        ddz = -2 * w * x["v"] + 2 * w * q - w * w * x["z"] - cc * x["dal"]
+        e, de = x["th"] + g.Gamma * x["al"] - x["z"], x["dth"] + g.Gamma * x["dal"] - dz
+        u_f = np.zeros(m + 2)
+    else:
+        ddz = np.zeros(m + 2)
+        e, de = x["th"] + g.Gamma * x["al"], x["dth"] + g.Gamma * x["dal"]
+        u_f = -g.mu_f * fast * (kf1 * x["al"] + kf2 * x["dal"])
+    s = de + g.k1 * e
+    K = (-(k[1] * x["al"] + k[2] * x["dth"] + k[3] * x["dal"]) + ddz - g.k1 * de - k_s * s + u_f) / k[0]
+    aug = np.zeros((m + 1, m + 1))
+    aug[:m, :m], aug[:m, m] = lin.A, lin.b
+    F = expm_taylor(aug * h)
+    Phi = np.zeros((m + 2, m + 2))
+    Phi[:m, :m] = F[:m, :m]
+    Phi[:m] += np.outer(F[:m, m], K)
+    if g.fast_in_reference:
+        # the exact update of (z, v) with q held, as TTARCModel._advance_reference
+        E, wh = math.exp(-w * h), w * h
+        g1 = (1 - E * (1 + wh)) / w**2
+        i1 = (1 - E) / w + w * g1
+        Phi[m] = E * ((1 + wh) * x["z"] + h * x["v"]) + (-i1 + 2 * w * g1) * q
+        Phi[m + 1] = E * (-w * wh * x["z"] + (1 - wh) * x["v"]) + (w * w * g1 + 2 * w * h * E) * q
+    else:
+        decay = math.exp(-k_s * h)
+        Phi[m] = (1 - decay) / k_s * u_f
+        Phi[m, m] += decay
+        Phi[m + 1, m + 1] = 1.0  # unused state, a pole at z = 1 that is dropped below
+    z = np.linalg.eigvals(Phi)
+    if not g.fast_in_reference:
+        z = np.delete(z, np.argmin(np.abs(z - 1.0)))
+    return np.log(z.astype(complex)) / h
