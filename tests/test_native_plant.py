@@ -20,7 +20,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 from fmu_driver import FmuDriver
 
-from components.fmi.build import NATIVE_PLANT_DIR, build_native_plant, native_plant_defines
+from components.fmi.build import NATIVE_DIR, build_native, native_config_header, native_source_files
 
 H = 1e-3
 NO_NOISE = {"theta_resolution": 0.0, "theta_noise": 0.0, "alpha_noise": 0.0}
@@ -36,9 +36,9 @@ def python_fmu() -> Path:
 @pytest.fixture(scope="module")
 def native_fmu(python_fmu) -> Path:
     path = FMU_DIR / "native" / "FlexibleLinkPlant.fmu"
-    newest = max(f.stat().st_mtime for f in [*NATIVE_PLANT_DIR.iterdir(), python_fmu])
+    newest = max(f.stat().st_mtime for f in [*native_source_files("plant"), python_fmu])
     if not path.is_file() or path.stat().st_mtime < newest:
-        build_native_plant(path.parent)
+        build_native("plant", path.parent)
     return path
 
 
@@ -237,13 +237,17 @@ def model_lib(tmp_path_factory):
     cc = shutil.which("cc") or shutil.which("gcc")
     if cc is None:
         pytest.skip("no C compiler")
-    so = tmp_path_factory.mktemp("model") / "model.so"
-    r = subprocess.run([cc, "-shared", "-fPIC", "-O2", "-ffp-contract=off", *native_plant_defines(),
-                        str(NATIVE_PLANT_DIR / "model.c"), "-o", str(so), "-lm", "-pthread"],
+    d = tmp_path_factory.mktemp("model")
+    (d / "config.h").write_text(native_config_header("plant"))
+    so = d / "model.so"
+    sources = [str(f) for f in native_source_files("plant") if f.suffix == ".c" and f.parent.name != "fmi2"
+               and f.name != "fmu.c"]
+    r = subprocess.run([cc, "-shared", "-fPIC", "-O2", "-ffp-contract=off", f"-I{d}", f"-I{NATIVE_DIR / 'common'}",
+                        *sources, "-o", str(so), "-lm"],
                        capture_output=True, text=True, check=False)
     assert r.returncode == 0, r.stderr
     lib = ctypes.CDLL(str(so))
-    lib.pm_standard_normal.restype = ctypes.c_double
+    lib.rng_standard_normal.restype = ctypes.c_double
     return lib
 
 
@@ -252,14 +256,14 @@ def test_frequency_roots(model_lib):
 
     for mu, oracle in ((0.0, [1.87510, 4.69409, 7.85476, 10.99554]), (1.0, [1.24792, 4.03114, 7.13413])):
         out = (ctypes.c_double * 5)()
-        assert model_lib.pm_frequency_roots(ctypes.c_double(mu), 5, out) == 0
+        assert model_lib.beam_frequency_roots(ctypes.c_double(mu), 5, out) == 0
         np.testing.assert_allclose(list(out)[:len(oracle)], oracle, atol=5e-6)
         np.testing.assert_allclose(list(out), frequency_roots(mu, 5), rtol=1e-14)
 
 
 def test_gauss_legendre_nodes(model_lib):
     x, w = (ctypes.c_double * 96)(), (ctypes.c_double * 96)()
-    model_lib.pm_gauss_legendre(96, x, w)
+    model_lib.beam_gauss_legendre(96, x, w)
     xr, wr = np.polynomial.legendre.leggauss(96)
     assert np.max(np.abs(np.array(x) - xr)) < 1e-15
     # relative: numpy's weights are the less accurate ones here (1.5e-12 against
@@ -274,8 +278,22 @@ def test_expm_against_scipy(model_lib):
     for scale in (1e-3, 0.5, 5.0, 300.0):
         a = rng.standard_normal((13, 13)) * scale / 13
         out = np.zeros((13, 13))
-        assert model_lib.pm_expm(13, a.ctypes.data_as(ctypes.c_void_p), out.ctypes.data_as(ctypes.c_void_p)) == 0
+        assert model_lib.linalg_expm(13, a.ctypes.data_as(ctypes.c_void_p), out.ctypes.data_as(ctypes.c_void_p)) == 0
         ref = expm(a)
+        assert np.max(np.abs(out - ref)) <= 1e-13 * np.max(np.abs(ref))
+
+
+def test_expm_taylor_matches_the_python_one(model_lib):
+    """The shared C copy of components/linalg.py's expm_taylor (the observer's), to rounding."""
+    from components.linalg import expm_taylor
+
+    rng = np.random.default_rng(2)
+    for n, scale in ((3, 1e-3), (4, 0.2), (6, 3.0), (13, 40.0)):
+        a = rng.standard_normal((n, n)) * scale
+        out = np.zeros((n, n))
+        assert model_lib.linalg_expm_taylor(n, a.ctypes.data_as(ctypes.c_void_p),
+                                            out.ctypes.data_as(ctypes.c_void_p)) == 0
+        ref = expm_taylor(a)
         assert np.max(np.abs(out - ref)) <= 1e-13 * np.max(np.abs(ref))
 
 
@@ -284,18 +302,18 @@ def test_noise_generator_matches_python(model_lib, seed):
     from components.plant.noise import Xoshiro256
 
     s = (ctypes.c_uint64 * 4)()
-    model_lib.pm_rng_seed(s, ctypes.c_int64(seed))
+    model_lib.rng_seed(s, ctypes.c_int64(seed))
     r = Xoshiro256(seed)
     assert tuple(s) == r.state
-    c = [model_lib.pm_standard_normal(s) for _ in range(1000)]
+    c = [model_lib.rng_standard_normal(s) for _ in range(1000)]
     p = [r.standard_normal() for _ in range(1000)]
     assert c == p and tuple(s) == r.state
 
 
 def test_build_is_reproducible(tmp_path):
     """Same sources, same bytes: the GUID is a hash of the sources and the modelDescription."""
-    a = build_native_plant(tmp_path / "a").read_bytes()
-    b = build_native_plant(tmp_path / "b").read_bytes()
+    a = build_native("plant", tmp_path / "a").read_bytes()
+    b = build_native("plant", tmp_path / "b").read_bytes()
     assert a == b
 
 

@@ -13,8 +13,8 @@ Layout of a built FMU::
     resources/slfm_python.txt            interpreter paths for non-Python hosts
     resources/requirements.txt           run-time packages, for ``pythonfmu deploy``
 
-``build_all`` also builds the native plant, ``fmus/native/FlexibleLinkPlant.fmu``
-(see build_native_plant).
+``build_all`` also builds every native block, ``fmus/native/<Model>.fmu``
+(see build_native).
 
 The package is embedded under a name unique to the model and to the source
 hash because every FMU in a process shares one interpreter and one
@@ -230,114 +230,185 @@ def build_all(dest_dir: Path, models: list[str] | None = None,
     with tempfile.TemporaryDirectory(prefix="slfm_build_") as td:
         loader = compile_loader(Path(td) / "loader.so")
         built = [build_fmu(m, Path(dest_dir), loader, digest, catalog) for m in models]
-    if catalog is None and "FlexibleLinkPlant" in models:
-        built.append(build_native_plant(Path(dest_dir) / "native"))
+    if catalog is None:
+        built += [build_native(block, Path(dest_dir) / "native") for block in native_blocks()
+                  if native_model_name(block) in models]
     return built
 
 
-# -- the native plant ------------------------------------------------------------------
+# -- native FMUs -----------------------------------------------------------------------
 #
-# fmus/native/FlexibleLinkPlant.fmu: the same plant in C (components/native/plant),
-# a drop-in replacement for the Python one.  Its modelDescription is the Python
-# facade's, with its own GUID and generation tool, and the C code reads names,
-# value references, types and start values from a header generated from that
-# XML: the two plants cannot drift apart at the interface without the build
-# failing (the C code names the variables it uses).
+# fmus/native/<Model>.fmu: a block in C, a drop-in replacement for its Python FMU.
+# Each directory components/native/<block>/ with a model.c and an fmu.c is one
+# native block; <block> is the Python block's package (components/<block>/fmu.py).
+# Its FMU is compiled from the shared FMI layer (components/native/fmi2), the
+# shared numerics (components/native/common) and the block's own sources.  Its
+# modelDescription is the Python facade's, with its own GUID and generation
+# tool; the C code reads names, value references, types and start values from
+# vars.h, generated from that XML, so the two FMUs cannot drift apart at the
+# interface without the build failing (a facade names the variables it uses).
+# Constants the C code takes from the Python model go into a generated
+# config.h (components/native/<block>/config.py: defines()).  See docs/native.md.
 
-NATIVE_PLANT_DIR = NATIVE_DIR / "plant"
+NATIVE_LAYER_DIR = NATIVE_DIR / "fmi2"
+NATIVE_COMMON_DIR = NATIVE_DIR / "common"
+# -ffp-contract=off: no fused multiply-adds, so that the C blocks round as numpy does
+NATIVE_CFLAGS = ["-O2", "-std=gnu11", "-fvisibility=hidden", "-ffp-contract=off"]
+_CAUSALITY = {"parameter": "p", "calculatedParameter": "c", "input": "i", "output": "o", "local": "l",
+              "independent": "x"}
+_VARIABILITY = {"constant": "n", "fixed": "f", "tunable": "t", "discrete": "d", "continuous": "c"}
 
 
-def _native_plant_xml():
-    from components.plant.fmu import FlexibleLinkPlant
+def native_blocks() -> list[str]:
+    """Block directories under components/native/ that have a model.c and an fmu.c."""
+    return sorted(d.name for d in NATIVE_DIR.iterdir()
+                  if d.is_dir() and (d / "model.c").is_file() and (d / "fmu.c").is_file())
 
-    facade = FlexibleLinkPlant(instance_name="build", resources=None)
-    return facade.to_xml(), {v.name: v for v in FlexibleLinkPlant.variables}
+
+def native_model_name(block: str) -> str:
+    """The model whose Python facade lives in components/<block>/."""
+    for model, module in CATALOG.items():
+        if module.split(".")[0] == block:
+            return model
+    raise BuildError(f"native block {block!r}: no Python facade components/{block}/fmu.py in the catalog")
 
 
-def _native_vars_header(xml, specs: dict, guid: str) -> str:
+def native_source_files(block: str) -> list[Path]:
+    """The hand-written C sources of one native FMU: layer, common numerics, the block's own."""
+    block_dir = NATIVE_DIR / block
+    if not ((block_dir / "model.c").is_file() and (block_dir / "fmu.c").is_file()):
+        raise BuildError(f"native block {block!r}: {block_dir} needs a model.c and an fmu.c")
+    files = [f for d in (NATIVE_LAYER_DIR, NATIVE_COMMON_DIR, block_dir) for f in sorted(d.glob("*.[ch]"))]
+    seen: dict[str, Path] = {}
+    for f in files:  # sources/ is flat: one name, one file
+        if f.name in seen:
+            raise BuildError(f"native block {block!r}: {f} and {seen[f.name]} have the same name")
+        seen[f.name] = f
+    for generated in ("vars.h", "config.h"):
+        if generated in seen:
+            raise BuildError(f"native block {block!r}: {seen[generated]} has the name of a generated header")
+    return files
+
+
+def native_config_header(block: str) -> str:
+    """config.h: constants the C code takes from the Python models (what -D flags would carry)."""
+    from components import beam
+
+    defines = {"BEAM_GAUSS_N": str(len(beam._GAUSS_X))}
+    if (NATIVE_DIR / block / "config.py").is_file():
+        mod = importlib.import_module(f"components.native.{block}.config")
+        try:
+            extra = mod.defines()
+        except ValueError as exc:
+            raise BuildError(f"native block {block!r}: {exc}") from None
+        clash = set(extra) & set(defines)
+        if clash:
+            raise BuildError(f"native block {block!r}: config.py redefines {', '.join(sorted(clash))}")
+        defines.update(extra)
+    guard = "SLFM_CONFIG_H"
+    lines = [f"/* generated by components/fmi/build.py for components/native/{block}: do not edit */",
+             f"#ifndef {guard}", f"#define {guard}"]
+    lines += [f"#define {k} {v}" for k, v in defines.items()]
+    lines.append(f"#endif /* {guard} */")
+    return "\n".join(lines) + "\n"
+
+
+def _native_xml(block: str):
+    model = native_model_name(block)
+    mod = importlib.import_module(f"components.{CATALOG[model]}")
+    cls = getattr(mod, model)
+    facade = cls(instance_name="build", resources=None)
+    xml = facade.to_xml()
+    xml.set("generationTool", f"slfm native build (components/native/{block})")
+    xml.set("description", xml.get("description", "") + " (native C implementation)")
+    xml.set("guid", "")  # pythonfmu's is random per instance; ours is a hash of what defines the FMU
+    return model, xml, {v.name: v for v in cls.variables}
+
+
+def native_vars_header(model: str, xml, specs: dict, guid: str) -> str:
+    """vars.h: the variables of the modelDescription, for the layer and the block's facade."""
     rows = []
     for sv in xml.find("ModelVariables"):
         name = sv.get("name")
         typ = sv[0].tag
         if typ not in ("Real", "Integer", "Boolean"):
-            raise BuildError(f"native plant: variable {name} has type {typ}, which the C code does not handle")
+            raise BuildError(f"native {model}: variable {name} has type {typ}, which the C layer does not handle")
         if not name.isidentifier():
-            raise BuildError(f"native plant: variable name {name!r} is not a C identifier")
-        start = specs[name].start
-        rows.append((int(sv.get("valueReference")), name, typ[0], sv.get("causality")[0], start))
+            raise BuildError(f"native {model}: variable name {name!r} is not a C identifier")
+        caus, vari = sv.get("causality", "local"), sv.get("variability", "continuous")
+        rows.append((int(sv.get("valueReference")), name, typ[0], _CAUSALITY[caus], _VARIABILITY[vari],
+                     float(specs[name].start)))
     rows.sort()
     if [r[0] for r in rows] != list(range(len(rows))):
-        raise BuildError("native plant: value references are not 0..N-1")
-    out = ["/* generated by components/fmi/build.py from FlexibleLinkPlant.to_xml(): do not edit */",
-           f"#define NV {len(rows)}", f'#define MODEL_GUID "{{{guid}}}"']
+        raise BuildError(f"native {model}: value references are not 0..N-1")
+    out = [f"/* generated by components/fmi/build.py from {model}.to_xml(): do not edit */",
+           "#ifndef SLFM_VARS_H", "#define SLFM_VARS_H",
+           f'#define MODEL_IDENTIFIER "{model}"', f'#define MODEL_GUID "{{{guid}}}"', f"#define NV {len(rows)}"]
     out += [f"#define VR_{name} {vr}" for vr, name, *_ in rows]
+    out.append("#ifdef VARS_TABLES /* read by the FMI layer; a facade needs only VR_* */")
     out.append("static const char VAR_TYPE[NV + 1] = \"" + "".join(r[2] for r in rows) + "\";")
     out.append("static const char VAR_CAUS[NV + 1] = \"" + "".join(r[3] for r in rows) + "\";")
-    out.append("static const double VAR_START[NV] = {" + ", ".join(repr(float(r[4])) for r in rows) + "};")
+    out.append("static const char VAR_VARI[NV + 1] = \"" + "".join(r[4] for r in rows) + "\";")
+    out.append("static const double VAR_START[NV] = {" + ", ".join(repr(r[5]) for r in rows) + "};")
     out.append("static const char *const VAR_NAME[NV] = {" + ", ".join(f'"{r[1]}"' for r in rows) + "};")
+    out += ["#endif", "#endif"]
     return "\n".join(out) + "\n"
 
 
-def native_plant_defines() -> list[str]:
-    """Compiler flags carrying the Python plant's integrator constants into the C plant."""
-    from components import beam
-    from components.plant import model
-
-    slopes = [float(c) for c in model.FRICTION_SLOPES]
-    if slopes != sorted(slopes, reverse=True) or len(set(slopes)) != len(slopes):
-        raise BuildError("FRICTION_SLOPES must be strictly decreasing (both plants bisect its midpoints)")
-    refine = int(model.MAX_REFINE)
-    return [f"-DPM_N_SLOPES={len(slopes)}", f"-DPM_MAX_REFINE={refine}", f"-DPM_GAUSS_N={len(beam._GAUSS_X)}",
-            "-DPM_FRICTION_SLOPES={" + ",".join(repr(c) for c in slopes) + "}"]
-
-
-def build_native_plant(dest_dir: Path) -> Path:
-    """Compile components/native/plant into ``dest_dir/FlexibleLinkPlant.fmu``."""
+def _cc() -> str:
     cc = shutil.which("cc") or shutil.which("gcc")
     if cc is None:
-        raise BuildError("no C compiler (cc/gcc) on PATH: the native plant is compiled at build time")
-    xml, specs = _native_plant_xml()
-    xml.set("generationTool", "slfm native build (components/native/plant)")
-    xml.set("description", xml.get("description", "") + " (native C implementation)")
-    xml.set("guid", "")  # pythonfmu's is random per instance; ours is a hash of what defines the FMU
-    sources = sorted(NATIVE_PLANT_DIR.glob("*.[ch]"))
+        raise BuildError("no C compiler (cc/gcc) on PATH: the native FMUs are compiled at build time")
+    return cc
+
+
+def build_native(block: str, dest_dir: Path) -> Path:
+    """Compile components/native/<block> into ``dest_dir/<Model>.fmu``."""
+    cc = _cc()
+    model, xml, specs = _native_xml(block)
+    sources = native_source_files(block)
+    config = native_config_header(block)
     h = hashlib.sha256()
     for f in sources:
         h.update(f.name.encode())
         h.update(f.read_bytes())
     h.update(tostring(xml, "UTF-8"))
-    h.update(" ".join(native_plant_defines()).encode())
-    guid = str(uuid.uuid5(uuid.NAMESPACE_URL, f"slfm:native:FlexibleLinkPlant:{h.hexdigest()}"))
+    h.update(config.encode())
+    guid = str(uuid.uuid5(uuid.NAMESPACE_URL, f"slfm:native:{model}:{h.hexdigest()}"))
     xml.set("guid", "{" + guid + "}")
-    header = _native_vars_header(xml, specs, guid)
+    header = native_vars_header(model, xml, specs, guid)
     dest_dir = Path(dest_dir)
     dest_dir.mkdir(parents=True, exist_ok=True)
-    target = dest_dir / "FlexibleLinkPlant.fmu"
+    target = dest_dir / f"{model}.fmu"
     with tempfile.TemporaryDirectory(prefix="slfm_native_") as td:
-        gen = Path(td)
-        (gen / "plant_vars.h").write_text(header)
-        so = gen / "FlexibleLinkPlant.so"
-        # -ffp-contract=off: no fused multiply-adds, so that the C plant rounds as numpy does
-        cmd = [cc, "-shared", "-fPIC", "-O2", "-std=gnu11", "-fvisibility=hidden", "-ffp-contract=off",
-               "-Wall", "-Wextra", "-Wno-unused-parameter", *native_plant_defines(),
-               f"-I{_fmi_headers()}", f"-I{gen}",
-               *[str(f) for f in sources if f.suffix == ".c"], "-o", str(so), "-lm", "-pthread"]
+        src = Path(td) / "sources"
+        src.mkdir()
+        for f in sources:
+            shutil.copyfile(f, src / f.name)
+        (src / "vars.h").write_text(header)
+        (src / "config.h").write_text(config)
+        so = Path(td) / f"{model}.so"
+        c_files = sorted(f.name for f in sources if f.suffix == ".c")
+        cmd = [cc, "-shared", "-fPIC", *NATIVE_CFLAGS, "-Wall", "-Wextra", "-Wno-unused-parameter",
+               f"-I{_fmi_headers()}", f"-I{src}", *[str(src / f) for f in c_files], "-o", str(so), "-lm"]
         r = subprocess.run(cmd, capture_output=True, text=True, check=False)
         if r.returncode != 0:
-            raise BuildError(f"compiling the native plant failed:\n{' '.join(cmd)}\n{r.stderr}")
-        tmp = target.with_name(f".FlexibleLinkPlant.{os.getpid()}.tmp")
+            raise BuildError(f"compiling the native {model} failed:\n{' '.join(cmd)}\n{r.stderr}")
+        tmp = target.with_name(f".{model}.{os.getpid()}.tmp")
         with zipfile.ZipFile(tmp, "w") as zf:
             _add(zf, "modelDescription.xml", parseString(tostring(xml, "UTF-8")).toprettyxml(encoding="UTF-8"))
-            _add(zf, "binaries/linux64/FlexibleLinkPlant.so", so.read_bytes())
-            for f in sources:
+            _add(zf, f"binaries/linux64/{model}.so", so.read_bytes())
+            for f in sorted(src.iterdir()):
                 _add(zf, f"sources/{f.name}", f.read_bytes())
-            _add(zf, "sources/plant_vars.h", header.encode())
             # the command that built the binary, for rebuilding from sources/ elsewhere
-            rebuild = ["cc", "-shared", "-fPIC", "-O2", "-std=gnu11", "-fvisibility=hidden",
-                       "-ffp-contract=off", *(f"'{d}'" for d in native_plant_defines()),
-                       '-I"${FMI_HEADERS:?directory of fmi2Functions.h}"', "-I.", "model.c", "fmu.c",
-                       "-o", "FlexibleLinkPlant.so", "-lm", "-pthread"]
+            rebuild = ["cc", "-shared", "-fPIC", *NATIVE_CFLAGS,
+                       '-I"${FMI_HEADERS:?directory of fmi2Functions.h}"', "-I.", *c_files,
+                       "-o", f"{model}.so", "-lm"]
             _add(zf, "sources/build.sh", ("#!/bin/sh\n# generated by components/fmi/build.py\n"
                                           "cd \"$(dirname \"$0\")\" && " + " ".join(rebuild) + "\n").encode())
         tmp.replace(target)
     return target
+
+
+def build_all_native(dest_dir: Path) -> list[Path]:
+    return [build_native(block, Path(dest_dir)) for block in native_blocks()]

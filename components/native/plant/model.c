@@ -2,307 +2,24 @@
  * Numerics of the native plant.  Each function mirrors one in the Python
  * plant (named in its comment) operation for operation where the order of
  * rounding matters, so that the two plants differ only by the last bits of
- * library routines (matrix exponential, inverse, quadrature nodes).
+ * library routines (matrix exponential, inverse, quadrature nodes).  What the
+ * blocks share (the beam, the linear algebra, the noise) is in ../common.
  */
 #include "model.h"
 
-#include <float.h>
 #include <math.h>
-#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
+#include "linalg.h"
+#include "repr.h"
+#include "rng.h"
+
 static const double FRICTION_SLOPES[PM_N_SLOPES] = PM_FRICTION_SLOPES;
-#define GAUSS_N PM_GAUSS_N /* beam.py's quadrature order, from the build */
-
-/* ---- formatting as Python's repr(float), for messages that match the Python plant's ---- */
-void pm_repr(double v, char *buf, size_t n)
-{
-    if (isnan(v)) {
-        snprintf(buf, n, "nan");
-        return;
-    }
-    if (isinf(v)) {
-        snprintf(buf, n, v > 0 ? "inf" : "-inf");
-        return;
-    }
-    char tmp[64];
-    int p = 1;
-    for (; p < 17; p++) {
-        snprintf(tmp, sizeof tmp, "%.*e", p - 1, v);
-        if (strtod(tmp, NULL) == v) break;
-    }
-    snprintf(tmp, sizeof tmp, "%.*e", p - 1, v);
-    int exp10 = atoi(strchr(tmp, 'e') + 1);
-    if (exp10 < -4 || exp10 >= 16) {
-        snprintf(buf, n, "%s", tmp);
-        return;
-    }
-    int decimals = p - 1 - exp10;
-    snprintf(buf, n, "%.*f%s", decimals > 0 ? decimals : 0, v, decimals > 0 ? "" : ".0");
-}
-
-/* ---- noise.py: SplitMix64 seeding, xoshiro256**, polar method ---- */
-static uint64_t splitmix64(uint64_t *x)
-{
-    uint64_t z = (*x += 0x9E3779B97F4A7C15ULL);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
-    return z ^ (z >> 31);
-}
-
-void pm_rng_seed(uint64_t s[4], int64_t seed)
-{
-    uint64_t x = (uint64_t)seed; /* two's complement: Python's seed & (2**64 - 1) */
-    for (int i = 0; i < 4; i++) s[i] = splitmix64(&x);
-}
-
-static inline uint64_t rotl(uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }
-
-static uint64_t xoshiro_next(uint64_t s[4])
-{
-    uint64_t result = rotl(s[1] * 5, 7) * 9;
-    uint64_t t = s[1] << 17;
-    s[2] ^= s[0];
-    s[3] ^= s[1];
-    s[1] ^= s[2];
-    s[0] ^= s[3];
-    s[2] ^= t;
-    s[3] = rotl(s[3], 45);
-    return result;
-}
-
-static double uniform_pm1(uint64_t s[4])
-{
-    return 2.0 * ((double)(xoshiro_next(s) >> 11) * (1.0 / 9007199254740992.0)) - 1.0;
-}
-
-double pm_standard_normal(uint64_t s[4])
-{
-    for (;;) {
-        double u = uniform_pm1(s), v = uniform_pm1(s);
-        double q = u * u + v * v;
-        if (q > 0.0 && q < 1.0) return u * sqrt(-2.0 * log(q) / q);
-    }
-}
-
-/* ---- beam.py ---- */
-static double freq_eq_scaled(double b, double mu)
-{
-    return 1.0 / cosh(b) + cos(b) + mu * b * (cos(b) * tanh(b) - sin(b));
-}
-
-/* beam.frequency_roots: the same 0.01 scan from 1e-6, each bracket then
- * bisected until it cannot shrink (brentq there stops at xtol 1e-15) */
-int pm_frequency_roots(double mu, int n, double *roots)
-{
-    if (!(mu >= 0 && isfinite(mu))) return -1;
-    int found = 0;
-    double step = 0.01, lo = 1e-6, flo = freq_eq_scaled(lo, mu);
-    while (found < n) {
-        double hi = lo + step, fhi = freq_eq_scaled(hi, mu);
-        if (flo == 0.0) {
-            roots[found++] = lo;
-        } else if (flo * fhi < 0) {
-            double a = lo, b = hi, fa = flo;
-            for (int it = 0; it < 200; it++) {
-                double mid = 0.5 * (a + b);
-                if (mid <= a || mid >= b) break;
-                double fm = freq_eq_scaled(mid, mu);
-                if (fm == 0.0) {
-                    a = b = mid;
-                    break;
-                }
-                if ((fm < 0) == (fa < 0)) {
-                    a = mid;
-                    fa = fm;
-                } else {
-                    b = mid;
-                }
-            }
-            roots[found++] = 0.5 * (a + b);
-        }
-        lo = hi;
-        flo = fhi;
-        if (lo > 1e4) return -1;
-    }
-    return 0;
-}
-
-/* numpy.polynomial.legendre.leggauss: Newton on P_n from Chebyshev-like guesses */
-void pm_gauss_legendre(int n, double *x, double *w)
-{
-    for (int i = 0; i < n; i++) {
-        double z = cos(M_PI * (i + 0.75) / (n + 0.5)), dp = 1.0;
-        for (int it = 0; it < 100; it++) {
-            double p0 = 1.0, p1 = z;
-            for (int k = 2; k <= n; k++) {
-                double p2 = ((2.0 * k - 1.0) * z * p1 - (k - 1.0) * p0) / k;
-                p0 = p1;
-                p1 = p2;
-            }
-            dp = n * (z * p1 - p0) / (z * z - 1.0);
-            double dz = p1 / dp;
-            z -= dz;
-            if (fabs(dz) < 1e-17) break;
-        }
-        /* ascending, as numpy returns them */
-        x[n - 1 - i] = z;
-        w[n - 1 - i] = 2.0 / ((1.0 - z * z) * dp * dp);
-    }
-    /* numpy symmetrises the nodes; do the same so the quadrature is exactly even */
-    for (int i = 0; i < n / 2; i++) {
-        double m = 0.5 * (x[n - 1 - i] - x[i]), wm = 0.5 * (w[i] + w[n - 1 - i]);
-        x[i] = -m;
-        x[n - 1 - i] = m;
-        w[i] = w[n - 1 - i] = wm;
-    }
-}
-
-/* beam._shape_unscaled, with 1 - s computed directly */
-static double shape_unscaled(double b, double xi)
-{
-    double z = b * xi;
-    double sb = sin(b), cb = cos(b);
-    double den = sinh(b) + sb;
-    double s = (cosh(b) + cb) / den;
-    double one_minus_s = (-exp(-b) + sb - cb) / den;
-    return 0.5 * (one_minus_s * exp(z) + (1.0 + s) * exp(-z)) - cos(z) + s * sin(z);
-}
-
-static double gx[GAUSS_N], gw[GAUSS_N];
-static pthread_once_t nodes_once = PTHREAD_ONCE_INIT;
-
-static void compute_nodes(void) { pm_gauss_legendre(GAUSS_N, gx, gw); }
-
-static int modal_model(const PmPhysical *p, int n_modes, PmModes *md)
-{
-    pthread_once(&nodes_once, compute_nodes); /* hosts may instantiate from several threads */
-    double mu = p->m_p / (p->rho_A * p->l);
-    md->n_modes = n_modes;
-    if (pm_frequency_roots(mu, n_modes, md->b) != 0) return -1;
-    for (int i = 0; i < n_modes; i++) {
-        double bi = md->b[i], ff = 0.0, xf = 0.0;
-        for (int k = 0; k < GAUSS_N; k++) {
-            double xi = 0.5 * (gx[k] + 1.0), w = 0.5 * gw[k];
-            double f = shape_unscaled(bi, xi);
-            ff += w * (f * f);
-            xf += w * (xi * f);
-        }
-        double f_tip = shape_unscaled(bi, 1.0);
-        double mass = p->rho_A * p->l * ff + p->m_p * pow(f_tip, 2);
-        double c = 1.0 / sqrt(mass);
-        md->phi_e[i] = c * f_tip;
-        md->a[i] = c * (p->rho_A * pow(p->l, 2) * xf + p->m_p * p->l * f_tip);
-        md->omega[i] = bi * bi / pow(p->l, 2) * sqrt(p->EI / p->rho_A);
-    }
-    md->a0 = p->J_h + p->m_p * pow(p->l, 2) + p->rho_A * pow(p->l, 3) / 3.0;
-    return 0;
-}
-
-/* ---- small dense linear algebra (row-major) ---- */
-static int solve(int n, double *a, double *b, int nrhs)
-{
-    /* a x = b in place by Gaussian elimination with partial pivoting; b is n x nrhs */
-    for (int k = 0; k < n; k++) {
-        int piv = k;
-        for (int i = k + 1; i < n; i++)
-            if (fabs(a[i * n + k]) > fabs(a[piv * n + k])) piv = i;
-        if (a[piv * n + k] == 0.0) return -1;
-        if (piv != k) {
-            for (int j = 0; j < n; j++) {
-                double t = a[k * n + j];
-                a[k * n + j] = a[piv * n + j];
-                a[piv * n + j] = t;
-            }
-            for (int j = 0; j < nrhs; j++) {
-                double t = b[k * nrhs + j];
-                b[k * nrhs + j] = b[piv * nrhs + j];
-                b[piv * nrhs + j] = t;
-            }
-        }
-        for (int i = k + 1; i < n; i++) {
-            double f = a[i * n + k] / a[k * n + k];
-            if (f == 0.0) continue;
-            for (int j = k; j < n; j++) a[i * n + j] -= f * a[k * n + j];
-            for (int j = 0; j < nrhs; j++) b[i * nrhs + j] -= f * b[k * nrhs + j];
-        }
-    }
-    for (int k = n - 1; k >= 0; k--)
-        for (int j = 0; j < nrhs; j++) {
-            double s = b[k * nrhs + j];
-            for (int i = k + 1; i < n; i++) s -= a[k * n + i] * b[i * nrhs + j];
-            b[k * nrhs + j] = s / a[k * n + k];
-        }
-    return 0;
-}
-
-static void matmul(int n, const double *a, const double *b, double *c)
-{
-    for (int i = 0; i < n; i++)
-        for (int j = 0; j < n; j++) {
-            double s = 0.0;
-            for (int k = 0; k < n; k++) s += a[i * n + k] * b[k * n + j];
-            c[i * n + j] = s;
-        }
-}
-
-/* Matrix exponential by scaling and squaring with the degree-13 Pade
- * approximant (Higham 2005): accurate to double precision for any norm. */
-int pm_expm(int n, const double *a, double *out)
-{
-    enum { MAXE = PM_MAX_DIM + 1 };
-    static const double c[14] = {64764752532480000.0, 32382376266240000.0, 7771770303897600.0,
-                                 1187353796428800.0,  129060195264000.0,   10559470521600.0,
-                                 670442572800.0,      33522128640.0,       1323241920.0,
-                                 40840800.0,          960960.0,            16380.0,
-                                 182.0,               1.0};
-    static const double theta13 = 5.371920351148152;
-    if (n > MAXE) return -1;
-    double A[MAXE * MAXE] = {0}, A2[MAXE * MAXE] = {0}, A4[MAXE * MAXE] = {0}, A6[MAXE * MAXE] = {0},
-           T[MAXE * MAXE] = {0};
-    double U[MAXE * MAXE] = {0}, V[MAXE * MAXE] = {0}, P[MAXE * MAXE] = {0}, Q[MAXE * MAXE] = {0};
-    double norm = 0.0;
-    for (int j = 0; j < n; j++) {
-        double s = 0.0;
-        for (int i = 0; i < n; i++) s += fabs(a[i * n + j]);
-        if (s > norm) norm = s;
-    }
-    if (!isfinite(norm)) return -1;
-    int sq = 0;
-    if (norm > theta13) sq = (int)ceil(log2(norm / theta13));
-    double scale = ldexp(1.0, -sq);
-    for (int i = 0; i < n * n; i++) A[i] = a[i] * scale;
-    matmul(n, A, A, A2);
-    matmul(n, A2, A2, A4);
-    matmul(n, A2, A4, A6);
-    for (int i = 0; i < n * n; i++) {
-        T[i] = c[13] * A6[i] + c[11] * A4[i] + c[9] * A2[i];
-        Q[i] = c[12] * A6[i] + c[10] * A4[i] + c[8] * A2[i];
-    }
-    matmul(n, A6, T, U); /* U temporarily A6 (b13 A6 + b11 A4 + b9 A2) */
-    for (int i = 0; i < n * n; i++) T[i] = U[i] + c[7] * A6[i] + c[5] * A4[i] + c[3] * A2[i];
-    for (int i = 0; i < n; i++) T[i * n + i] += c[1];
-    matmul(n, A, T, U);
-    matmul(n, A6, Q, V);
-    for (int i = 0; i < n * n; i++) V[i] += c[6] * A6[i] + c[4] * A4[i] + c[2] * A2[i];
-    for (int i = 0; i < n; i++) V[i * n + i] += c[0];
-    for (int i = 0; i < n * n; i++) {
-        P[i] = V[i] + U[i]; /* numerator, becomes the solution */
-        Q[i] = V[i] - U[i];
-    }
-    if (solve(n, Q, P, n) != 0) return -1;
-    for (int s = 0; s < sq; s++) {
-        matmul(n, P, P, T);
-        memcpy(P, T, sizeof(double) * (size_t)(n * n));
-    }
-    memcpy(out, P, sizeof(double) * (size_t)(n * n));
-    return 0;
-}
 
 /* ---- model.LinearPart ---- */
-static int linear_part(const PmPhysical *p, const PmModes *md, double slope, PmLinear *lin)
+static int linear_part(const Physical *p, const BeamModes *md, double slope, PmLinear *lin)
 {
     int n = md->n_modes + 1, dim = 2 * n;
     double M[PM_MAX_N * PM_MAX_N], Minv[PM_MAX_N * PM_MAX_N];
@@ -314,7 +31,7 @@ static int linear_part(const PmPhysical *p, const PmModes *md, double slope, PmL
     }
     M[0] = md->a0;
     for (int i = 1; i < n; i++) M[i] = M[i * n] = md->a[i - 1];
-    if (solve(n, M, Minv, n) != 0) return -1;
+    if (linalg_solve(n, M, Minv, n) != 0) return -1;
     double K[PM_MAX_N] = {0.0}, C[PM_MAX_N];
     lin->friction_damping = slope * p->A_f * p->lambda_v;
     C[0] = p->kappa_2 + p->b_v + lin->friction_damping;
@@ -360,7 +77,7 @@ static int build_scheme(const PmModel *m, double h, int slope, PmScheme *s)
             for (int j = 0; j < dim; j++) aug[i * na + j] = lin->A[i][j] * f;
             aug[i * na + dim] = lin->b[i] * f;
         }
-        if (pm_expm(na, aug, k == 0 ? full : half) != 0) return -1;
+        if (linalg_expm(na, aug, k == 0 ? full : half) != 0) return -1;
     }
     double E2[PM_MAX_DIM][PM_MAX_DIM], G2[PM_MAX_DIM];
     for (int i = 0; i < dim; i++) {
@@ -546,11 +263,11 @@ double pm_energy(const PmModel *m)
 static void measure(PmModel *m)
 {
     double th = pm_theta(m);
-    if (m->prm.theta_noise > 0) th += m->prm.theta_noise * pm_standard_normal(m->s.rng);
+    if (m->prm.theta_noise > 0) th += m->prm.theta_noise * rng_standard_normal(m->s.rng);
     if (m->prm.theta_resolution > 0)
         th = m->prm.theta_resolution * nearbyint(th / m->prm.theta_resolution); /* Python round(): half to even */
     double al = pm_alpha(m);
-    if (m->prm.alpha_noise > 0) al += m->prm.alpha_noise * pm_standard_normal(m->s.rng);
+    if (m->prm.alpha_noise > 0) al += m->prm.alpha_noise * rng_standard_normal(m->s.rng);
     m->s.theta_meas = th;
     m->s.alpha_meas = al;
 }
@@ -558,39 +275,13 @@ static void measure(PmModel *m)
 /* Physical.check, Sensors.check and PlantModel.__init__, in their order and words */
 static int check(const PmParams *prm, char *why, size_t n)
 {
-    const PmPhysical *p = &prm->p;
-    static const char *names[] = {"l", "EI", "rho_A", "J_h", "m_p", "kappa_1", "kappa_2",
-                                  "b_v", "A_f", "lambda_v", "xi", "u_max"};
-    const double *v = &p->l;
+    if (physical_check(&prm->p, why, n) != 0) return -1;
     char r[64];
-    for (int i = 0; i < 12; i++)
-        if (!isfinite(v[i])) {
-            pm_repr(v[i], r, sizeof r);
-            snprintf(why, n, "parameter %s = %s is not finite", names[i], r);
-            return -1;
-        }
-    const int positive[] = {0, 1, 2, 11}, nonneg[] = {3, 4, 6, 7, 8, 9, 10};
-    for (size_t i = 0; i < sizeof positive / sizeof *positive; i++)
-        if (v[positive[i]] <= 0) {
-            pm_repr(v[positive[i]], r, sizeof r);
-            snprintf(why, n, "parameter %s = %s must be > 0", names[positive[i]], r);
-            return -1;
-        }
-    for (size_t i = 0; i < sizeof nonneg / sizeof *nonneg; i++)
-        if (v[nonneg[i]] < 0) {
-            pm_repr(v[nonneg[i]], r, sizeof r);
-            snprintf(why, n, "parameter %s = %s must be >= 0", names[nonneg[i]], r);
-            return -1;
-        }
-    if (p->kappa_1 == 0) {
-        snprintf(why, n, "parameter kappa_1 = 0.0 must be non-zero (the motor would have no authority)");
-        return -1;
-    }
     const char *sn[] = {"theta_resolution", "theta_noise", "alpha_noise"};
     const double sv[] = {prm->theta_resolution, prm->theta_noise, prm->alpha_noise};
     for (int i = 0; i < 3; i++)
         if (!(isfinite(sv[i]) && sv[i] >= 0)) {
-            pm_repr(sv[i], r, sizeof r);
+            repr_double(sv[i], r, sizeof r);
             snprintf(why, n, "parameter %s = %s must be finite and >= 0", sn[i], r);
             return -1;
         }
@@ -603,12 +294,12 @@ static int check(const PmParams *prm, char *why, size_t n)
         return -1;
     }
     if (!isfinite(prm->theta_0)) {
-        pm_repr(prm->theta_0, r, sizeof r);
+        repr_double(prm->theta_0, r, sizeof r);
         snprintf(why, n, "parameter theta_0 = %s is not finite", r);
         return -1;
     }
     if (!(prm->max_substep > 0 && isfinite(prm->max_substep))) {
-        pm_repr(prm->max_substep, r, sizeof r);
+        repr_double(prm->max_substep, r, sizeof r);
         snprintf(why, n, "parameter max_substep = %s must be > 0", r);
         return -1;
     }
@@ -620,7 +311,7 @@ int pm_init(PmModel *m, const PmParams *prm, char *why, size_t why_len)
     memset(m, 0, sizeof *m);
     if (check(prm, why, why_len) != 0) return -1;
     m->prm = *prm;
-    if (modal_model(&prm->p, prm->n_modes, &m->modes) != 0) {
+    if (beam_modal_model(&prm->p, prm->n_modes, &m->modes) != 0) {
         snprintf(why, why_len, "no roots of the frequency equation found");
         return -1;
     }
@@ -632,7 +323,7 @@ int pm_init(PmModel *m, const PmParams *prm, char *why, size_t why_len)
             return -1;
         }
     m->s.x[0] = prm->theta_0;
-    pm_rng_seed(m->s.rng, prm->seed);
+    rng_seed(m->s.rng, prm->seed);
     measure(m);
     return 0;
 }
@@ -647,7 +338,7 @@ int pm_step(PmModel *m, double h, double u, double K_e, double y_e, char *why, s
 {
     char r[64];
     if (K_e < 0) {
-        pm_repr(K_e, r, sizeof r);
+        repr_double(K_e, r, sizeof r);
         snprintf(why, why_len, "input env_K_e = %s must be >= 0 (0 means no environment)", r);
         return -1;
     }

@@ -9,26 +9,22 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#define PM_MAX_MODES 5
+#include "beam.h"
+#include "config.h"
+#include "physical.h"
+
+#define PM_MAX_MODES BEAM_MAX_MODES
 #define PM_MAX_N (PM_MAX_MODES + 1)   /* generalised coordinates: theta, q_1..q_N */
 #define PM_MAX_DIM (2 * PM_MAX_N)     /* state: coordinates and their rates */
 /* PM_FRICTION_SLOPES, PM_N_SLOPES and PM_MAX_REFINE are FRICTION_SLOPES and
- * MAX_REFINE of components/plant/model.py (and PM_GAUSS_N, the number of
- * Gauss-Legendre nodes of components/beam.py), passed by the build as -D flags
- * (components/fmi/build.py: native_plant_defines), so that the two plants
- * cannot drift apart in how they integrate */
-#if !defined(PM_FRICTION_SLOPES) || !defined(PM_N_SLOPES) || !defined(PM_MAX_REFINE) || !defined(PM_GAUSS_N)
-#error "compile with the flags of components.fmi.build.native_plant_defines()"
-#endif
+ * MAX_REFINE of components/plant/model.py, written into config.h by the build
+ * (components/native/plant/config.py), so that the two plants cannot drift
+ * apart in how they integrate */
 /* schemes kept per instance: every slope at every halving depth, for two step sizes */
 #define PM_CACHE (2 * PM_N_SLOPES * (PM_MAX_REFINE + 1))
 
 typedef struct {
-    double l, EI, rho_A, J_h, m_p, kappa_1, kappa_2, b_v, A_f, lambda_v, xi, u_max;
-} PmPhysical;
-
-typedef struct {
-    PmPhysical p;
+    Physical p;
     int n_modes;
     double theta_0;
     int env_dir;
@@ -36,11 +32,6 @@ typedef struct {
     double theta_resolution, theta_noise, alpha_noise;
     double max_substep;
 } PmParams;
-
-typedef struct {
-    int n_modes;
-    double b[PM_MAX_MODES], omega[PM_MAX_MODES], phi_e[PM_MAX_MODES], a[PM_MAX_MODES], a0;
-} PmModes;
 
 /* x' = A x + b u + d_fric g_f + d_contact f_e, and the functionals theta, z, theta' */
 typedef struct {
@@ -69,7 +60,7 @@ typedef struct {
 
 typedef struct {
     PmParams prm;
-    PmModes modes;
+    BeamModes modes;
     int n, dim;
     PmLinear lins[PM_N_SLOPES];
     PmScheme *cache[PM_CACHE];
@@ -88,13 +79,5 @@ double pm_alpha(const PmModel *m);
 double pm_dalpha(const PmModel *m);
 double pm_f_e(const PmModel *m);
 double pm_energy(const PmModel *m);
-
-/* building blocks, exposed for tests */
-int pm_frequency_roots(double mu, int n, double *roots);
-void pm_gauss_legendre(int n, double *x, double *w);
-int pm_expm(int n, const double *a, double *out); /* row-major n x n, n <= PM_MAX_DIM + 1 */
-void pm_rng_seed(uint64_t s[4], int64_t seed);
-double pm_standard_normal(uint64_t s[4]);
-void pm_repr(double v, char *buf, size_t n);
 
 #endif

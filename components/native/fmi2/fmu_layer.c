@@ -1,0 +1,469 @@
+/*
+ * The FMI 2.0 co-simulation entry points, written once for every native
+ * block (block.h is the contract with a block's facade).
+ *
+ * The behaviour at the interface is the Python FMUs' as seen through our
+ * loader: an error is logged and returned as fmi2Error, and the instance then
+ * refuses to step (fmi2Error) until fmi2Reset, while fmi2Get*, fmi2Terminate
+ * and fmi2FreeInstance keep working.  The host's logger never receives a NULL
+ * string, and a '%' in a message reaches it doubled (hosts such as fmpy treat
+ * the message as a format).
+ */
+#include <math.h>
+#include <stdarg.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "block.h"
+#include "fmi2Functions.h"
+#define VARS_TABLES /* this file reads the variable tables, the facades only VR_* */
+#include "vars.h"
+
+#include "repr.h"
+#include "state_format.h"
+
+typedef struct {
+    int failed;     /* the error latch */
+    int have_model; /* block_setup succeeded since the last reset */
+    double r[NV];
+    int i[NV];
+} Vars;
+
+typedef struct {
+    char *name;
+    fmi2CallbackLogger logger;
+    fmi2ComponentEnvironment env;
+    Vars v;
+    void *model; /* BLOCK_MODEL_SIZE bytes, zeroed or set up by block_setup */
+    double start_time, last_time;
+} Instance;
+
+/* an fmi2FMUstate: the variables and a copy of the block's state bytes */
+typedef struct {
+    Vars v;
+    size_t state_size;
+    unsigned char state[];
+} Snapshot;
+
+static const char *category(fmi2Status st)
+{
+    switch (st) {
+    case fmi2Warning: return "logStatusWarning";
+    case fmi2Discard: return "logStatusDiscard";
+    case fmi2Error: return "logStatusError";
+    case fmi2Fatal: return "logStatusFatal";
+    default: return "logAll";
+    }
+}
+
+static void log_message(Instance *in, fmi2Status st, const char *fmt, ...)
+{
+    char msg[1024];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(msg, sizeof msg, fmt, ap);
+    va_end(ap);
+    const char *name = in && in->name ? in->name : "";
+    if (in && in->logger) {
+        char esc[2 * sizeof msg + 1], *q = esc;
+        for (const char *p = msg; *p; p++) {
+            *q++ = *p;
+            if (*p == '%') *q++ = '%';
+        }
+        *q = '\0';
+        in->logger(in->env, name, st, category(st), esc);
+    } else {
+        fprintf(stderr, "%s: %s\n", name, msg);
+    }
+}
+
+/* "<Model> '<instance>' <where>: <why>", the Python facade's form */
+static fmi2Status report(Instance *in, fmi2Status st, const char *where, const char *why)
+{
+    if (st >= fmi2Error) in->v.failed = 1;
+    log_message(in, st, "%s '%s' %s: %s", MODEL_IDENTIFIER, in->name ? in->name : "", where, why);
+    return st;
+}
+
+static fmi2Status from_block(Instance *in, BlockStatus bs, const char *where, const char *why)
+{
+    if (bs == BLOCK_OK) return fmi2OK;
+    return report(in, bs == BLOCK_WARNING ? fmi2Warning : fmi2Error, where, why[0] ? why : "failed");
+}
+
+static BlockValues values(Instance *in) { return (BlockValues){in->v.r, in->v.i}; }
+
+static void drop_model(Instance *in)
+{
+    block_free(in->model);
+    memset(in->model, 0, BLOCK_MODEL_SIZE);
+    in->v.have_model = 0;
+}
+
+static void defaults(Instance *in)
+{
+    drop_model(in);
+    memset(&in->v, 0, sizeof in->v);
+    for (int k = 0; k < NV; k++) {
+        if (VAR_TYPE[k] == 'R') in->v.r[k] = VAR_START[k];
+        else in->v.i[k] = (int)VAR_START[k];
+    }
+    in->start_time = in->last_time = 0.0;
+}
+
+#define IN ((Instance *)c)
+#define NEED_INSTANCE(c)                                                                                          \
+    do {                                                                                                          \
+        if (!(c)) return fmi2Error;                                                                               \
+    } while (0)
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
+                              fmi2Boolean visible, fmi2Boolean loggingOn)
+{
+    Instance probe = {.name = (char *)(instanceName ? instanceName : ""),
+                      .logger = functions ? functions->logger : NULL,
+                      .env = functions ? functions->componentEnvironment : NULL};
+    if (fmuType != fmi2CoSimulation) {
+        log_message(&probe, fmi2Error, "%s '%s': only co-simulation is supported", MODEL_IDENTIFIER, probe.name);
+        return NULL;
+    }
+    if (!fmuGUID || strcmp(fmuGUID, MODEL_GUID) != 0) {
+        log_message(&probe, fmi2Error, "%s '%s': GUID %s does not match this binary's %s", MODEL_IDENTIFIER,
+                    probe.name, fmuGUID ? fmuGUID : "(none)", MODEL_GUID);
+        return NULL;
+    }
+    Instance *in = calloc(1, sizeof *in);
+    void *model = calloc(1, BLOCK_MODEL_SIZE ? BLOCK_MODEL_SIZE : 1);
+    char *name = malloc(strlen(probe.name) + 1);
+    if (!in || !model || !name) {
+        free(in);
+        free(model);
+        free(name);
+        log_message(&probe, fmi2Error, "%s '%s': out of memory", MODEL_IDENTIFIER, probe.name);
+        return NULL;
+    }
+    strcpy(name, probe.name);
+    in->name = name;
+    in->logger = probe.logger;
+    in->env = probe.env;
+    in->model = model;
+    defaults(in);
+    return in;
+}
+
+void fmi2FreeInstance(fmi2Component c)
+{
+    if (!c) return;
+    block_free(IN->model);
+    free(IN->model);
+    free(IN->name);
+    free(IN);
+}
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cats[])
+{
+    NEED_INSTANCE(c);
+    return fmi2OK; /* only warnings and errors are ever logged, and always */
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol, fmi2Real start,
+                               fmi2Boolean stopDef, fmi2Real stop)
+{
+    NEED_INSTANCE(c);
+    if (IN->v.failed) return fmi2Error;
+    IN->start_time = IN->last_time = start;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c)
+{
+    NEED_INSTANCE(c);
+    return IN->v.failed ? fmi2Error : fmi2OK;
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c)
+{
+    NEED_INSTANCE(c);
+    Instance *in = IN;
+    if (in->v.failed) return fmi2Error;
+    char why[512] = "";
+    drop_model(in);
+    BlockStatus bs = block_setup(in->model, values(in), in->start_time, why, sizeof why);
+    if (bs == BLOCK_ERROR) {
+        drop_model(in);
+        return from_block(in, bs, "at fmi2ExitInitializationMode", why);
+    }
+    in->v.have_model = 1;
+    return from_block(in, bs, "at fmi2ExitInitializationMode", why);
+}
+
+fmi2Status fmi2Terminate(fmi2Component c)
+{
+    NEED_INSTANCE(c);
+    return fmi2OK;
+}
+
+fmi2Status fmi2Reset(fmi2Component c)
+{
+    NEED_INSTANCE(c);
+    defaults(IN);
+    return fmi2OK;
+}
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior)
+{
+    NEED_INSTANCE(c);
+    Instance *in = IN;
+    if (in->v.failed) return fmi2Error;
+    char where[64], why[512] = "", rep[64];
+    snprintf(where, sizeof where, "at t = %.6g s", t + h);
+    if (!in->v.have_model) return report(in, fmi2Error, where, "fmi2DoStep before fmi2ExitInitializationMode");
+    for (int k = 0; k < NV; k++)
+        if (VAR_CAUS[k] == 'i' && VAR_TYPE[k] == 'R' && !isfinite(in->v.r[k])) {
+            repr_double(in->v.r[k], rep, sizeof rep);
+            snprintf(why, sizeof why, "input %s = %s is not finite", VAR_NAME[k], rep);
+            return report(in, fmi2Error, where, why);
+        }
+    BlockStatus bs = block_step(in->model, values(in), t, h, why, sizeof why);
+    if (bs != BLOCK_ERROR) in->last_time = t + h;
+    return from_block(in, bs, where, why);
+}
+
+fmi2Status fmi2CancelStep(fmi2Component c) { return fmi2Error; }
+
+/* ---- variables by value reference ---- */
+static int bad_vr(Instance *in, fmi2ValueReference vr, char type, const char *call)
+{
+    if (vr < NV && VAR_TYPE[vr] == type) return 0;
+    char why[128];
+    snprintf(why, sizeof why, "value reference %u is not a%s variable", (unsigned)vr,
+             type == 'R' ? " Real" : type == 'I' ? "n Integer" : type == 'B' ? " Boolean" : " String");
+    log_message(in, fmi2Error, "%s '%s' in %s: %s", MODEL_IDENTIFIER, in->name, call, why);
+    return 1;
+}
+
+/* NULL arrays are allowed only with n == 0 */
+#define NEED_ARRAYS(c, vr, v, n, call)                                                                            \
+    do {                                                                                                          \
+        NEED_INSTANCE(c);                                                                                         \
+        if ((n) > 0 && (!(vr) || !(v))) {                                                                         \
+            log_message(IN, fmi2Error, "%s '%s' in %s: NULL array for %zu values", MODEL_IDENTIFIER, IN->name,   \
+                        call, (size_t)(n));                                                                       \
+            return fmi2Error;                                                                                     \
+        }                                                                                                         \
+    } while (0)
+
+/* fmi2Get<Type>/fmi2Set<Type>: one body each, over the store the type lives
+ * in (Reals in r, Integers and Booleans in i); a bad value reference in a set
+ * latches the error, as in the Python FMUs. */
+#define GETTER(Name, T, code, store, convert)                                                                     \
+    fmi2Status fmi2Get##Name(fmi2Component c, const fmi2ValueReference vr[], size_t n, T v[])                     \
+    {                                                                                                             \
+        NEED_ARRAYS(c, vr, v, n, "fmi2Get" #Name);                                                                \
+        for (size_t k = 0; k < n; k++) {                                                                          \
+            if (bad_vr(IN, vr[k], code, "fmi2Get" #Name)) return fmi2Error;                                       \
+            v[k] = convert(IN->v.store[vr[k]]);                                                                   \
+        }                                                                                                         \
+        return fmi2OK;                                                                                            \
+    }
+#define SETTER(Name, T, code, store, convert)                                                                     \
+    fmi2Status fmi2Set##Name(fmi2Component c, const fmi2ValueReference vr[], size_t n, const T v[])               \
+    {                                                                                                             \
+        NEED_ARRAYS(c, vr, v, n, "fmi2Set" #Name);                                                                \
+        if (IN->v.failed) return fmi2Error;                                                                       \
+        for (size_t k = 0; k < n; k++) {                                                                          \
+            if (bad_vr(IN, vr[k], code, "fmi2Set" #Name)) {                                                       \
+                IN->v.failed = 1;                                                                                 \
+                return fmi2Error;                                                                                 \
+            }                                                                                                     \
+            IN->v.store[vr[k]] = convert(v[k]);                                                                   \
+        }                                                                                                         \
+        return fmi2OK;                                                                                            \
+    }
+#define AS_IS(x) (x)
+#define AS_BOOL(x) ((x) ? 1 : 0)
+
+GETTER(Real, fmi2Real, 'R', r, AS_IS)
+GETTER(Integer, fmi2Integer, 'I', i, AS_IS)
+GETTER(Boolean, fmi2Boolean, 'B', i, AS_BOOL)
+SETTER(Real, fmi2Real, 'R', r, AS_IS)
+SETTER(Integer, fmi2Integer, 'I', i, AS_IS)
+SETTER(Boolean, fmi2Boolean, 'B', i, AS_BOOL)
+
+/* no String variables: every value reference is unknown */
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[])
+{
+    NEED_ARRAYS(c, vr, v, n, "fmi2GetString");
+    for (size_t k = 0; k < n; k++)
+        if (bad_vr(IN, vr[k], 'S', "fmi2GetString")) return fmi2Error;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[])
+{
+    NEED_ARRAYS(c, vr, v, n, "fmi2SetString");
+    if (IN->v.failed) return fmi2Error;
+    for (size_t k = 0; k < n; k++)
+        if (bad_vr(IN, vr[k], 'S', "fmi2SetString")) {
+            IN->v.failed = 1;
+            return fmi2Error;
+        }
+    return fmi2OK;
+}
+
+/* ---- FMU state: the variables, the error latch and the block's state bytes ---- */
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state)
+{
+    NEED_INSTANCE(c);
+    if (!state) return fmi2Error;
+    size_t size = 0;
+    const void *bytes = block_state(IN->model, &size);
+    Snapshot *s = realloc(*state, sizeof *s + size); /* FMI: a given state is reused */
+    if (!s) return report(IN, fmi2Error, "in fmi2GetFMUstate", "out of memory");
+    s->v = IN->v;
+    s->state_size = size;
+    memcpy(s->state, bytes, size);
+    *state = s;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state)
+{
+    NEED_INSTANCE(c);
+    if (!state) return report(IN, fmi2Error, "in fmi2SetFMUstate", "NULL state");
+    const Snapshot *s = state;
+    size_t size = 0;
+    void *bytes = block_state(IN->model, &size);
+    if (s->state_size != size) return report(IN, fmi2Error, "in fmi2SetFMUstate", "state of another model");
+    int had_model = IN->v.have_model;
+    IN->v = s->v;
+    /* what block_setup derived from the parameters stays: like the Python
+     * FMUs, a restored state brings back values and stepping state, not a rebuild */
+    IN->v.have_model = had_model && s->v.have_model;
+    if (IN->v.have_model) memcpy(bytes, s->state, size);
+    return fmi2OK;
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state)
+{
+    if (state) {
+        free(*state);
+        *state = NULL;
+    }
+    return fmi2OK;
+}
+
+/* payload: failed, have_model, NV, state size (u32 each), the Reals (f64),
+ * the Integers and Booleans (i32), the block's state bytes */
+static size_t payload_size(size_t state_size) { return 16 + 12 * (size_t)NV + state_size; }
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size)
+{
+    NEED_INSTANCE(c);
+    if (!state || !size) return report(IN, fmi2Error, "in fmi2SerializedFMUstateSize", "NULL argument");
+    *size = sf_size(payload_size(((const Snapshot *)state)->state_size));
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size)
+{
+    NEED_INSTANCE(c);
+    if (!state || !bytes) return report(IN, fmi2Error, "in fmi2SerializeFMUstate", "NULL argument");
+    const Snapshot *s = state;
+    size_t n = payload_size(s->state_size);
+    if (size < sf_size(n))
+        return report(IN, fmi2Error, "in fmi2SerializeFMUstate", "buffer smaller than fmi2SerializedFMUstateSize");
+    unsigned char *p = (unsigned char *)bytes + SF_HEADER;
+    sf_put_u32(p, (uint32_t)s->v.failed);
+    sf_put_u32(p + 4, (uint32_t)s->v.have_model);
+    sf_put_u32(p + 8, (uint32_t)NV);
+    sf_put_u32(p + 12, (uint32_t)s->state_size);
+    p += 16;
+    for (int k = 0; k < NV; k++, p += 8) sf_put_f64(p, s->v.r[k]);
+    for (int k = 0; k < NV; k++, p += 4) sf_put_u32(p, (uint32_t)s->v.i[k]);
+    memcpy(p, s->state, s->state_size);
+    sf_seal((unsigned char *)bytes, MODEL_GUID, n);
+    return fmi2OK;
+}
+
+/* the payload of a sealed state into s; -1 with why[] if it is not this block's */
+static int unpack(const unsigned char *p, size_t n, Snapshot *s, char *why, size_t why_len)
+{
+    if (n < 16 || sf_get_u32(p + 8) != (uint32_t)NV || sf_get_u32(p + 12) != (uint32_t)s->state_size ||
+        n != payload_size(s->state_size)) {
+        snprintf(why, why_len, "state payload of %zu bytes does not fit this model (%zu expected)", n,
+                 payload_size(s->state_size));
+        return -1;
+    }
+    uint32_t failed = sf_get_u32(p), have_model = sf_get_u32(p + 4);
+    if (failed > 1 || have_model > 1) {
+        snprintf(why, why_len, "state flags %u, %u are not 0 or 1", (unsigned)failed, (unsigned)have_model);
+        return -1;
+    }
+    s->v.failed = (int)failed;
+    s->v.have_model = (int)have_model;
+    p += 16;
+    for (int k = 0; k < NV; k++, p += 8) s->v.r[k] = sf_get_f64(p);
+    for (int k = 0; k < NV; k++, p += 4) s->v.i[k] = (int)(int32_t)sf_get_u32(p);
+    memcpy(s->state, p, s->state_size);
+    return 0;
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *state)
+{
+    NEED_INSTANCE(c);
+    if (!bytes || !state) return report(IN, fmi2Error, "in fmi2DeSerializeFMUstate", "NULL argument");
+    size_t state_size = 0;
+    block_state(IN->model, &state_size);
+    Snapshot *s = calloc(1, sizeof *s + state_size);
+    if (!s) return report(IN, fmi2Error, "in fmi2DeSerializeFMUstate", "out of memory");
+    s->state_size = state_size;
+    char why[256] = "";
+    const unsigned char *payload;
+    size_t n;
+    if (sf_open((const unsigned char *)bytes, size, MODEL_GUID, &payload, &n, why, sizeof why) != 0 ||
+        unpack(payload, n, s, why, sizeof why) != 0) {
+        free(s);
+        /* refused bytes are no fault of the instance: it stays as it was, not latched */
+        log_message(IN, fmi2Error, "%s '%s' in fmi2DeSerializeFMUstate: %s", MODEL_IDENTIFIER, IN->name, why);
+        return fmi2Error;
+    }
+    free(*state); /* FMI: a given state is replaced */
+    *state = s;
+    return fmi2OK;
+}
+
+/* ---- not provided (the modelDescription does not claim them) ---- */
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu,
+                                        const fmi2ValueReference z[], size_t nz, const fmi2Real dv[],
+                                        fmi2Real dz[])
+{
+    return fmi2Error;
+}
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                       const fmi2Integer order[], const fmi2Real v[])
+{
+    return fmi2Error;
+}
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                        const fmi2Integer order[], fmi2Real v[])
+{
+    return fmi2Error;
+}
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind k, fmi2Status *v) { return fmi2Discard; }
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v)
+{
+    NEED_INSTANCE(c);
+    if (k != fmi2LastSuccessfulTime || !v) return fmi2Discard;
+    *v = IN->last_time;
+    return fmi2OK;
+}
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind k, fmi2Integer *v) { return fmi2Discard; }
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v) { return fmi2Discard; }
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k, fmi2String *v) { return fmi2Discard; }
