@@ -18,7 +18,9 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
+# cmake: fmpy's source-FMU build, which tests/test_native_sources.py runs on every native FMU
 fmus/.built: $(STAMP) $(SOURCES)
+	command -v cmake >/dev/null || (apt-get update -q && apt-get install -y -q cmake)
 	$(BIN)/slfm build
 	touch $@
 
