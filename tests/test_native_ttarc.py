@@ -379,6 +379,36 @@ def test_gamma_star_n_against_python(native, p):
             assert c == pytest.approx(one, abs=1e-10)  # for one mode, the zero leaves through infinity
 
 
+def test_gamma_star_n_undamped(native):
+    """xi = 0: the zeros sit on the imaginary axis until two of them collide and
+    split (flutter), at the Gamma where -N^-1 Omega^2 first has complex
+    eigenvalues.  (zeros.py's answer there is decided by rounding; with a
+    little damping the limit is lower, 0.7226: destabilisation by damping.)
+    Found to ~1e-8: just before the collision the two zeros are a nearly double
+    eigenvalue, which rounding splits off the axis a little early."""
+    from components.beam import modal_model
+
+    p = Physical(xi=0.0)
+    d = FmuDriver(native, "undamped")
+    try:
+        d.set(xi=0.0, Gamma=0.3)
+        d.initialize()
+        g = d.get("Gamma_star_N")
+    finally:
+        d.close()
+    md = modal_model(p, 3)
+    w = md.phi_e / p.l
+
+    def eig(gamma):
+        n = np.eye(3) - gamma * np.outer(md.a, w)
+        return np.linalg.eigvals(-np.linalg.solve(n, np.diag(md.omega**2)))
+
+    print(f"\nGamma*_3 of the undamped link: {g!r}")
+    assert 0.75 < g < 0.77
+    assert np.all(np.isreal(eig(g - 1e-7))) and np.all(eig(g - 1e-7).real < 0)
+    assert not np.all(np.isreal(eig(g + 1e-7)))
+
+
 # -- the FMU state ------------------------------------------------------------------------
 
 def test_state_restores_bit_identically(native, recorded):

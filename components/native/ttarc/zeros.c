@@ -161,9 +161,10 @@ static int eigenvalues(int n, double *h, double *re, double *im)
     return 0;
 }
 
-int zeros_of(const BeamModes *md, double l, double xi, double gamma, double *re, double *im)
+/* Z in h; its 1-norm in *norm; -1 if N is singular */
+static int zero_dynamics(const BeamModes *md, double l, double xi, double gamma, double *h, double *norm)
 {
-    int n = md->n_modes, m = 2 * n;
+    int n = md->n_modes;
     double w[BEAM_MAX_MODES], wa = 0.0;
     for (int i = 0; i < n; i++) {
         w[i] = md->phi_e[i] / l;
@@ -172,8 +173,8 @@ int zeros_of(const BeamModes *md, double l, double xi, double gamma, double *re,
     double den = 1.0 - gamma * wa;
     if (den == 0.0) return -1;
     /* N^-1 = I + g a w^T with g = Gamma / (1 - Gamma w^T a) */
-    double g = gamma / den, h[ZN * ZN];
-    memset(h, 0, sizeof h);
+    double g = gamma / den;
+    memset(h, 0, sizeof(double) * ZN * ZN);
     for (int i = 0; i < n; i++) {
         H(i, n + i) = md->omega[i];
         for (int j = 0; j < n; j++) {
@@ -182,49 +183,82 @@ int zeros_of(const BeamModes *md, double l, double xi, double gamma, double *re,
             H(n + i, n + j) = -ninv * (2.0 * xi * md->omega[j]);
         }
     }
-    return eigenvalues(m, h, re, im) == 0 ? m : -1;
+    *norm = 0.0;
+    for (int j = 0; j < 2 * n; j++) {
+        double s = 0.0;
+        for (int i = 0; i < 2 * n; i++) s += fabs(H(i, j));
+        if (s > *norm) *norm = s;
+    }
+    return 0;
 }
 
-double zeros_max_real_part(const BeamModes *md, double l, double xi, double gamma)
+static int zeros_and_norm(const BeamModes *md, double l, double xi, double gamma, double *re, double *im,
+                          double *norm)
 {
-    double re[ZN], im[ZN];
-    int m = zeros_of(md, l, xi, gamma, re, im);
+    double h[ZN * ZN];
+    if (zero_dynamics(md, l, xi, gamma, h, norm) != 0) return -1;
+    return eigenvalues(2 * md->n_modes, h, re, im) == 0 ? 2 * md->n_modes : -1;
+}
+
+int zeros_of(const BeamModes *md, double l, double xi, double gamma, double *re, double *im)
+{
+    double norm;
+    return zeros_and_norm(md, l, xi, gamma, re, im, &norm);
+}
+
+double zeros_max_real_part(const BeamModes *md, double l, double xi, double gamma, double *noise)
+{
+    double re[ZN], im[ZN], norm = 0.0;
+    int m = zeros_and_norm(md, l, xi, gamma, re, im, &norm);
     for (int k = 0; m < 0 && k < 4; k++) {
         /* N singular at this Gamma: its zero is not finite; the others are
          * continuous there, so take them from the next Gamma below */
         gamma = nextafter(gamma, -INFINITY);
-        m = zeros_of(md, l, xi, gamma, re, im);
+        m = zeros_and_norm(md, l, xi, gamma, re, im, &norm);
     }
     if (m < 0) return NAN;
+    if (noise) *noise = 64.0 * DBL_EPSILON * norm;
     double mx = -INFINITY;
     for (int i = 0; i < m; i++)
         if (re[i] > mx) mx = re[i];
     return mx;
 }
 
+/* 1 if a zero is in the right half plane by more than the rounding of the
+ * eigenvalues, 0 if not, -1 if the zeros could not be computed.  Without the
+ * margin an undamped link (xi = 0), whose zeros sit on the imaginary axis
+ * until a pair collides and splits, would cross wherever rounding put them. */
+static int in_rhp(const BeamModes *md, double l, double xi, double gamma)
+{
+    double noise = 0.0, r = zeros_max_real_part(md, l, xi, gamma, &noise);
+    return isnan(r) ? -1 : r > noise;
+}
+
 int zeros_gamma_star(const Physical *p, int n_modes, double hi, int points, double *out)
 {
     BeamModes md;
-    if (points < 2 || beam_modal_model(p, n_modes, &md) != 0) return -2;
+    if (points < 2 || !isfinite(hi) || beam_modal_model(p, n_modes, &md) != 0) return -2;
     /* numpy.linspace(0, hi, points) */
-    double step = hi / (points - 1), g0 = 0.0, r0 = zeros_max_real_part(&md, p->l, p->xi, 0.0);
-    if (isnan(r0)) return -2;
+    double step = hi / (points - 1), g0 = 0.0;
+    int r0 = in_rhp(&md, p->l, p->xi, 0.0);
+    if (r0 < 0) return -2;
     for (int k = 1; k < points; k++) {
-        double g1 = k == points - 1 ? hi : k * step, r1 = zeros_max_real_part(&md, p->l, p->xi, g1);
-        if (isnan(r1)) return -2;
-        if (r0 < 0 && 0 <= r1) {
+        double g1 = k == points - 1 ? hi : k * step;
+        int r1 = in_rhp(&md, p->l, p->xi, g1);
+        if (r1 < 0) return -2;
+        if (!r0 && r1) {
             /* bisection until the bracket cannot shrink: the crossing is where
-             * the largest real part first reaches 0 (continuous for a pair
-             * crossing the imaginary axis, a jump where a zero comes back
-             * from infinity) */
+             * a zero first enters the right half plane (continuously for a
+             * pair crossing the imaginary axis, by a jump where a zero comes
+             * back from infinity) */
             double a = g0, b = g1;
             for (;;) {
                 double mid = 0.5 * (a + b);
                 if (mid <= a || mid >= b) break;
-                double r = zeros_max_real_part(&md, p->l, p->xi, mid);
-                if (isnan(r)) return -2;
-                if (r < 0) a = mid;
-                else b = mid;
+                int r = in_rhp(&md, p->l, p->xi, mid);
+                if (r < 0) return -2;
+                if (r) b = mid;
+                else a = mid;
             }
             *out = b;
             return 0;

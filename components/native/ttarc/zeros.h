@@ -36,12 +36,18 @@ int zeros_of(const BeamModes *md, double l, double xi, double gamma, double *re,
 
 /* zeros.max_zero_real_part; NAN if the zeros could not be computed.  Where N
  * is singular its zero is at infinity, not finite: as zeros.py drops it, the
- * value is the limit from below Gamma, where that zero is at -infinity. */
-double zeros_max_real_part(const BeamModes *md, double l, double xi, double gamma);
+ * value is the limit from below Gamma, where that zero is at -infinity.
+ * *noise (if not NULL): the rounding level of the real parts, 64 eps |Z|_1. */
+double zeros_max_real_part(const BeamModes *md, double l, double xi, double gamma, double *noise);
 
 /* zeros.gamma_star: the same grid of `points` Gammas on [0, hi] and the same
- * first sign change, the crossing then located to the last bit (zeros.py's
- * brentq stops at xtol 1e-10, which bounds the difference).  0 and *out, or
+ * first change into the right half plane, the crossing then located to the
+ * last bit (zeros.py's brentq stops at xtol 1e-10, which bounds the
+ * difference).  A zero counts as in the right half plane once its real part
+ * exceeds the rounding of the eigenvalues (see zeros_max_real_part), where
+ * zeros.py takes any real part >= 0: the two differ only by ~1e-13 in Gamma
+ * for a damped link, and for an undamped one (xi = 0) only C is not at the
+ * mercy of rounding.  0 and *out, or
  * -1 if no zero crosses on [0, hi], -2 if the modes or the zeros could not be
  * computed. */
 int zeros_gamma_star(const Physical *p, int n_modes, double hi, int points, double *out);
