@@ -31,10 +31,14 @@ typedef struct {
     int i[NV];
 } Vars;
 
+/* FMI 2.0's co-simulation states, as bits so that a call names where it is allowed */
+enum { M_INSTANTIATED = 1, M_INIT = 2, M_STEP = 4, M_TERMINATED = 8 };
+
 typedef struct {
     char *name;
     fmi2CallbackLogger logger;
     fmi2ComponentEnvironment env;
+    int mode;
     Vars v;
     void *model; /* BLOCK_MODEL_SIZE bytes, zeroed or set up by block_setup */
     double start_time, last_time;
@@ -111,6 +115,31 @@ static void defaults(Instance *in)
         else in->v.i[k] = (int)VAR_START[k];
     }
     in->start_time = in->last_time = 0.0;
+    in->mode = M_INSTANTIATED;
+}
+
+static const char *mode_name(int mode)
+{
+    switch (mode) {
+    case M_INSTANTIATED: return "instantiated";
+    case M_INIT: return "initialisation";
+    case M_STEP: return "step";
+    default: return "terminated";
+    }
+}
+
+/* The FMI 2.0 call sequence: fmi2Error and a log line (latching the error)
+ * when `call` comes in a state not in `modes`.  A latched instance refuses
+ * everything but fmi2Get*, the FMU state, fmi2Terminate, fmi2Reset and fmi2FreeInstance. */
+static int refused(Instance *in, const char *call, int modes)
+{
+    if (in->v.failed) return 1;
+    if (in->mode & modes) return 0;
+    char why[160];
+    snprintf(why, sizeof why, "%s is not allowed in %s mode (FMI 2.0 co-simulation call sequence)", call,
+             mode_name(in->mode));
+    report(in, fmi2Error, "in the call sequence", why);
+    return 1;
 }
 
 #define IN ((Instance *)c)
@@ -176,7 +205,13 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol
                                fmi2Boolean stopDef, fmi2Real stop)
 {
     NEED_INSTANCE(c);
-    if (IN->v.failed) return fmi2Error;
+    if (refused(IN, "fmi2SetupExperiment", M_INSTANTIATED)) return fmi2Error;
+    if (!isfinite(start)) {
+        char why[96], rep[64];
+        repr_double(start, rep, sizeof rep);
+        snprintf(why, sizeof why, "start time %s is not finite", rep);
+        return report(IN, fmi2Error, "in fmi2SetupExperiment", why);
+    }
     IN->start_time = IN->last_time = start;
     return fmi2OK;
 }
@@ -184,14 +219,16 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol
 fmi2Status fmi2EnterInitializationMode(fmi2Component c)
 {
     NEED_INSTANCE(c);
-    return IN->v.failed ? fmi2Error : fmi2OK;
+    if (refused(IN, "fmi2EnterInitializationMode", M_INSTANTIATED)) return fmi2Error;
+    IN->mode = M_INIT;
+    return fmi2OK;
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
     NEED_INSTANCE(c);
     Instance *in = IN;
-    if (in->v.failed) return fmi2Error;
+    if (refused(in, "fmi2ExitInitializationMode", M_INIT)) return fmi2Error;
     char why[512] = "";
     drop_model(in);
     BlockStatus bs = block_setup(in->model, values(in), in->start_time, why, sizeof why);
@@ -200,12 +237,16 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
         return from_block(in, bs, "at fmi2ExitInitializationMode", why);
     }
     in->v.have_model = 1;
+    in->mode = M_STEP;
     return from_block(in, bs, "at fmi2ExitInitializationMode", why);
 }
 
 fmi2Status fmi2Terminate(fmi2Component c)
 {
     NEED_INSTANCE(c);
+    /* allowed after stepping and, to wind up, after an error */
+    if (!IN->v.failed && refused(IN, "fmi2Terminate", M_STEP)) return fmi2Error;
+    IN->mode = M_TERMINATED;
     return fmi2OK;
 }
 
@@ -221,9 +262,18 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
     NEED_INSTANCE(c);
     Instance *in = IN;
     if (in->v.failed) return fmi2Error;
-    char where[64], why[512] = "", rep[64];
+    if (!in->v.have_model && in->mode != M_TERMINATED)
+        return report(in, fmi2Error, "in the call sequence", "fmi2DoStep before fmi2ExitInitializationMode");
+    if (refused(in, "fmi2DoStep", M_STEP)) return fmi2Error;
+    char where[64], why[512] = "", rep[64], rep2[64];
+    if (!isfinite(t) || !(h > 0) || !isfinite(h)) {
+        repr_double(t, rep, sizeof rep);
+        repr_double(h, rep2, sizeof rep2);
+        snprintf(why, sizeof why, "communication step from t = %s s of size %s s: the size must be finite and > 0%s",
+                 rep, rep2, isfinite(t) ? "" : ", the time finite");
+        return report(in, fmi2Error, "in fmi2DoStep", why);
+    }
     snprintf(where, sizeof where, "at t = %.6g s", t + h);
-    if (!in->v.have_model) return report(in, fmi2Error, where, "fmi2DoStep before fmi2ExitInitializationMode");
     for (int k = 0; k < NV; k++)
         if (VAR_CAUS[k] == 'i' && VAR_TYPE[k] == 'R' && !isfinite(in->v.r[k])) {
             repr_double(in->v.r[k], rep, sizeof rep);
@@ -238,6 +288,32 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
 fmi2Status fmi2CancelStep(fmi2Component c) { return fmi2Error; }
 
 /* ---- variables by value reference ---- */
+static int bad_vr(Instance *in, fmi2ValueReference vr, char type, const char *call);
+
+/* FMI 2.0's rules on what may be set when: never an output, a calculated
+ * parameter, a local or a constant; a fixed parameter only before
+ * fmi2ExitInitializationMode; in step mode only inputs and tunable
+ * parameters; nothing after fmi2Terminate.  fmi2Error (latched) otherwise. */
+static int not_settable(Instance *in, fmi2ValueReference vr, char type, const char *call)
+{
+    if (bad_vr(in, vr, type, call)) return 1;
+    char c = VAR_CAUS[vr], v = VAR_VARI[vr];
+    const char *why = NULL;
+    if (c == 'o' || c == 'c' || c == 'l' || c == 'x' || v == 'n')
+        why = c == 'o' ? "is an output" : c == 'c' ? "is a calculated parameter" : v == 'n' ? "is a constant"
+                                                                                    : "is not an input or a parameter";
+    else if (in->mode == M_TERMINATED)
+        why = "cannot be set after fmi2Terminate";
+    else if (in->mode == M_STEP && c == 'p' && v != 't')
+        why = "is a fixed parameter: it cannot be set after fmi2ExitInitializationMode (fmi2Reset, then set it)";
+    if (!why) return 0;
+    char where[64], msg[256];
+    snprintf(where, sizeof where, "in %s", call);
+    snprintf(msg, sizeof msg, "variable %s %s", VAR_NAME[vr], why);
+    report(in, fmi2Error, where, msg);
+    return 1;
+}
+
 static int bad_vr(Instance *in, fmi2ValueReference vr, char type, const char *call)
 {
     if (vr < NV && VAR_TYPE[vr] == type) return 0;
@@ -277,13 +353,12 @@ static int bad_vr(Instance *in, fmi2ValueReference vr, char type, const char *ca
     {                                                                                                             \
         NEED_ARRAYS(c, vr, v, n, "fmi2Set" #Name);                                                                \
         if (IN->v.failed) return fmi2Error;                                                                       \
-        for (size_t k = 0; k < n; k++) {                                                                          \
-            if (bad_vr(IN, vr[k], code, "fmi2Set" #Name)) {                                                       \
+        for (size_t k = 0; k < n; k++) /* all or nothing */                                                       \
+            if (not_settable(IN, vr[k], code, "fmi2Set" #Name)) {                                                 \
                 IN->v.failed = 1;                                                                                 \
                 return fmi2Error;                                                                                 \
             }                                                                                                     \
-            IN->v.store[vr[k]] = convert(v[k]);                                                                   \
-        }                                                                                                         \
+        for (size_t k = 0; k < n; k++) IN->v.store[vr[k]] = convert(v[k]);                                       \
         return fmi2OK;                                                                                            \
     }
 #define AS_IS(x) (x)
