@@ -115,7 +115,8 @@ static void francis_step(double *h, int lo, int hi, double s, double t)
         for (int j = lo; j < i - 1; j++) H(i, j) = 0.0;
 }
 
-/* eigenvalues of the n x n row-major a (destroyed); -1 if QR does not converge */
+/* eigenvalues of the leading n x n block of h (row stride ZN, destroyed); -1
+ * if QR does not converge */
 static int eigenvalues(int n, double *h, double *re, double *im)
 {
     hessenberg(n, h);
