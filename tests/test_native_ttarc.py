@@ -22,6 +22,8 @@ from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 from fmu_driver import FmuDriver
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from native_support import native_fmu
 
 from components.onemode import OneMode
@@ -407,6 +409,22 @@ def test_gamma_star_n_undamped(native):
     assert 0.75 < g < 0.77
     assert np.all(np.isreal(eig(g - 1e-7))) and np.all(eig(g - 1e-7).real < 0)
     assert not np.all(np.isreal(eig(g + 1e-7)))
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(l=st.floats(1e-3, 1e3), EI=st.floats(1e-5, 1e5), rho_A=st.floats(1e-4, 1e4),
+       m_p=st.one_of(st.just(0.0), st.floats(1e-6, 1e6)), xi=st.one_of(st.just(0.0), st.floats(1e-6, 10.0)),
+       n=st.integers(1, 5))
+def test_any_link_gives_a_finite_gamma_star_n(native, l, EI, rho_A, m_p, xi, n):
+    """Wide, physical links: the check ends with a finite Gamma*_N in (0, 1.2 Gamma*]."""
+    d = FmuDriver(native, "any")
+    try:
+        d.set(l=l, EI=EI, rho_A=rho_A, m_p=m_p, xi=xi, Gamma=0.0, n_modes_check=n)
+        d.initialize()
+        one, g = d.get("Gamma_star", "Gamma_star_N")
+    finally:
+        d.close()
+    assert math.isfinite(g) and 0.0 < g <= 1.2 * one, (one, g, d.log)
 
 
 # -- the FMU state ------------------------------------------------------------------------
