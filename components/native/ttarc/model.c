@@ -1,8 +1,9 @@
 /*
  * The TTARC law of components/ttarc/model.py, statement for statement where
- * the order of rounding matters (the build turns off fused multiply-adds), so
- * that the two controllers differ only by the last bits of the modal model's
- * quadrature.
+ * the order of rounding matters (the build turns off fused multiply-adds):
+ * given the same one-mode model the two controllers agree to the last bit
+ * (tests/test_native_ttarc.py), and the one-mode models differ only by the
+ * rounding of the root finding and the quadrature (docs/native.md, TTARC).
  */
 #include "model.h"
 
