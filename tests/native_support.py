@@ -2,16 +2,21 @@
 how to drive one FMU through fmpy on given inputs."""
 from __future__ import annotations
 
+import copy
+import functools
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from conftest import FMU_DIR, fmu_file
+from conftest import FMU_DIR, ROOT, fmu_file
+from fmpy import read_model_description
 from fmu_driver import FmuDriver
 
 from components.fmi.build import native_blocks, native_model_name
 
 NATIVE_DIR = FMU_DIR / "native"
+SCENARIOS = ROOT / "scenarios"
 
 
 def native_models() -> list[str]:
@@ -50,25 +55,78 @@ def smooth_inputs(path: Path, n: int, h: float = 1e-3) -> dict[str, np.ndarray]:
 
 
 def drive(path: Path, params: dict | None, inputs: dict[str, np.ndarray], h: float = 1e-3,
-          names: list[str] | None = None) -> dict[str, np.ndarray]:
-    """Step the FMU at ``path`` with parameters ``params``; before step k the inputs
-    take ``inputs[name][k]``.  Returns every output (or ``names``), at t = 0 and
-    after each step."""
-    n = len(next(iter(inputs.values()))) if inputs else 0
+          names: list[str] | None = None, steps: int | None = None) -> dict[str, np.ndarray]:
+    """Step the FMU at ``path`` with parameters ``params`` through ``steps`` steps
+    (default: one less than the input samples).  Inputs as a master gives them:
+    ``inputs[name][0]`` before initialisation, ``inputs[name][k + 1]`` before the
+    step from t_k = k h.  Returns every output (or ``names``) at t_0 .. t_steps."""
+    if steps is None:
+        steps = len(next(iter(inputs.values()))) - 1 if inputs else 0
     d = FmuDriver(path, "drive")
     try:
         names = names or [v.name for v in d.md.modelVariables if v.causality == "output"]
         if params:
             d.set(**params)
-        if inputs:  # the start values of the inputs, as a master sets them before initialisation
+        if inputs:
             d.set(**{k: v[0] for k, v in inputs.items()})
         d.initialize()
         rows = [d.get(*names)]
-        for k in range(n):
-            d.set(**{name: values[k] for name, values in inputs.items()})
+        for k in range(steps):
+            d.set(**{name: values[k + 1] for name, values in inputs.items()})
             d.fmu.doStep(currentCommunicationPoint=k * h, communicationStepSize=h)  # t0 + k h, as the master
             rows.append(d.get(*names))
     finally:
         d.close()
     data = np.array(rows, dtype=float).reshape(len(rows), len(names))
     return {name: data[:, j] for j, name in enumerate(names)}
+
+
+@dataclass
+class Recorded:
+    """What one component of a Python run saw: its FMU's model name, the parameters the
+    scenario set (SI), and per input the values it was given: ``inputs[name][0]`` before
+    initialisation, ``inputs[name][k + 1]`` for the step from t_k to t_k+1."""
+
+    model: str
+    params: dict
+    inputs: dict[str, np.ndarray]
+    steps: int
+
+
+@functools.lru_cache(maxsize=None)
+def _recorded_run(scenario: str):
+    """The all-Python run of scenarios/<scenario>.toml, recording every input and output."""
+    from orchestrator.api import run_scenario
+    from orchestrator.scenario import Record, load_scenario
+
+    sc = load_scenario(SCENARIOS / f"{scenario}.toml")
+    pats = []
+    for name, comp in sc.components.items():
+        md = read_model_description(str(comp.fmu))
+        pats += [(name, v.name) for v in md.modelVariables if v.causality in ("input", "output")]
+    sc = copy.deepcopy(sc)
+    sc.record = Record(pats, 1, "record")
+    fmu_file("FlexibleLinkPlant")  # the Python FMUs, built if stale
+    result = run_scenario(sc)
+    assert result.status == "ok", result.error
+    return result
+
+
+def recorded_inputs(scenario: str, component: str) -> Recorded:
+    """The inputs ``component`` was given in the all-Python run of ``scenario``,
+    from the rows that run records (its result CSV holds the same numbers)."""
+    result = _recorded_run(scenario)
+    comp = result.meta["components"][component]
+    md = read_model_description(comp["fmu"])
+    data = result.data
+    inputs = {v.name: np.array(data[f"{component}.{v.name}"], dtype=float)
+              for v in md.modelVariables if v.causality == "input" and v.type == "Real"}
+    return Recorded(comp["model_name"], dict(comp["parameters_set"]), inputs, len(data) - 1)
+
+
+def recorded_outputs(scenario: str, component: str) -> dict[str, np.ndarray]:
+    """The outputs ``component`` gave in that run, at t_0 .. t_n."""
+    result = _recorded_run(scenario)
+    md = read_model_description(result.meta["components"][component]["fmu"])
+    return {v.name: np.array(result.data[f"{component}.{v.name}"], dtype=float)
+            for v in md.modelVariables if v.causality == "output"}

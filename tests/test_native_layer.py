@@ -49,12 +49,14 @@ class Instance:
     def vr(self, name: str) -> int:
         return self.vars[name].valueReference
 
-    def first(self, causality: str, variability: str | None = None):
-        for v in self.md.modelVariables:
-            if v.causality == causality and (variability is None or v.variability == variability) \
-                    and v.type in ("Real", "Integer"):
-                return v
-        pytest.skip(f"no {causality} variable")
+    def first(self, *causalities: str, variability: str | None = None):
+        """The first Real or Integer variable of the first causality that has one."""
+        for causality in causalities:
+            for v in self.md.modelVariables:
+                if v.causality == causality and (variability is None or v.variability == variability) \
+                        and v.type in ("Real", "Integer"):
+                    return v
+        pytest.skip(f"no {' or '.join(causalities)} variable")
 
     def set(self, v, value) -> None:
         if v.type == "Real":
@@ -159,7 +161,7 @@ def test_call_sequence(model, make):
     c.step(0)
     c.fmu.terminate()
     out = c.outputs()  # fmi2Get* works after fmi2Terminate
-    x = c.first("input")
+    x = c.first("input", "parameter")
     assert refused(c.set, x, 0.0) == 3 and "cannot be set after fmi2Terminate" in c.text()
     assert refused(c.fmu.doStep, H, H) == 3
     assert c.outputs() == out
@@ -210,7 +212,7 @@ def test_non_finite_time_is_refused(model, make):
 @pytest.mark.parametrize("model", MODELS)
 def test_fixed_parameter_cannot_be_set_after_initialisation(model, make):
     a = make(model)
-    p = a.first("parameter", "fixed")
+    p = a.first("parameter", variability="fixed")
     start = a.get(p)
     a.set(p, start)  # allowed before initialisation
     a.init()
@@ -231,7 +233,7 @@ def test_output_cannot_be_set(model, make):
 @pytest.mark.parametrize("model", MODELS)
 def test_a_refused_set_changes_nothing(model, make):
     a = make(model)
-    x, y = a.first("input"), a.first("output")
+    x, y = a.first("input", "parameter"), a.first("output")
     old = a.get(x)
     if x.type != y.type:
         pytest.skip("input and output of different types")

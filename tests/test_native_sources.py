@@ -84,10 +84,10 @@ def rebuilt(tmp_path_factory):
 @pytest.mark.parametrize("model", MODELS)
 def test_rebuilt_by_fmpy_steps_as_the_shipped_binary(model, rebuilt):
     fmu = native_fmu(model)
-    inputs = smooth_inputs(fmu, 1000)
-    shipped = drive(fmu, None, inputs)
-    again = drive(rebuilt[model], None, inputs)
+    inputs = smooth_inputs(fmu, 2001)  # 2 s: past the first transition of Trajectory
+    shipped = drive(fmu, None, inputs, steps=2000)
+    again = drive(rebuilt[model], None, inputs, steps=2000)
     diff = max(float(np.max(np.abs(shipped[k] - again[k]))) for k in shipped)
-    print(f"{model}: {len(shipped)} outputs over 1000 steps, max |shipped - rebuilt| = {diff:.3g}")
+    print(f"{model}: {len(shipped)} outputs over 2000 steps, max |shipped - rebuilt| = {diff:.3g}")
     assert all(np.array_equal(shipped[k], again[k]) for k in shipped)
     assert any(np.ptp(v) > 0 for v in shipped.values())  # the inputs did move the block
