@@ -1,22 +1,28 @@
 """How fast the main job runs: paper_soft (five FMUs, 14 s at 1 ms).
 
-Prints
+Prints, for the Python set, the native set (every component with a native twin
+in fmus/native/, as ``slfm run --native``) and the native plant alone, side by side:
   - the wall time of the stepping loop alone (best of N in-process runs) and of
     the whole ``slfm run`` process (start-up, FMU loading and result writing
     included), with the real-time factor of each;
   - microseconds per communication step inside each FMU and in the master
     itself.  The split comes from a separate instrumented run in which every
     FMU entry point the loop calls is wrapped with a timer; the master's share
-    is the uninstrumented loop time minus the time inside the FMUs.
+    is the uninstrumented loop time minus the time inside the FMUs;
+and the native set closed in the compiled C host of tests/c/host.c (when every
+component is native), microseconds per step.
 
     .venv/bin/python benchmarks/paper_speed.py [scenario] [--runs N] [--fmu comp=path ...]
 """
 from __future__ import annotations
 
 import argparse
+import shutil
 import subprocess
 import sys
+import tempfile
 import time
+import zipfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -58,57 +64,133 @@ def instrumented_run(scenario: Path, fmu: dict) -> tuple[dict[str, float], int]:
     return {k: v[0] for k, v in buckets.items()}, r.meta["experiment"]["n_steps"]
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("scenario", nargs="?", default=str(ROOT / "scenarios" / "paper_soft.toml"))
-    ap.add_argument("--runs", type=int, default=3)
-    ap.add_argument("--fmu", action="append", default=[], help="comp=path, as for slfm run")
-    args = ap.parse_args()
-    fmu = dict(a.split("=", 1) for a in args.fmu)
-    scenario = Path(args.scenario)
-
+def _loop_and_process(scenario: Path, fmu: dict, runs: int) -> dict:
+    """Best of ``runs``: the stepping loop in-process, and the whole ``slfm run`` process."""
     loops, walls = [], []
-    for _ in range(args.runs):
+    for _ in range(runs):
         r = run_scenario(scenario, fmu=fmu)
         assert r.status == "ok", r.error
         loops.append(r.meta["metrics"]["stepping_wall_time_s"])
         walls.append(r.meta["wall_time_s"])
-    n = r.meta["experiment"]["n_steps"]
-    sim_time = n * r.meta["experiment"]["step"]
-    loop = min(loops)
-
     cmd = [str(ROOT / ".venv" / "bin" / "slfm"), "run", str(scenario), "--quiet", "--out", "/tmp/slfm_bench"]
     for comp, path in fmu.items():
         cmd += ["--fmu", f"{comp}={path}"]
     procs = []
-    for _ in range(args.runs):
+    for _ in range(runs):
         t0 = time.perf_counter()
         subprocess.run(cmd, check=True)
         procs.append(time.perf_counter() - t0)
-    proc = min(procs)
-
     # per FMU the best of several instrumented runs: one run on a shared
     # machine scatters by 10-20 %, more than the master's own share
     inside: dict[str, float] = {}
-    for _ in range(args.runs):
-        got, n2 = instrumented_run(scenario, fmu)
+    for _ in range(runs):
+        got, _n = instrumented_run(scenario, fmu)
         for k, v in got.items():
             inside[k] = min(v, inside.get(k, v))
-    print(f"{scenario.name}: {n} steps of {r.meta['experiment']['step']} s = {sim_time:g} s simulated"
-          + (f", swapped: {fmu}" if fmu else ""))
-    print(f"  stepping loop     {loop:7.3f} s  real-time factor {sim_time / loop:6.1f}x  (best of {args.runs}: "
-          + ", ".join(f"{x:.3f}" for x in loops) + ")")
-    print(f"  whole slfm run    {proc:7.3f} s  real-time factor {sim_time / proc:6.1f}x  (best of {args.runs}: "
-          + ", ".join(f"{x:.3f}" for x in procs) + ")")
-    print(f"  in-process run_scenario total (best) {min(walls):.3f} s")
-    print(f"  microseconds per communication step (best of {args.runs} instrumented runs):")
-    total_inside = 0.0
-    for name, t in sorted(inside.items(), key=lambda kv: -kv[1]):
-        print(f"    {name:10s} {t / n2 * 1e6:8.1f}  (set + doStep + get, through the FMI C API)")
-        total_inside += t
-    per_step = loop / n * 1e6
-    print(f"    {'FMUs':10s} {total_inside / n2 * 1e6:8.1f}")
-    print(f"    {'master':10s} {per_step - total_inside / n2 * 1e6:8.1f}  (uninstrumented loop {per_step:.1f} - FMUs)")
+    exp = r.meta["experiment"]
+    return {"n": exp["n_steps"], "h": exp["step"], "loops": loops, "procs": procs, "wall": min(walls),
+            "inside": inside}
+
+
+def c_host_loop(scenario: Path, fmu: dict, steps: int) -> tuple[float | None, str]:
+    """Microseconds per step of the scenario's FMUs closed in tests/c/host.c (no Python
+    in the loop), or None and why not: every FMU must be native.  The host links all
+    outputs at t_k before any step (Jacobi); sources hold their inputs' start values."""
+    import fmpy
+
+    from orchestrator.api import check_scenario
+    from orchestrator.interface import to_fmu
+
+    w = check_scenario(scenario, fmu=fmu)
+    python = [n for n, cw in w.comps.items() if cw.info.path.parent.name != "native"]
+    if python:
+        return None, f"no native twin for {', '.join(python)}"
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        return None, "no C compiler"
+    with tempfile.TemporaryDirectory(prefix="slfm_bench_") as td:
+        td = Path(td)
+        exe = td / "host"
+        subprocess.run([cc, "-O2", f"-I{Path(fmpy.__file__).parent / 'c-code'}", str(ROOT / "tests" / "c" / "host.c"),
+                        "-o", str(exe), "-ldl"], check=True)
+        lines = []
+        for name, cw in w.comps.items():
+            d = td / name
+            with zipfile.ZipFile(cw.info.path) as zf:
+                zf.extractall(d)
+            lines.append(f"fmu {name} {d} {cw.info.model_identifier} {cw.info.guid}")
+            for v, value, _key in cw.parameters + cw.start:
+                x = to_fmu(v, value)
+                lines.append(f"real {name} {v.vr} {float(x)!r}" if v.type == "Real" else f"int {name} {v.vr} {int(x)}")
+        for name, cw in w.comps.items():
+            for drv in cw.inputs:
+                if drv.src is not None:
+                    src = w.comps[drv.src[0]].info.vars[drv.src[1]]
+                    lines.append(f"link {drv.src[0]} {src.vr} {name} {drv.var.vr}")
+        comp, var = w.record[0]  # one column, as a tool would show one signal
+        lines.append(f"record {comp} {var.vr}")
+
+        def run(n: int) -> float:
+            script = td / "script.txt"
+            script.write_text("\n".join(lines + [f"run {w.scenario.experiment.step!r} {n} {td / 'out.csv'}"]) + "\n")
+            t0 = time.perf_counter()
+            out = subprocess.run([str(exe), str(script)], check=True, capture_output=True, text=True)
+            bad = [ln for ln in out.stdout.splitlines() if ln.startswith("status") and int(ln.split()[-1]) > 1]
+            if bad:
+                raise RuntimeError(f"C host: {bad[0]}")
+            return time.perf_counter() - t0
+
+        # the difference of two runs (each the best of 3) removes process start and model set-up
+        long = 10 * steps
+        best = min(run(long) for _ in range(3)) - min(run(0) for _ in range(3))
+        return best / long * 1e6, f"{len(w.comps)} native FMUs, {long} steps"
+
+
+def _print_split(label: str, res: dict) -> None:
+    n = res["n"]
+    loop = min(res["loops"])
+    print(f"  {label}: microseconds per communication step (best of {len(res['loops'])} instrumented runs):")
+    total = 0.0
+    for name, t in sorted(res["inside"].items(), key=lambda kv: -kv[1]):
+        print(f"    {name:10s} {t / n * 1e6:8.1f}  (set + doStep + get, through the FMI C API)")
+        total += t
+    print(f"    {'FMUs':10s} {total / n * 1e6:8.1f}")
+    print(f"    {'master':10s} {loop / n * 1e6 - total / n * 1e6:8.1f}  (uninstrumented loop {loop / n * 1e6:.1f} - FMUs)")
+
+
+def main() -> int:
+    from orchestrator.native import with_native
+    from orchestrator.scenario import load_scenario
+
+    ap = argparse.ArgumentParser()
+    ap.add_argument("scenario", nargs="?", default=str(ROOT / "scenarios" / "paper_soft.toml"))
+    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--fmu", action="append", default=[], help="comp=path, as for slfm run (a fourth set)")
+    args = ap.parse_args()
+    scenario = Path(args.scenario)
+    sc = load_scenario(scenario)
+    sets = {"python": {}, "native": with_native({}, sc)["fmu"]}
+    if "plant" in sets["native"]:
+        sets["native plant"] = {"plant": sets["native"]["plant"]}
+    if args.fmu:
+        sets["--fmu"] = dict(a.split("=", 1) for a in args.fmu)
+    results = {label: _loop_and_process(scenario, fmu, args.runs) for label, fmu in sets.items()}
+    any_res = next(iter(results.values()))
+    n, h = any_res["n"], any_res["h"]
+    sim_time = n * h
+    print(f"{scenario.name}: {n} steps of {h} s = {sim_time:g} s simulated; best of {args.runs}")
+    print(f"  native set: {', '.join(sorted(sets['native'])) or 'none'} native, "
+          f"{', '.join(sorted(set(sc.components) - set(sets['native']))) or 'none'} Python")
+    print(f"  {'set':14s} {'loop s':>8s} {'x real':>7s} {'us/step':>8s} {'process s':>10s} {'x real':>7s}")
+    for label, res in results.items():
+        loop, proc = min(res["loops"]), min(res["procs"])
+        print(f"  {label:14s} {loop:8.3f} {sim_time / loop:7.1f} {loop / n * 1e6:8.1f} {proc:10.3f} "
+              f"{sim_time / proc:7.1f}")
+    for label, res in results.items():
+        _print_split(label, res)
+    us, what = c_host_loop(scenario, sets["native"], n)
+    print("  the native set in the C host of tests/c/host.c, closed loop: "
+          + (f"{us:.2f} us per step ({what})" if us is not None else f"skipped: {what}"))
     return 0
 
 

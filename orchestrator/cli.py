@@ -54,6 +54,17 @@ def _overrides(args) -> dict:
             "seed": args.seed}
 
 
+def _native(args, scenario, overrides: dict) -> dict:
+    """With --native: every component whose FMU has a native twin uses it (--fmu still wins)."""
+    if not getattr(args, "native", False):
+        return overrides
+    from orchestrator.api import _scenario
+    from orchestrator.native import with_native
+
+    sc = _scenario(scenario, {k: v for k, v in overrides.items() if v})
+    return with_native(overrides, sc)
+
+
 def _load(path: Path):
     """A scenario file, or an SSP archive (``.ssp``) read into a Scenario."""
     if path.suffix.lower() == ".ssp":
@@ -68,7 +79,8 @@ def _cmd_run(args) -> int:
 
     scenario = Path(args.scenario)
     out = Path(args.out) if args.out else Path("results") / scenario.stem
-    result = run_scenario(_load(scenario), _overrides(args), out_dir=out, quiet=args.quiet)
+    src = _load(scenario)
+    result = run_scenario(src, _native(args, src, _overrides(args)), out_dir=out, quiet=args.quiet)
     files = ", ".join(str(f) for f in result.files.values())
     if result.status != "ok":
         print(f"slfm: run failed: {result.error} (results up to the failure in {files})", file=sys.stderr)
@@ -83,7 +95,8 @@ def _cmd_run(args) -> int:
 def _cmd_check(args) -> int:
     from orchestrator.api import check_scenario
 
-    w = check_scenario(_load(Path(args.scenario)), _overrides(args))
+    src = _load(Path(args.scenario))
+    w = check_scenario(src, _native(args, src, _overrides(args)))
     if not args.quiet:
         exp = w.scenario.experiment
         delayed = "all" if exp.ordering == "jacobi" else (", ".join(f"{a} -> {b}" for a, b in w.delayed) or "none")
@@ -96,7 +109,7 @@ def _cmd_check(args) -> int:
 def _cmd_export_ssp(args) -> int:
     from orchestrator.ssp import export_ssp
 
-    path = export_ssp(Path(args.scenario), Path(args.out), _overrides(args))
+    path = export_ssp(Path(args.scenario), Path(args.out), _native(args, Path(args.scenario), _overrides(args)))
     if not args.quiet:
         print(f"{args.scenario} -> {path}")
     return 0
@@ -105,7 +118,7 @@ def _cmd_export_ssp(args) -> int:
 def _cmd_study(args) -> int:
     from orchestrator.analysis.study import main as study
 
-    rc = study(Path(args.out), quiet=args.quiet)
+    rc = study(Path(args.out), quiet=args.quiet, native=args.native)
     return int(rc or 0)
 
 
@@ -123,6 +136,12 @@ def _cmd_sweep(args) -> int:
     base = _overrides(args)
     design, sc = load_design(Path(args.sweep), grid=args.grid, vary=args.vary, samples=args.samples,
                              seed=args.sweep_seed, metrics=args.metrics, base_overrides=base)
+    if args.native:  # the twins become --fmu overrides of every run (and of --reproduce's command)
+        from orchestrator.native import with_native
+
+        base = with_native(base, sc)
+        design, sc = load_design(Path(args.sweep), grid=args.grid, vary=args.vary, samples=args.samples,
+                                 seed=args.sweep_seed, metrics=args.metrics, base_overrides=base)
     stem = Path(args.sweep).stem
     out = Path(args.out) if args.out else Path("results") / "sweeps" / stem
     if args.dry_run or args.reproduce is not None:
@@ -186,6 +205,7 @@ def build_parser() -> argparse.ArgumentParser:
     st = sub.add_parser("study", help="run the study (orchestrator/analysis/study.py) and write its results")
     st.add_argument("--out", default=str(ROOT / "results" / "study"))
     st.add_argument("--quiet", action="store_true")
+    st.add_argument("--native", action="store_true", help="use the native (C) twin of every component whose FMU has one, fmus/native/<Model>.fmu beside fmus/<Model>.fmu (docs/native.md); --fmu still picks a component's FMU")
     st.set_defaults(func=_cmd_study)
     for name, func, help_ in (("run", _cmd_run, "run a scenario file (or an .ssp) and write results/<scenario>/"),
                               ("check", _cmd_check, "validate a scenario and the FMU interfaces, without stepping"),
@@ -197,6 +217,7 @@ def build_parser() -> argparse.ArgumentParser:
         if name == "export-ssp":
             r.add_argument("out", help="the .ssp file to write")
         r.add_argument("--fmu", action="append", metavar="COMP=PATH", help="replace a component's FMU")
+        r.add_argument("--native", action="store_true", help="use the native (C) twin of every component whose FMU has one, fmus/native/<Model>.fmu beside fmus/<Model>.fmu (docs/native.md); --fmu still picks a component's FMU")
         r.add_argument("--map", action="append", metavar="COMP=MAP.toml",
                        help="name/unit map of a component (the body of [components.<comp>.map])")
         r.add_argument("--param", action="append", metavar="COMP.VAR=VALUE", help="set a parameter")
@@ -229,6 +250,7 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--reproduce", type=int, metavar="I", help="print the slfm run command that repeats run I")
     sw.add_argument("--run", action="store_true", help="with --reproduce: also run it, into <out>/reproduced/")
     sw.add_argument("--fmu", action="append", metavar="COMP=PATH", help="replace a component's FMU in every run")
+    sw.add_argument("--native", action="store_true", help="use the native (C) twin of every component whose FMU has one, fmus/native/<Model>.fmu beside fmus/<Model>.fmu (docs/native.md); --fmu still picks a component's FMU")
     sw.add_argument("--map", action="append", metavar="COMP=MAP.toml", help="name/unit map of a component")
     sw.add_argument("--param", action="append", metavar="COMP.VAR=VALUE", help="set a parameter in every run")
     sw.add_argument("--start", action="append", metavar="COMP.VAR=VALUE", help="set a start value in every run")

@@ -208,16 +208,20 @@ def _contacts(data: np.ndarray, K_d: float, gamma: float, p: Physical) -> list[d
     return out
 
 
+_NATIVE = [False]  # main(native=...) for every run of the study
+
+
 def _run(scenario: str, param: dict | None = None, ideal: bool = False, label: str = "",
          K_d: float | None = None, p_plant: Physical = NOMINAL, quiet: bool = True) -> RunMetrics:
     """One closed-loop run, reduced to its metrics (cached by scenario, overrides and variant)."""
     from orchestrator.api import ScenarioError, load_scenario, run_scenario
+    from orchestrator.native import native_fmus
 
     from .variants import with_ideal_force
 
     param = dict(param or {})
     # overrides equal to the components' defaults do not change the run: one cache entry for both
-    key = (scenario, tuple(sorted((k, v) for k, v in param.items() if DEFAULTS.get(k) != v)), ideal)
+    key = (scenario, tuple(sorted((k, v) for k, v in param.items() if DEFAULTS.get(k) != v)), ideal, _NATIVE[0])
     if key in _CACHE:
         m = _CACHE[key]
         return RunMetrics(**{**m.__dict__, "label": label or m.label})
@@ -227,7 +231,7 @@ def _run(scenario: str, param: dict | None = None, ideal: bool = False, label: s
         sc = with_ideal_force(sc)
     t0 = time.perf_counter()
     try:
-        r = run_scenario(sc, param=param, quiet=quiet)
+        r = run_scenario(sc, param=param, quiet=quiet, fmu=native_fmus(sc) if _NATIVE[0] else None)
     except ScenarioError as exc:   # e.g. a parameter an FMU refuses at set-up
         m = RunMetrics(label, "refused", str(exc).strip().splitlines()[-1], 0.0, time.perf_counter() - t0)
         _CACHE[key] = m
@@ -674,8 +678,10 @@ NOTE_ESTIMATORS = (
 )
 
 
-def main(out_dir: Path | None = None, quiet: bool = True) -> int:
+def main(out_dir: Path | None = None, quiet: bool = True, native: bool = False) -> int:
+    """``native``: every run on the native twins of the FMUs (orchestrator/native.py)."""
     out_dir = Path(out_dir) if out_dir is not None else ROOT / "results" / "study"
+    _NATIVE[0] = bool(native)
     t0 = time.perf_counter()
     text_g = gamma_study(out_dir, quiet=quiet)
     print(text_g)

@@ -1,0 +1,36 @@
+"""The native set: run a scenario with the C twin of every component's FMU that has one.
+
+An FMU's native twin is the file of the same name in a ``native/`` directory
+beside it: ``make fmus`` builds ``fmus/<Model>.fmu`` (Python) and
+``fmus/native/<Model>.fmu`` (C, docs/native.md).  A component whose FMU has no
+twin keeps it, and so does one whose FMU the caller chose explicitly (``--fmu``):
+mixed sets stay possible.
+"""
+from __future__ import annotations
+
+from collections.abc import Iterable
+from pathlib import Path
+
+from .scenario import Scenario
+
+
+def native_twin(fmu: Path) -> Path | None:
+    twin = Path(fmu).parent / "native" / Path(fmu).name
+    return twin if twin.is_file() and twin.resolve() != Path(fmu).resolve() else None
+
+
+def native_fmus(sc: Scenario, keep: Iterable[str] = ()) -> dict[str, str]:
+    """``{component: twin path}`` for every component of ``sc`` but those in ``keep``."""
+    keep = set(keep)
+    out = {}
+    for name, comp in sc.components.items():
+        twin = native_twin(comp.fmu) if name not in keep else None
+        if twin is not None:
+            out[name] = str(twin.resolve())
+    return out
+
+
+def with_native(overrides: dict, sc: Scenario) -> dict:
+    """``overrides`` with ``fmu`` extended by the native twins; its own ``fmu`` entries win."""
+    given = dict(overrides.get("fmu") or {})
+    return {**overrides, "fmu": {**native_fmus(sc, keep=given), **given}}
