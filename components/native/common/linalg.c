@@ -48,6 +48,16 @@ void linalg_matmul(int n, const double *a, const double *b, double *c)
         }
 }
 
+void linalg_matmul_fused(int n, const double *a, const double *b, double *c)
+{
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++) {
+            double s = 0.0;
+            for (int k = 0; k < n; k++) s = fma(a[i * n + k], b[k * n + j], s);
+            c[i * n + j] = s;
+        }
+}
+
 int linalg_expm(int n, const double *a, double *out)
 {
     enum { MAXE = LINALG_MAX_N };
@@ -118,14 +128,14 @@ int linalg_expm_taylor(int n, const double *a, double *out)
     for (int i = 0; i < n; i++)
         for (int j = 0; j < n; j++) term[i * n + j] = sum[i * n + j] = i == j ? 1.0 : 0.0;
     for (int k = 1; k <= 18; k++) {
-        linalg_matmul(n, term, A, next);
+        linalg_matmul_fused(n, term, A, next);
         for (int i = 0; i < n * n; i++) {
             term[i] = next[i] / k;
             sum[i] = sum[i] + term[i];
         }
     }
     for (int s = 0; s < sq; s++) {
-        linalg_matmul(n, sum, sum, next);
+        linalg_matmul_fused(n, sum, sum, next);
         memcpy(sum, next, sizeof(double) * (size_t)(n * n));
     }
     memcpy(out, sum, sizeof(double) * (size_t)(n * n));

@@ -12,13 +12,19 @@ int linalg_solve(int n, double *a, double *b, int nrhs);
 /* c = a b */
 void linalg_matmul(int n, const double *a, const double *b, double *c);
 
+/* c = a b in the order numpy.dot rounds it with OpenBLAS's x86-64 FMA
+ * kernels: one fused multiply-add chain per entry, in k's order (fma() is
+ * exact, so the result is the same on every machine) */
+void linalg_matmul_fused(int n, const double *a, const double *b, double *c);
+
 /* exp(a) by scaling and squaring with the degree-13 Pade approximant
  * (Higham 2005): the plant's.  -1 if n is too large or a not finite. */
 int linalg_expm(int n, const double *a, double *out);
 
 /* exp(a) as components/linalg.py expm_taylor computes it (scaling to a row-sum
- * norm <= 1/4, 18 Taylor terms, squaring): for blocks whose Python model uses
- * that one.  -1 if n is too large or a not finite. */
+ * norm <= 1/4, 18 Taylor terms, squaring), its products as numpy's
+ * (linalg_matmul_fused): for blocks whose Python model uses that one.  -1 if
+ * n is too large or a not finite. */
 int linalg_expm_taylor(int n, const double *a, double *out);
 
 #endif
