@@ -48,16 +48,6 @@ void linalg_matmul(int n, const double *a, const double *b, double *c)
         }
 }
 
-void linalg_matmul_fused(int n, const double *a, const double *b, double *c)
-{
-    for (int i = 0; i < n; i++)
-        for (int j = 0; j < n; j++) {
-            double s = 0.0;
-            for (int k = 0; k < n; k++) s = fma(a[i * n + k], b[k * n + j], s);
-            c[i * n + j] = s;
-        }
-}
-
 int linalg_expm(int n, const double *a, double *out)
 {
     enum { MAXE = LINALG_MAX_N };

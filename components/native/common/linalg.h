@@ -3,6 +3,14 @@
 #ifndef SLFM_LINALG_H
 #define SLFM_LINALG_H
 
+#include <math.h>
+
+#if defined(__GNUC__)
+#define LINALG_INLINE static inline __attribute__((always_inline))
+#else
+#define LINALG_INLINE static inline
+#endif
+
 #define LINALG_MAX_N 13 /* the plant's augmented [A b; 0 0] with 5 modes */
 
 /* a x = b in place (b becomes x, n x nrhs) by Gaussian elimination with
@@ -14,8 +22,17 @@ void linalg_matmul(int n, const double *a, const double *b, double *c);
 
 /* c = a b in the order numpy.dot rounds it with OpenBLAS's x86-64 FMA
  * kernels: one fused multiply-add chain per entry, in k's order (fma() is
- * exact, so the result is the same on every machine) */
-void linalg_matmul_fused(int n, const double *a, const double *b, double *c);
+ * exact, so the result is the same on every machine).  Inline, so that a
+ * caller compiled for FMA hardware gets the instruction, not a libm call. */
+LINALG_INLINE void linalg_matmul_fused(int n, const double *a, const double *b, double *c)
+{
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++) {
+            double s = 0.0;
+            for (int k = 0; k < n; k++) s = fma(a[i * n + k], b[k * n + j], s);
+            c[i * n + j] = s;
+        }
+}
 
 /* exp(a) by scaling and squaring with the degree-13 Pade approximant
  * (Higham 2005): the plant's.  -1 if n is too large or a not finite. */

@@ -68,6 +68,17 @@
 
 static const double FRICTION_SLOPES[OB_N_SLOPES] = OB_FRICTION_SLOPES;
 
+/* The step runs some 800 fused multiply-adds.  As libm calls they cost ten
+ * times the step's other work, so where GCC or clang can compile a copy for
+ * FMA hardware the step is built twice, with the same source and the same
+ * bits (fma() is exact either way), and the copy is chosen at run time. */
+#if defined(__GNUC__) && (defined(__x86_64__) || defined(__i386__))
+#define OB_FMA_COPY 1
+#define OB_HOT static inline __attribute__((always_inline))
+#else
+#define OB_HOT static
+#endif
+
 /* ---- onemode.one_mode and model.corrected_model ---- */
 int ob_corrected_model(const Physical *p, int static_correction, double z[13], double *omega1, double *scale)
 {
@@ -113,7 +124,7 @@ int ob_corrected_model(const Physical *p, int static_correction, double z[13], d
 
 /* E @ g for a 5 x 5 E, as numpy's matrix-vector product (OpenBLAS dgemv_t):
  * the first four products summed pairwise by lanes, the fifth fused in */
-static double row_dot5(const double *a, const double *x)
+OB_HOT double row_dot5(const double *a, const double *x)
 {
     double p0 = a[0] * x[0], p1 = a[1] * x[1], p2 = a[2] * x[2], p3 = a[3] * x[3];
     return fma(a[4], x[4], (p0 + p2) + (p1 + p3));
@@ -123,7 +134,7 @@ static double row_dot5(const double *a, const double *x)
  * (OpenBLAS dgemv_n): outputs in groups of four rows take the columns four at
  * a time (the second product rounded, the first fused onto it, the next two
  * fused in), the last two outputs one fused chain */
-static void vecmat_16x30(const double *w, const double T[16][OB_DIM + OB_DIM * OB_DIM], double *r)
+OB_HOT void vecmat_16x30(const double *w, const double T[16][OB_DIM + OB_DIM * OB_DIM], double *r)
 {
     enum { M = OB_DIM + OB_DIM * OB_DIM, M4 = M & ~3 };
     for (int j = 0; j < M4; j++) {
@@ -194,7 +205,7 @@ static int lawson_init(ObLawson *s, const ObModel *m, double c, double h)
 }
 
 /* _Lawson.__call__: (v+, F) from v */
-static void lawson_step(const ObLawson *s, const double *v, double u, double *v_next, double F[OB_DIM][OB_DIM])
+OB_HOT void lawson_step(const ObLawson *s, const double *v, double u, double *v_next, double F[OB_DIM][OB_DIM])
 {
     double lam = s->lam, cl = s->cl, h = s->h;
     double v0 = v[0], v1 = v[1], v2 = v[2], v3 = v[3], v4 = v[4];
@@ -272,7 +283,7 @@ static const ObPlan *plan_for(ObModel *m, double h)
 
 /* the share nearest sech^2(lambda_v theta'): bisect_left over the negated
  * midpoints of the decreasing FRICTION_SLOPES */
-static int slope_index(const ObModel *m, double dtheta)
+OB_HOT int slope_index(const ObModel *m, double dtheta)
 {
     if (!m->has_friction) return OB_N_SLOPES - 1;
     double t = tanh(m->lam * dtheta), x = t * t - 1.0;
@@ -283,7 +294,7 @@ static int slope_index(const ObModel *m, double dtheta)
 }
 
 /* ---- ObserverModel._propagate ---- */
-static void propagate(const ObModel *m, const ObPlan *pl, const double *v0, double u, double *x,
+OB_HOT void propagate(const ObModel *m, const ObPlan *pl, const double *v0, double u, double *x,
                       double F[OB_DIM][OB_DIM])
 {
     double v[OB_DIM], Fs[OB_DIM][OB_DIM], prod[OB_DIM][OB_DIM];
@@ -309,7 +320,7 @@ int ob_transition(ObModel *m, const double *v, double u, double h, double *v_nex
 }
 
 /* ---- ObserverModel._fast_predict_update: filterpy's predict() then update(z, H) ---- */
-static int predict_update(ObModel *m, const ObPlan *pl, double u, double z0, double z1)
+OB_HOT int predict_update(ObModel *m, const ObPlan *pl, double u, double z0, double z1)
 {
     ObState *s = &m->s;
     double v[OB_DIM], F[OB_DIM][OB_DIM], FP[OB_DIM][OB_DIM], P[OB_DIM][OB_DIM];
@@ -347,7 +358,7 @@ static int predict_update(ObModel *m, const ObPlan *pl, double u, double z0, dou
 }
 
 /* ---- ObserverModel._environment ---- */
-static int environment(ObModel *m, double h)
+OB_HOT int environment(ObModel *m, double h)
 {
     ObState *s = &m->s;
     const double *x = s->x;
@@ -463,6 +474,10 @@ int ob_init(ObModel *m, const ObParams *prm, char *why, size_t why_len)
     if (check(prm, why, why_len) != 0) return -1;
     m->prm = *prm;
     m->l = prm->p.l;
+#ifdef OB_FMA_COPY
+    __builtin_cpu_init();
+    m->fma_hardware = __builtin_cpu_supports("fma") ? 1 : 0;
+#endif
     double mu = prm->p.m_p / (prm->p.rho_A * prm->p.l);
     if (!(mu >= 0 && isfinite(mu))) {
         char r[64];
@@ -504,6 +519,33 @@ int ob_init(ObModel *m, const ObParams *prm, char *why, size_t why_len)
     return 0;
 }
 
+/* ---- ObserverModel.step ---- */
+OB_HOT int step_body(ObModel *m, const ObPlan *pl, double h, double u, double z0, double z1)
+{
+    return predict_update(m, pl, u, z0, z1) != 0 || environment(m, h) != 0 ? -1 : 0;
+}
+
+static int step_plain(ObModel *m, const ObPlan *pl, double h, double u, double z0, double z1)
+{
+    return step_body(m, pl, h, u, z0, z1);
+}
+
+#ifdef OB_FMA_COPY
+__attribute__((target("fma"))) static int step_fma(ObModel *m, const ObPlan *pl, double h, double u, double z0,
+                                                   double z1)
+{
+    return step_body(m, pl, h, u, z0, z1);
+}
+#endif
+
+static int advance(ObModel *m, const ObPlan *pl, double h, double u, double z0, double z1)
+{
+#ifdef OB_FMA_COPY
+    if (m->fma_hardware) return step_fma(m, pl, h, u, z0, z1);
+#endif
+    return step_plain(m, pl, h, u, z0, z1);
+}
+
 int ob_step(ObModel *m, double h, double u, double theta_meas, double alpha_meas, char *why, size_t why_len)
 {
     char r[64];
@@ -517,7 +559,7 @@ int ob_step(ObModel *m, double h, double u, double theta_meas, double alpha_meas
         snprintf(why, why_len, "cannot convert float infinity to integer");
         return -1;
     }
-    if (predict_update(m, pl, u, theta_meas, alpha_meas) != 0 || environment(m, h) != 0) {
+    if (advance(m, pl, h, u, theta_meas, alpha_meas) != 0) {
         snprintf(why, why_len, "float division by zero");
         return -1;
     }

@@ -60,6 +60,7 @@ typedef struct {
     double rls_P0[3];
     ObPlan plans[OB_PLANS];
     int n_plans, next_plan;
+    int fma_hardware; /* the step's copy compiled for FMA instructions runs (model.c) */
     ObState s;
 } ObModel;
 
