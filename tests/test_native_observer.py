@@ -168,18 +168,16 @@ class _State(ctypes.Structure):
                 ("y_on", ctypes.c_double), ("rls_theta", ctypes.c_double * 2), ("rls_P", ctypes.c_double * 3)]
 
 
-@pytest.fixture(scope="module")
-def model_lib(tmp_path_factory):
+def _compile_model(directory: Path, *flags: str):
     """components/native/observer/model.c and common/, compiled as a plain library."""
     cc = shutil.which("cc") or shutil.which("gcc")
     if cc is None:
         pytest.skip("no C compiler")
-    d = tmp_path_factory.mktemp("observer")
-    (d / "config.h").write_text(native_config_header("observer"))
-    so = d / "observer.so"
+    (directory / "config.h").write_text(native_config_header("observer"))
+    so = directory / "observer.so"
     sources = [str(f) for f in native_source_files("observer") if f.suffix == ".c" and f.parent.name != "fmi2"
                and f.name != "fmu.c"]
-    r = subprocess.run([cc, "-shared", "-fPIC", "-O2", "-std=c99", "-ffp-contract=off", f"-I{d}",
+    r = subprocess.run([cc, "-shared", "-fPIC", "-O2", "-std=c99", "-ffp-contract=off", *flags, f"-I{directory}",
                         f"-I{NATIVE_DIR / 'common'}", *sources, "-o", str(so), "-lm"],
                        capture_output=True, text=True, check=False)
     assert r.returncode == 0, r.stderr
@@ -189,6 +187,11 @@ def model_lib(tmp_path_factory):
     lib.ob_state.argtypes = [ctypes.c_void_p]
     lib.ob_step.argtypes = [ctypes.c_void_p, *[ctypes.c_double] * 4, ctypes.c_char_p, ctypes.c_size_t]
     return lib
+
+
+@pytest.fixture(scope="module")
+def model_lib(tmp_path_factory):
+    return _compile_model(tmp_path_factory.mktemp("observer"))
 
 
 class CObserver:
@@ -271,6 +274,20 @@ def test_same_model_gives_the_same_bits(model_lib, recorded, scenario, est, stri
     assert py.contact or py.K_e_hat > 1.0
     core = _openblas_core()
     assert err == 0.0 if core in EXACT_CORES else err <= 1e-12, (core, err)
+
+
+def test_portable_step_gives_the_same_bits(model_lib, recorded, tmp_path):
+    """The step's copy for FMA hardware and the portable one (libm's fma) agree bit for bit."""
+    plain = _compile_model(tmp_path, "-DOB_NO_FMA_COPY")
+    rec = recorded["paper_stiff"]
+    a, b = (CObserver(lib, Physical(), env_estimator=1) for lib in (model_lib, plain))
+    contact = 0
+    for k in range(1, 8001):
+        for c in (a, b):
+            c.step(H, rec["u"][k], rec["theta_meas"][k], rec["alpha_meas"][k])
+        assert a.outputs() == b.outputs()
+        contact += a.s.contact
+    assert contact > 1000 and a.s.K_e_hat > 1.0
 
 
 def test_one_mode_model_matches_onemode_py(model_lib):

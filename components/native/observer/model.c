@@ -71,8 +71,9 @@ static const double FRICTION_SLOPES[OB_N_SLOPES] = OB_FRICTION_SLOPES;
 /* The step runs some 800 fused multiply-adds.  As libm calls they cost ten
  * times the step's other work, so where GCC or clang can compile a copy for
  * FMA hardware the step is built twice, with the same source and the same
- * bits (fma() is exact either way), and the copy is chosen at run time. */
-#if defined(__GNUC__) && (defined(__x86_64__) || defined(__i386__))
+ * bits (fma() is exact either way), and the copy is chosen at run time.
+ * -DOB_NO_FMA_COPY builds the portable step alone. */
+#if defined(__GNUC__) && (defined(__x86_64__) || defined(__i386__)) && !defined(OB_NO_FMA_COPY)
 #define OB_FMA_COPY 1
 #define OB_HOT static inline __attribute__((always_inline))
 #else
