@@ -118,14 +118,14 @@ int linalg_expm_taylor(int n, const double *a, double *out)
     for (int i = 0; i < n; i++)
         for (int j = 0; j < n; j++) term[i * n + j] = sum[i * n + j] = i == j ? 1.0 : 0.0;
     for (int k = 1; k <= 18; k++) {
-        linalg_matmul(n, term, A, next);
+        linalg_matmul_fused(n, term, A, next);
         for (int i = 0; i < n * n; i++) {
             term[i] = next[i] / k;
             sum[i] = sum[i] + term[i];
         }
     }
     for (int s = 0; s < sq; s++) {
-        linalg_matmul(n, sum, sum, next);
+        linalg_matmul_fused(n, sum, sum, next);
         memcpy(sum, next, sizeof(double) * (size_t)(n * n));
     }
     memcpy(out, sum, sizeof(double) * (size_t)(n * n));
