@@ -24,7 +24,7 @@ from fmpy.validation import validate_fmu
 from fmu_driver import FmuDriver
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from native_support import native_fmu
+from native_support import native_fmu, recorded_inputs
 
 from components.onemode import OneMode
 from components.params import PHYSICAL, Physical
@@ -34,7 +34,7 @@ H = 1e-3
 INPUTS = ("y_r", "dy_r", "ddy_r", "theta", "dtheta", "alpha", "dalpha", "f_e")
 SCENARIOS = ("paper_soft", "paper_stiff")
 TOL = 1e-10
-# With the adaptation on, the two FMUs part by up to 4e-9 on paper_soft (d_hat,
+# With the adaptation on, the two FMUs part by up to 3.4e-9 on paper_soft (d_hat,
 # K_f1) because their one-mode models differ in the last bits (see the module
 # doc); one ulp in K_cl alone moves the Python law's d_hat by 5e-10.
 TOL_ADAPTING = 2e-8
@@ -52,23 +52,18 @@ def native():
 
 @pytest.fixture(scope="module")
 def recorded():
-    """TTARC's inputs and parameters in the all-Python paper_soft and paper_stiff runs."""
-    from orchestrator.api import run_scenario
-    from orchestrator.scenario import Record, load_scenario
-
+    """TTARC's inputs (rows: before initialisation, then before each step) and
+    parameters in the all-Python paper_soft and paper_stiff runs."""
     out = {}
     for name in SCENARIOS:
-        sc = load_scenario(ROOT / "scenarios" / f"{name}.toml")
-        sc.record = Record([("ttarc", n) for n in INPUTS], 1, "record")
-        r = run_scenario(sc)
-        assert r.status == "ok", r.error
-        out[name] = (np.column_stack([r.data[f"ttarc.{n}"] for n in INPUTS]),
-                     dict(r.meta["components"]["ttarc"]["parameters_set"]))
+        rec = recorded_inputs(name, "ttarc")
+        out[name] = (np.column_stack([rec.inputs[n] for n in INPUTS]), rec.params)
     return out
 
 
 def run(path, params: dict, inputs: np.ndarray):
-    """Every output at t = 0 and after each step, the inputs of row k set before step k."""
+    """Every output at t = 0 and after each step; inputs row 0 before
+    initialisation, row k + 1 before the step from t_k."""
     d = FmuDriver(path, "cmp")
     try:
         d.set(**params)
@@ -81,7 +76,7 @@ def run(path, params: dict, inputs: np.ndarray):
         f.setReal(in_vr, inputs[0].tolist())
         d.initialize()
         rows = [f.getReal(real_vr) + f.getInteger(int_vr)]
-        for k, x in enumerate(inputs.tolist()):
+        for k, x in enumerate(inputs[1:].tolist()):
             f.setReal(in_vr, x)
             f.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
             rows.append(f.getReal(real_vr) + f.getInteger(int_vr))
@@ -174,7 +169,7 @@ def python_law_with(one_mode: OneMode, params: dict, inputs: np.ndarray, monkeyp
         setattr(f, name, float(x))
     f.setup()
     rows = [[getattr(f, n) for n in names]]
-    for k, x in enumerate(inputs.tolist()):
+    for k, x in enumerate(inputs[1:].tolist()):
         for name, v in zip(INPUTS, x):
             setattr(f, name, v)
         f.step(k * H, H)
