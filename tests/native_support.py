@@ -94,11 +94,15 @@ class Recorded:
 
 
 @functools.lru_cache(maxsize=None)
-def _recorded_run(scenario: str):
-    """The all-Python run of scenarios/<scenario>.toml, recording every input and output."""
+def run_set(scenario: str, native: bool = False, param: tuple = ()):
+    """scenarios/<scenario>.toml on the Python set or (``native``) the native set
+    (orchestrator/native.py), with ``param`` ((ref, value), ...) overrides, recording
+    every input and output of every component; cached for the session."""
     from orchestrator.api import run_scenario
+    from orchestrator.native import native_fmus
     from orchestrator.scenario import Record, load_scenario
 
+    fmu_file("FlexibleLinkPlant")  # every FMU, built if stale
     sc = load_scenario(SCENARIOS / f"{scenario}.toml")
     pats = []
     for name, comp in sc.components.items():
@@ -106,10 +110,13 @@ def _recorded_run(scenario: str):
         pats += [(name, v.name) for v in md.modelVariables if v.causality in ("input", "output")]
     sc = copy.deepcopy(sc)
     sc.record = Record(pats, 1, "record")
-    fmu_file("FlexibleLinkPlant")  # the Python FMUs, built if stale
-    result = run_scenario(sc)
+    result = run_scenario(sc, fmu=native_fmus(sc) if native else None, param=dict(param) or None)
     assert result.status == "ok", result.error
     return result
+
+
+def _recorded_run(scenario: str):
+    return run_set(scenario)
 
 
 def recorded_inputs(scenario: str, component: str) -> Recorded:

@@ -13,9 +13,9 @@ from fmu_driver import init_refused_log
 from native_support import drive, native_fmu, native_models, recorded_inputs
 
 TOL = 1e-10
-# component of the paper scenarios -> model, for every block with a native twin but the
-# plant (tests/test_native_plant.py compares it on its own inputs)
-PAPER_COMPONENTS = {"traj": "Trajectory", "imp": "Impedance", "ttarc": "TTARC", "obs": "ForceObserver"}
+# component of the paper scenarios -> model; the plant, TTARC and the observer have
+# their own files (tests/test_native_plant.py, test_native_ttarc.py, test_native_observer.py)
+PAPER_COMPONENTS = {"traj": "Trajectory", "imp": "Impedance"}
 CASES = [(sc, comp) for sc in ("paper_soft", "paper_stiff") for comp, model in PAPER_COMPONENTS.items()
          if model in native_models()]
 
