@@ -191,7 +191,10 @@ def _cmd_info(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="slfm", description="SLFM compliance control as FMI 2.0 co-simulation")
+    ap = argparse.ArgumentParser(
+        prog="slfm", description="SLFM compliance control as FMI 2.0 co-simulation",
+        epilog="run, check, export-ssp, sweep and study take --native: every component whose FMU has a native "
+               "(C) twin in fmus/native/ uses it (docs/native.md); --fmu COMP=PATH still picks one component's FMU.")
     sub = ap.add_subparsers(dest="command", required=True)
     b = sub.add_parser("build", help="build every component's FMU into fmus/")
     b.add_argument("model", nargs="*", help="models to build (default: all)")

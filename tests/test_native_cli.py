@@ -62,7 +62,7 @@ def test_check_and_sweep_take_native():
     assert "native" not in r.stdout
 
 
-@pytest.mark.parametrize("command", ["run", "check", "export-ssp", "sweep", "study"])
+@pytest.mark.parametrize("command", ["run", "check", "export-ssp", "sweep", "study", None])
 def test_native_is_documented_in_help(command):
-    r = slfm(command, "--help")
+    r = slfm(*([command] if command else []), "--help")
     assert r.returncode == 0 and "--native" in r.stdout and "fmus/native" in r.stdout

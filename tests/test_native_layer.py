@@ -384,3 +384,21 @@ def test_foreign_truncated_or_altered_state_is_refused(model, make):
         # the instance is as it was: not latched, and on the same trajectory
         assert bytes(a.fmu.serializeFMUState(a.fmu.getFMUState())) == blob, what
     assert np.array_equal(_run(a, 20, 20), _run(reference, 20, 20))
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_a_state_object_of_another_fmu_is_refused(model, make):
+    others = [m for m in MODELS if m != model]
+    if not others:
+        pytest.skip("one native FMU only")
+    a, b = make(model), make(others[0])
+    a.init()
+    b.init()
+    foreign = b.fmu.getFMUState()
+    with pytest.raises(FMICallException):
+        a.fmu.setFMUState(foreign)
+    assert "not an FMU state of this FMU" in a.text()
+    with pytest.raises(FMICallException):
+        a.fmu.serializeFMUState(foreign)
+    a.step(0)  # refused, not latched
+    b.fmu.freeFMUState(foreign)

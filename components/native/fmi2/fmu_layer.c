@@ -44,8 +44,12 @@ typedef struct {
     double start_time, last_time;
 } Instance;
 
-/* an fmi2FMUstate: the variables and a copy of the block's state bytes */
+/* an fmi2FMUstate: the variables and a copy of the block's state bytes; tag is
+ * &SNAPSHOT_TAG of this library, so that a state of another FMU is refused */
+static const char SNAPSHOT_TAG = 0;
+
 typedef struct {
+    const void *tag;
     Vars v;
     size_t state_size;
     unsigned char state[];
@@ -89,6 +93,13 @@ static fmi2Status report(Instance *in, fmi2Status st, const char *where, const c
     if (st >= fmi2Error) in->v.failed = 1;
     log_message(in, st, "%s '%s' %s: %s", MODEL_IDENTIFIER, in->name ? in->name : "", where, why);
     return st;
+}
+
+/* a refused FMU state or its bytes: logged, fmi2Error, the instance as it was (not latched) */
+static fmi2Status refuse_state(Instance *in, const char *call, const char *why)
+{
+    log_message(in, fmi2Error, "%s '%s' in %s: %s", MODEL_IDENTIFIER, in->name ? in->name : "", call, why);
+    return fmi2Error;
 }
 
 static fmi2Status from_block(Instance *in, BlockStatus bs, const char *where, const char *why)
@@ -401,6 +412,7 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state)
     const void *bytes = block_state(IN->model, &size);
     Snapshot *s = realloc(*state, sizeof *s + size); /* FMI: a given state is reused */
     if (!s) return report(IN, fmi2Error, "in fmi2GetFMUstate", "out of memory");
+    s->tag = &SNAPSHOT_TAG;
     s->v = IN->v;
     s->state_size = size;
     memcpy(s->state, bytes, size);
@@ -411,11 +423,12 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state)
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state)
 {
     NEED_INSTANCE(c);
-    if (!state) return report(IN, fmi2Error, "in fmi2SetFMUstate", "NULL state");
+    if (!state) return refuse_state(IN, "fmi2SetFMUstate", "NULL state");
     const Snapshot *s = state;
+    if (s->tag != &SNAPSHOT_TAG) return refuse_state(IN, "fmi2SetFMUstate", "not an FMU state of this FMU");
     size_t size = 0;
     void *bytes = block_state(IN->model, &size);
-    if (s->state_size != size) return report(IN, fmi2Error, "in fmi2SetFMUstate", "state of another model");
+    if (s->state_size != size) return refuse_state(IN, "fmi2SetFMUstate", "state of another model");
     int had_model = IN->v.have_model;
     IN->v = s->v;
     /* what block_setup derived from the parameters stays: like the Python
@@ -441,7 +454,9 @@ static size_t payload_size(size_t state_size) { return 16 + 12 * (size_t)NV + st
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size)
 {
     NEED_INSTANCE(c);
-    if (!state || !size) return report(IN, fmi2Error, "in fmi2SerializedFMUstateSize", "NULL argument");
+    if (!state || !size) return refuse_state(IN, "fmi2SerializedFMUstateSize", "NULL argument");
+    if (((const Snapshot *)state)->tag != &SNAPSHOT_TAG)
+        return refuse_state(IN, "fmi2SerializedFMUstateSize", "not an FMU state of this FMU");
     *size = sf_size(payload_size(((const Snapshot *)state)->state_size));
     return fmi2OK;
 }
@@ -449,11 +464,12 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size)
 {
     NEED_INSTANCE(c);
-    if (!state || !bytes) return report(IN, fmi2Error, "in fmi2SerializeFMUstate", "NULL argument");
+    if (!state || !bytes) return refuse_state(IN, "fmi2SerializeFMUstate", "NULL argument");
     const Snapshot *s = state;
+    if (s->tag != &SNAPSHOT_TAG) return refuse_state(IN, "fmi2SerializeFMUstate", "not an FMU state of this FMU");
     size_t n = payload_size(s->state_size);
     if (size < sf_size(n))
-        return report(IN, fmi2Error, "in fmi2SerializeFMUstate", "buffer smaller than fmi2SerializedFMUstateSize");
+        return refuse_state(IN, "fmi2SerializeFMUstate", "buffer smaller than fmi2SerializedFMUstateSize");
     unsigned char *p = (unsigned char *)bytes + SF_HEADER;
     sf_put_u32(p, (uint32_t)s->v.failed);
     sf_put_u32(p + 4, (uint32_t)s->v.have_model);
@@ -493,11 +509,12 @@ static int unpack(const unsigned char *p, size_t n, Snapshot *s, char *why, size
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *state)
 {
     NEED_INSTANCE(c);
-    if (!bytes || !state) return report(IN, fmi2Error, "in fmi2DeSerializeFMUstate", "NULL argument");
+    if (!bytes || !state) return refuse_state(IN, "fmi2DeSerializeFMUstate", "NULL argument");
     size_t state_size = 0;
     block_state(IN->model, &state_size);
     Snapshot *s = calloc(1, sizeof *s + state_size);
-    if (!s) return report(IN, fmi2Error, "in fmi2DeSerializeFMUstate", "out of memory");
+    if (!s) return refuse_state(IN, "fmi2DeSerializeFMUstate", "out of memory");
+    s->tag = &SNAPSHOT_TAG;
     s->state_size = state_size;
     char why[256] = "";
     const unsigned char *payload;
@@ -506,8 +523,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size
         unpack(payload, n, s, why, sizeof why) != 0) {
         free(s);
         /* refused bytes are no fault of the instance: it stays as it was, not latched */
-        log_message(IN, fmi2Error, "%s '%s' in fmi2DeSerializeFMUstate: %s", MODEL_IDENTIFIER, IN->name, why);
-        return fmi2Error;
+        return refuse_state(IN, "fmi2DeSerializeFMUstate", why);
     }
     free(*state); /* FMI: a given state is replaced */
     *state = s;
