@@ -116,6 +116,25 @@ def refused(call, *args):
     return info.value.status
 
 
+# -- the interface -------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("model", MODELS)
+def test_same_variables_as_the_python_fmu(model):
+    """vars.h and the modelDescription come from the Python facade: every attribute matches."""
+    from conftest import fmu_file
+
+    py, na = read_model_description(str(fmu_file(model))), read_model_description(str(native_fmu(model)))
+
+    def key(v):
+        return (v.name, v.valueReference, v.type, v.causality, v.variability, v.initial, v.start, v.unit,
+                v.description)
+
+    assert [key(v) for v in na.modelVariables] == [key(v) for v in py.modelVariables]
+    assert [u.name for u in na.unitDefinitions] == [u.name for u in py.unitDefinitions]
+    assert na.guid != py.guid and na.coSimulation.modelIdentifier == model
+    assert na.coSimulation.canGetAndSetFMUstate and na.coSimulation.canSerializeFMUstate
+
+
 # -- instantiation -----------------------------------------------------------------------------
 
 @pytest.mark.parametrize("model", MODELS)
