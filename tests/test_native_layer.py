@@ -116,6 +116,25 @@ def refused(call, *args):
     return info.value.status
 
 
+# -- the interface -------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("model", MODELS)
+def test_same_variables_as_the_python_fmu(model):
+    """vars.h and the modelDescription come from the Python facade: every attribute matches."""
+    from conftest import fmu_file
+
+    py, na = read_model_description(str(fmu_file(model))), read_model_description(str(native_fmu(model)))
+
+    def key(v):
+        return (v.name, v.valueReference, v.type, v.causality, v.variability, v.initial, v.start, v.unit,
+                v.description)
+
+    assert [key(v) for v in na.modelVariables] == [key(v) for v in py.modelVariables]
+    assert [u.name for u in na.unitDefinitions] == [u.name for u in py.unitDefinitions]
+    assert na.guid != py.guid and na.coSimulation.modelIdentifier == model
+    assert na.coSimulation.canGetAndSetFMUstate and na.coSimulation.canSerializeFMUstate
+
+
 # -- instantiation -----------------------------------------------------------------------------
 
 @pytest.mark.parametrize("model", MODELS)
@@ -384,3 +403,21 @@ def test_foreign_truncated_or_altered_state_is_refused(model, make):
         # the instance is as it was: not latched, and on the same trajectory
         assert bytes(a.fmu.serializeFMUState(a.fmu.getFMUState())) == blob, what
     assert np.array_equal(_run(a, 20, 20), _run(reference, 20, 20))
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_a_state_object_of_another_fmu_is_refused(model, make):
+    others = [m for m in MODELS if m != model]
+    if not others:
+        pytest.skip("one native FMU only")
+    a, b = make(model), make(others[0])
+    a.init()
+    b.init()
+    foreign = b.fmu.getFMUState()
+    with pytest.raises(FMICallException):
+        a.fmu.setFMUState(foreign)
+    assert "not an FMU state of this FMU" in a.text()
+    with pytest.raises(FMICallException):
+        a.fmu.serializeFMUState(foreign)
+    a.step(0)  # refused, not latched
+    b.fmu.freeFMUState(foreign)
