@@ -354,7 +354,7 @@ def _reseal(blob: bytes) -> bytes:
     return body + struct.pack("<Q", h)
 
 
-def _bad_states(blob: bytes, model: str) -> dict[str, bytes]:
+def _bad_states(blob: bytes, model: str, unzipped) -> dict[str, bytes]:
     flip = lambda i: blob[:i] + bytes([blob[i] ^ 0x01]) + blob[i + 1:]  # noqa: E731
     n = len(blob)
     bad = {
@@ -378,7 +378,7 @@ def _bad_states(blob: bytes, model: str) -> dict[str, bytes]:
     }
     for other in MODELS:
         if other != model:
-            o = Instance(other, extract(str(native_fmu(other))))
+            o = Instance(other, unzipped(other))
             try:
                 bad[f"state of {other}"] = bytes(o.fmu.serializeFMUState(o.fmu.getFMUState()))
             finally:
@@ -387,7 +387,7 @@ def _bad_states(blob: bytes, model: str) -> dict[str, bytes]:
 
 
 @pytest.mark.parametrize("model", MODELS)
-def test_foreign_truncated_or_altered_state_is_refused(model, make):
+def test_foreign_truncated_or_altered_state_is_refused(model, make, unzipped):
     a = make(model)
     a.init()
     _run(a, 0, 20)
@@ -395,7 +395,7 @@ def test_foreign_truncated_or_altered_state_is_refused(model, make):
     reference = make(model)
     reference.init()
     _run(reference, 0, 20)
-    for what, bad in _bad_states(blob, model).items():
+    for what, bad in _bad_states(blob, model, unzipped).items():
         a.log.clear()
         with pytest.raises(FMICallException):
             a.fmu.deSerializeFMUstate(bad)
