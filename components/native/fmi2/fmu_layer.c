@@ -340,8 +340,8 @@ static int bad_vr(Instance *in, fmi2ValueReference vr, char type, const char *ca
     do {                                                                                                          \
         NEED_INSTANCE(c);                                                                                         \
         if ((n) > 0 && (!(vr) || !(v))) {                                                                         \
-            log_message(IN, fmi2Error, "%s '%s' in %s: NULL array for %zu values", MODEL_IDENTIFIER, IN->name,   \
-                        call, (size_t)(n));                                                                       \
+            log_message(IN, fmi2Error, "%s '%s' in %s: NULL array for %lu values", MODEL_IDENTIFIER, IN->name,   \
+                        call, (unsigned long)(n));                                                                \
             return fmi2Error;                                                                                     \
         }                                                                                                         \
     } while (0)
@@ -488,8 +488,8 @@ static int unpack(const unsigned char *p, size_t n, Snapshot *s, char *why, size
 {
     if (n < 16 || sf_get_u32(p + 8) != (uint32_t)NV || sf_get_u32(p + 12) != (uint32_t)s->state_size ||
         n != payload_size(s->state_size)) {
-        snprintf(why, why_len, "state payload of %zu bytes does not fit this model (%zu expected)", n,
-                 payload_size(s->state_size));
+        snprintf(why, why_len, "state payload of %lu bytes does not fit this model (%lu expected)",
+                 (unsigned long)n, (unsigned long)payload_size(s->state_size));
         return -1;
     }
     uint32_t failed = sf_get_u32(p), have_model = sf_get_u32(p + 4);

@@ -72,7 +72,8 @@ int sf_open(const unsigned char *bytes, size_t size, const char *guid, const uns
             size_t *payload_len, char *why, size_t why_len)
 {
     if (size < SF_HEADER + 8 || memcmp(bytes, MAGIC, sizeof MAGIC) != 0) {
-        snprintf(why, why_len, "%zu bytes that are not a serialized state of an slfm native FMU", size);
+        snprintf(why, why_len, "%lu bytes that are not a serialized state of an slfm native FMU",
+                 (unsigned long)size);
         return -1;
     }
     uint32_t version = sf_get_u32(bytes + 8), header = sf_get_u32(bytes + 12);
@@ -96,8 +97,9 @@ int sf_open(const unsigned char *bytes, size_t size, const char *guid, const uns
     }
     uint64_t n = sf_get_u64(bytes + 56);
     if (n != (uint64_t)(size - SF_HEADER - 8)) {
-        snprintf(why, why_len, "state of %zu bytes, its header announces %llu payload bytes (%llu in all): truncated or padded",
-                 size, (unsigned long long)n, (unsigned long long)(n + SF_HEADER + 8));
+        /* %lu, not %zu or %llu: some Windows C runtimes lack those */
+        snprintf(why, why_len, "state of %lu bytes, its header announces %lu payload bytes: truncated or padded",
+                 (unsigned long)size, (unsigned long)n);
         return -1;
     }
     if (sf_get_u64(bytes + SF_HEADER + n) != sf_fnv1a64(bytes, SF_HEADER + (size_t)n)) {
