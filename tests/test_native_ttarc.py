@@ -31,7 +31,7 @@ from components.params import PHYSICAL, Physical
 from components.zeros import gamma_star, zeros
 
 H = 1e-3
-INPUTS = ("y_r", "dy_r", "ddy_r", "theta", "dtheta", "alpha", "dalpha", "f_e")
+INPUTS = ("y_r", "dy_r", "ddy_r", "theta", "dtheta", "alpha", "dalpha", "f_e", "ddy_d")
 SCENARIOS = ("paper_soft", "paper_stiff")
 TOL = 1e-10
 # With the adaptation on, the two FMUs part by up to 3.4e-9 on paper_soft (d_hat,

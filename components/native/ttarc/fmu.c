@@ -20,7 +20,7 @@ const size_t BLOCK_MODEL_SIZE = sizeof(TTARCModel);
 static TTARCInputs read_inputs(const double *r)
 {
     return (TTARCInputs){r[VR_y_r], r[VR_dy_r], r[VR_ddy_r], r[VR_theta], r[VR_dtheta], r[VR_alpha], r[VR_dalpha],
-                         r[VR_f_e]};
+                         r[VR_f_e], r[VR_ddy_d]};
 }
 
 static void publish(const TTARCModel *m, const Output *o, BlockValues v)
@@ -33,6 +33,7 @@ static void publish(const TTARCModel *m, const Output *o, BlockValues v)
     r[VR_u_fast] = o->u_fast;
     r[VR_y_G] = o->y_G;
     r[VR_s_adapt] = o->s_adapt;
+    r[VR_z_f] = o->z_f;
     v.i[VR_saturated] = o->saturated;
     r[VR_K_u_hat] = o->estimates[0];
     r[VR_c_alpha_hat] = o->estimates[1];
@@ -106,6 +107,10 @@ BlockStatus block_setup(void *model, BlockValues v, double t0, char *why, size_t
         .rates = {r[VR_gamma_K_u], r[VR_gamma_c_alpha], r[VR_gamma_c_dtheta], r[VR_gamma_c_dalpha],
                   r[VR_gamma_c_fric], r[VR_gamma_c_fe], r[VR_gamma_d]},
         .adapt_ignore_fast = iv[VR_adapt_ignore_fast],
+        .fast_in_reference = iv[VR_fast_in_reference],
+        .p_w = r[VR_p_w],
+        .f_dead = r[VR_f_dead],
+        .friction_on_reference = iv[VR_friction_on_reference],
     };
     if (ttarc_init(m, &p, &g, why, why_len) != 0) return BLOCK_ERROR;
     v.r[VR_Gamma_star] = m->gamma_star;

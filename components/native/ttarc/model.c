@@ -33,9 +33,11 @@ static int require(int ok, const char *name, double v, const char *rule, char *w
 int gains_check(const Gains *g, char *why, size_t n)
 {
     /* the Real fields in their order; the Integer ones are finite by type */
-    const char *names[] = {"Gamma", "k1", "k_r", "h_s", "eps", "mu_f", "p_fd", "theta_uncertainty", "d_max"};
-    const double vals[] = {g->Gamma, g->k1, g->k_r, g->h_s, g->eps, g->mu_f, g->p_fd, g->theta_uncertainty, g->d_max};
-    for (int i = 0; i < 9; i++)
+    const char *names[] = {"Gamma", "k1", "k_r", "h_s", "eps", "mu_f", "p_fd", "p_w", "f_dead",
+                           "theta_uncertainty", "d_max"};
+    const double vals[] = {g->Gamma, g->k1, g->k_r, g->h_s, g->eps, g->mu_f, g->p_fd, g->p_w, g->f_dead,
+                           g->theta_uncertainty, g->d_max};
+    for (int i = 0; i < 11; i++)
         if (require(isfinite(vals[i]), names[i], vals[i], "is not finite", why, n)) return -1;
     for (int i = 0; i < TT_N_PARAMS; i++)
         if (!isfinite(g->rates[i])) {
@@ -54,11 +56,13 @@ int gains_check(const Gains *g, char *why, size_t n)
         require(g->h_s >= 0, "h_s", g->h_s, "must be >= 0", why, n) ||
         require(g->eps > 0, "eps", g->eps, "must be > 0", why, n) ||
         require(g->mu_f >= 0, "mu_f", g->mu_f, "must be >= 0", why, n) ||
-        require(g->p_fd < 0, "p_fd", g->p_fd, "must be < 0 (a stable fast pole)", why, n))
+        require(g->p_fd < 0, "p_fd", g->p_fd, "must be < 0 (a stable fast pole)", why, n) ||
+        require(g->f_dead >= 0, "f_dead", g->f_dead, "must be >= 0", why, n) ||
+        require(g->p_w < 0, "p_w", g->p_w, "must be < 0 (a stable washout pole)", why, n))
         return -1;
-    const char *flags[] = {"fast_on", "adapt_on", "adapt_ignore_fast"};
-    const int fv[] = {g->fast_on, g->adapt_on, g->adapt_ignore_fast};
-    for (int i = 0; i < 3; i++)
+    const char *flags[] = {"fast_on", "adapt_on", "adapt_ignore_fast", "fast_in_reference", "friction_on_reference"};
+    const int fv[] = {g->fast_on, g->adapt_on, g->adapt_ignore_fast, g->fast_in_reference, g->friction_on_reference};
+    for (int i = 0; i < 5; i++)
         if (fv[i] != 0 && fv[i] != 1) {
             snprintf(why, n, "parameter %s = %d must be 0 or 1", flags[i], fv[i]);
             return -1;
@@ -154,8 +158,12 @@ int ttarc_init_one_mode(TTARCModel *m, const Physical *p, const Gains *g, const 
     for (int i = 0; i < TT_N_PARAMS; i++) m->rates[i] = g->rates[i] * g->adapt_on;
     m->zeta5 = m->m.zeta[5];
     m->K_cl = one_mode_K_cl(&m->m, g->Gamma);
+    /* alpha'' = K_cl alpha + N2 y_G'' + n_fe f_e on the one-mode model with u eliminated */
+    m->n_fe = m->m.zeta[12] - m->zeta5 / m->nominal[IK_U] * m->nominal[5];
     memcpy(m->s.theta_hat, m->nominal, sizeof m->nominal);
     m->s.s_f = 0.0;
+    m->s.z = 0.0;
+    m->s.v = 0.0;
     /* the small-signal gain of u_s (inside the boundary layer) */
     m->k_s = g->k_r + g->h_s / g->eps;
     memcpy(m->s.out.estimates, m->s.theta_hat, sizeof m->s.theta_hat);
@@ -171,38 +179,71 @@ void ttarc_evaluate(const TTARCModel *m, const TTARCInputs *in, Output *out, dou
 {
     const Gains *g = &m->g;
     const double *th = m->s.theta_hat;
+    double k_u = th[IK_U];
+    int fast = g->fast_on && g->mu_f > 0;
+    double kf1, kf2, n2;
+    fast_gains(m->zeta5, k_u, m->K_cl, g->p_fd, &kf1, &kf2, &n2);
+    double q_f = 0.0, ddz, ref, dref, ddref, u_f;
+    if (g->fast_in_reference) {
+        /* the slow loop tracks y_r + z: see model.h and docs/settling.md */
+        double w = -g->p_w;
+        double c = fast ? g->mu_f * kf2 : 0.0;
+        double f_q = copysign(fmax(0.0, fabs(in->f_e) - g->f_dead), in->f_e);
+        q_f = c * (in->alpha + (n2 * in->ddy_d + m->n_fe * f_q) / m->K_cl);
+        double dz = m->s.v - q_f;
+        ddz = -2.0 * w * m->s.v + 2.0 * w * q_f - w * w * m->s.z - c * in->dalpha;
+        ref = in->y_r + m->s.z;
+        dref = in->dy_r + dz;
+        ddref = in->ddy_r + ddz;
+        u_f = 0.0;
+    } else {
+        ddz = 0.0;
+        ref = in->y_r;
+        dref = in->dy_r;
+        ddref = in->ddy_r;
+        u_f = fast ? -g->mu_f * (kf1 * in->alpha + kf2 * in->dalpha) : 0.0;
+    }
     double y_G = in->theta + g->Gamma * in->alpha;
-    double e = y_G - in->y_r;
-    double de = in->dtheta + g->Gamma * in->dalpha - in->dy_r;
+    double e = y_G - ref;
+    double de = in->dtheta + g->Gamma * in->dalpha - dref;
     double s = de + g->k1 * e;
-    double dx2eq = in->ddy_r - g->k1 * de;
-    double fric = tanh(m->p.lambda_v * in->dtheta);
+    double dx2eq = ddref - g->k1 * de;
+    /* desired compensation: at rest the reference velocity is 0 */
+    double fric = tanh(m->p.lambda_v * (g->friction_on_reference ? in->dy_r : in->dtheta));
     double comp = th[1] * in->alpha + th[2] * in->dtheta + th[3] * in->dalpha + th[4] * fric + th[5] * in->f_e + th[6];
     double u_s = -g->k_r * s - g->h_s * sat(s / g->eps);
-    double k_u = th[IK_U], u_f;
-    if (g->fast_on && g->mu_f > 0) {
-        double kf1, kf2, n2;
-        fast_gains(m->zeta5, k_u, m->K_cl, g->p_fd, &kf1, &kf2, &n2);
-        u_f = -g->mu_f * (kf1 * in->alpha + kf2 * in->dalpha);
-    } else {
-        u_f = 0.0;
-    }
-    double u_slow = (-comp + dx2eq + u_s) / k_u;
-    double u_fast = u_f / k_u;
+    double u_slow = (-comp + dx2eq - ddz + u_s) / k_u;
+    double u_fast = (u_f + ddz) / k_u;
     double u_req = u_slow + u_fast;
     double umax = m->p.u_max;
     double u = fmin(umax, fmax(-umax, u_req));
     out->u = u;
-    out->e = e;
+    out->e = y_G - in->y_r;
     out->s = s;
     out->u_slow = u_slow;
     out->u_fast = u_fast;
     out->y_G = y_G;
     out->saturated = u != u_req;
     out->s_adapt = g->adapt_ignore_fast ? s - m->s.s_f : s;
+    out->z_f = m->s.z;
+    out->q_f = q_f;
     memcpy(out->estimates, th, sizeof out->estimates);
     const double regressor[TT_N_PARAMS] = {u, in->alpha, in->dtheta, in->dalpha, fric, in->f_e, 1.0};
     memcpy(phi, regressor, sizeof regressor);
+}
+
+/* TTARCModel._advance_reference: z' = v - q, v' = -2w v - w^2 z + 2w q over
+ * [t, t+h] with q held, exact (closed-form exponential of the double pole) */
+static void advance_reference(TTARCModel *m, double h, double q)
+{
+    double w = -m->g.p_w;
+    double E = exp(-w * h);
+    double wh = w * h;
+    double g1 = (1.0 - E * (1.0 + wh)) / (w * w);
+    double i1 = (1.0 - E) / w + w * g1;
+    double z = m->s.z, v = m->s.v;
+    m->s.z = E * ((1.0 + wh) * z + h * v) - i1 * q + g1 * 2.0 * w * q;
+    m->s.v = E * (-w * wh * z + (1.0 - wh) * v) + w * w * g1 * q + h * E * 2.0 * w * q;
 }
 
 /* TTARCModel.adapt */
@@ -226,11 +267,15 @@ int ttarc_step(TTARCModel *m, double h, const TTARCInputs *in, char *why, size_t
     /* While the voltage saturates, s grows for want of authority, not from
      * parameter error: adapting then would only wind the estimates up. */
     if (!out.saturated) adapt(m, h, phi, out.s_adapt);
-    /* s_f' = -k_s s_f + u_f, exact for u_f held over the step: the part of s
-     * the fast loop causes through the slow loop */
-    double k_s = m->k_s;
-    double decay = exp(-k_s * h);
-    m->s.s_f = decay * m->s.s_f + (1.0 - decay) / k_s * out.u_fast * out.estimates[IK_U];
+    if (m->g.fast_in_reference) {
+        advance_reference(m, h, out.q_f);
+    } else {
+        /* s_f' = -k_s s_f + u_f, exact for u_f held over the step: the part of s
+         * the fast loop causes through the slow loop */
+        double k_s = m->k_s;
+        double decay = exp(-k_s * h);
+        m->s.s_f = decay * m->s.s_f + (1.0 - decay) / k_s * out.u_fast * out.estimates[IK_U];
+    }
     m->s.out = out;
     return 0;
 }

@@ -43,6 +43,14 @@
  * s - s_f instead, s_f' = -k_s s_f + u_f being the response of s to u_f
  * through the slow loop (k_s = k_r + h_s/eps, the small-signal gain of u_s);
  * the Lyapunov argument holds unchanged for s - s_f.
+ *
+ * The new default design (issue 16, docs/settling.md), each switch 0 giving
+ * the paper's form: fast_in_reference, the fast loop shapes the slow loop's
+ * reference y_r + z, z'' + 2w z' + w^2 z = -c eta', c = mu_f K_f2, w = -p_w,
+ * eta = alpha - alpha_s, alpha_s = -(N2 y_d'' + n_fe f_q)/K_cl (f_q: f_e
+ * outside the dead zone f_dead), kept as z and v = z' + c eta;
+ * friction_on_reference, the friction compensation and its regressor on
+ * tanh(lambda_v y_r').
  */
 #ifndef SLFM_TTARC_MODEL_H
 #define SLFM_TTARC_MODEL_H
@@ -69,6 +77,9 @@ typedef struct {
     double theta_uncertainty, d_max;
     double rates[TT_N_PARAMS]; /* one adaptation rate per PARAM_NAMES entry; 0 freezes it */
     int adapt_ignore_fast;
+    int fast_in_reference;
+    double p_w, f_dead;
+    int friction_on_reference;
 } Gains;
 
 /* Output */
@@ -76,6 +87,7 @@ typedef struct {
     double u, e, s, u_slow, u_fast, y_G;
     int saturated;
     double s_adapt;
+    double z_f, q_f;
     double estimates[TT_N_PARAMS];
 } Output;
 
@@ -83,6 +95,7 @@ typedef struct {
 typedef struct {
     double theta_hat[TT_N_PARAMS];
     double s_f;
+    double z, v; /* reference correction of the fast loop, and z' + c eta */
     Output out;
 } TTARCState;
 
@@ -93,13 +106,14 @@ typedef struct {
     OneMode m;
     double gamma_star;
     double nominal[TT_N_PARAMS], lo[TT_N_PARAMS], hi[TT_N_PARAMS], rates[TT_N_PARAMS];
-    double zeta5, K_cl, k_s;
+    double zeta5, K_cl, n_fe, k_s;
     TTARCState s;
 } TTARCModel;
 
 /* the inputs of evaluate and step, in their order */
 typedef struct {
     double y_r, dy_r, ddy_r, theta, dtheta, alpha, dalpha, f_e;
+    double ddy_d; /* desired acceleration before the impedance filter */
 } TTARCInputs;
 
 /* Gains.check: 0, or -1 with why[] in model.py's words */
