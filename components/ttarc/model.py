@@ -266,7 +266,7 @@ class TTARCModel:
             # (docs/settling.md).  In the state v = z' + c eta no derivative of eta is needed.
             w = -g.p_w
             c = g.mu_f * kf2 if fast else 0.0
-            # the force's part in a dead zone: in free motion f_e_hat is noise, and
+            # the force outside a dead zone: in free motion f_e_hat is noise, and
             # feeding it in would let the observer's error reach z
             f_q = math.copysign(max(0.0, abs(f_e) - g.f_dead), f_e)
             q_f = c * (alpha + (n2 * (ddy_r if ddy_d is None else ddy_d) + self.n_fe * f_q) / self.K_cl)

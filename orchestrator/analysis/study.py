@@ -33,7 +33,7 @@ import numpy as np
 
 from components.onemode import one_mode
 from components.params import Physical
-from components.ttarc.model import Gains
+from components.ttarc.model import OLD_DESIGN, Gains
 
 from . import gamma as G
 from .metrics import col, contact_metrics
@@ -183,6 +183,8 @@ class RunMetrics:
     residual_vibration: float = math.nan  # RMS alpha 0.1-1.0 s after free moves [rad]
     max_u: float = math.nan               # max |ttarc.u| [V]
     max_alpha: float = math.nan           # max |alpha| outside contact (and RELEASE s after) [rad]
+    rest_alpha_p2p: float = math.nan      # largest alpha p2p at rest between free moves [rad]
+    rest_u_p2p: float = math.nan          # largest u p2p at rest between free moves [V]
     sat_frac: float = math.nan            # fraction of steps with |u| at u_max
     t_first_sat: float | None = None      # first time |u| reached u_max [s]
     contacts: list = field(default_factory=list)   # per window: dict, see _contacts
@@ -244,6 +246,7 @@ def _run(scenario: str, param: dict | None = None, ideal: bool = False, label: s
         s = paper_summary(r, n_windows=0)   # the per-run metrics a sweep tabulates
         m.tracking_rms, m.residual_vibration, m.tip_free_rms = s["tracking_rms"], s["residual_vibration"], s["tip_free_rms"]
         m.max_u, m.sat_frac, m.max_alpha = s["max_u"], s["sat_frac"], s["max_alpha_free"]
+        m.rest_alpha_p2p, m.rest_u_p2p = s["rest_alpha_p2p"], s["rest_u_p2p"]
         sat = saturated(r)
         m.t_first_sat = float(data["time"][np.argmax(sat)]) if sat.any() else None
         if K_d is not None and r.status == "ok":
@@ -576,6 +579,8 @@ def ablations(out_dir: Path, quiet: bool = True) -> str:
     runs = {
         "fast on": _run(fm, {"ttarc.fast_on": 1}, label="fast on", quiet=quiet),
         "fast off": _run(fm, {"ttarc.fast_on": 0}, label="fast off", quiet=quiet),
+        # the TTARC before issue 16 (docs/settling.md): the arm does not settle between moves
+        "old design": _run(fm, {f"ttarc.{k}": v for k, v in OLD_DESIGN.items()}, label="old design", quiet=quiet),
         "adapt off nominal": _run(fm, {"ttarc.adapt_on": 0}, label="adapt off, nominal plant", quiet=quiet),
         "adapt on off-nominal": _run(fm, {**OFF_NOMINAL, "ttarc.adapt_on": 1}, label="adapt on, off-nominal",
                                      quiet=quiet),
@@ -596,16 +601,20 @@ def ablations(out_dir: Path, quiet: bool = True) -> str:
          (f"Off-nominal plant: plant.m_p = {OFF_NOMINAL['plant.m_p']} kg and plant.EI = {OFF_NOMINAL['plant.EI']:.4f} "
          "N m2 (the controller's and the observer's nominal EI 0.1036 is 20 % low, their m_p = 0). "
          f"Its linearised {PLANT_MODES}-mode Gamma* is {gs_off:.4f}."), "",
+         ("At rest: the largest peak-to-peak of alpha and u from 0.2 s after a free move until the next "
+          "(metrics.settling_metrics)."), "",
          ("| variant | plant | result | RMS e_r [rad] | RMS tip y-y_d [rad] | residual vib. [rad] | max abs alpha [rad] | "
-         "max abs u [V] |"),
-         "|---|---|---|---|---|---|---|---|"]
+         "max abs u [V] | alpha p2p at rest [deg] | u p2p at rest [V] |"),
+         "|---|---|---|---|---|---|---|---|---|---|"]
     for key, m in runs.items():
         plant = "off-nominal" if "off-nominal" in key else "nominal"
         var = {"fast on": "fast on, adapt on (baseline)", "fast off": "fast off (ttarc.fast_on=0)",
+               "old design": "old design (" + ", ".join(f"ttarc.{k}={v:g}" for k, v in OLD_DESIGN.items()) + ")",
                "adapt off nominal": "adapt off (ttarc.adapt_on=0)",
                "adapt on off-nominal": "adapt on", "adapt off off-nominal": "adapt off (ttarc.adapt_on=0)"}[key]
         L.append(f"| {var} | {plant} | {_result(m)} | {_f(m.tracking_rms)} | {_f(m.tip_free_rms)} | "
-                 f"{_f(m.residual_vibration)} | {_f(m.max_alpha)} | {_f(m.max_u, '.2f')} |")
+                 f"{_f(m.residual_vibration)} | {_f(m.max_alpha)} | {_f(m.max_u, '.2f')} | "
+                 f"{_f(m.rest_alpha_p2p * DEG, '.3f')} | {_f(m.rest_u_p2p, '.3f')} |")
     L += ["", "## Environment estimation and force sensing (paper scenarios)", "",
           ("Steady f_e [N] (error vs the analytic steady force, DESIGN.md section 11); the environment "
           "estimates are read at the last sample of each steady window."), "",
@@ -654,6 +663,12 @@ def _ablation_reading(runs: dict, est: list) -> str:
            f"% of the frozen-estimate error removed), tip error {a_on.tip_free_rms:.2e} against "
            f"{a_off.tip_free_rms:.2e} rad; on the nominal plant {n_on.tracking_rms:.2e} against "
            f"{n_off.tracking_rms:.2e} rad.")]
+    if "old design" in runs:
+        od = runs["old design"]
+        txt.append(f"Settling (docs/settling.md): at rest between free moves alpha swings by at most "
+                   f"{on.rest_alpha_p2p * DEG:.3f} deg peak to peak and u by {on.rest_u_p2p:.3f} V, against "
+                   f"{od.rest_alpha_p2p * DEG:.3f} deg and {od.rest_u_p2p:.3f} V with the old design; RMS e_r "
+                   f"{on.tracking_rms:.2e} against {od.tracking_rms:.2e} rad.")
     for sc in ("paper_soft", "paper_stiff"):
         rows = {name: m for s, name, _i, m in est if s == sc and m.contacts}
         if len(rows) == 3:
