@@ -20,8 +20,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from components.params import Physical  # noqa: E402
-from components.ttarc.analysis import sampled_loop_poles  # noqa: E402
-from components.ttarc.model import OLD_DESIGN, Gains, old_design  # noqa: E402
+from components.plant.model import PlantModel  # noqa: E402
+from components.trajectory.model import TrajectoryModel  # noqa: E402
+from components.ttarc.analysis import friction_describing_function, sampled_loop_poles  # noqa: E402
+from components.ttarc.model import OLD_DESIGN, Gains, TTARCModel, old_design  # noqa: E402
 from orchestrator.analysis.metrics import contact_metrics, free_motion_metrics, settling_metrics  # noqa: E402
 from orchestrator.api import run_scenario  # noqa: E402
 
@@ -37,6 +39,42 @@ def linear() -> None:
             lam = sampled_loop_poles(GAINS[label], Physical(), friction_slope=slope)
             pairs = sorted((x for x in lam if x.imag > 1.0 and abs(x.imag) < 200), key=lambda x: -x.real)[:2]
             print(f"  {label:15s} {hub:36s} " + "  ".join(f"{x.real:6.2f} {x.imag:+6.1f}j 1/s" for x in pairs))
+
+
+def describing_function(omega: float = 25.3) -> None:
+    print(f"\nnet Coulomb torque on the hub, hub velocity A sin({omega} t): equivalent damping Re N [N m s/rad] "
+          f"(kappa_2 + b_v = {Physical().kappa_2 + Physical().b_v:.3f})")
+    print("  A [rad/s]   plant friction alone   plant - held compensation tanh(lambda_v theta'(t_k))")
+    for a in (0.002, 0.005, 0.02, 0.1, 0.5):
+        print(f"  {a:9.3f}   {friction_describing_function(a, omega, compensated=False).real:20.4f}   "
+              f"{friction_describing_function(a, omega).real:.2e}")
+
+
+def long_rest() -> None:
+    """One move, then 6 s at rest: pure models, ideal state sensing, no noise."""
+    traj = TrajectoryModel(half_period=20.0)
+    end = traj.t_first + traj.move_duration
+    print(f"\none move, then rest (pure models, ideal sensing, no noise): alpha p2p [deg] in 0.5 s windows from "
+          f"{end:.3f} s, and the decay rate of the fit")
+    cases = (("old design", old_design(), Physical()), ("old, adapt_on = 0", old_design(adapt_on=0), Physical()),
+             ("old, adapt_on = 0, A_f = 0", old_design(adapt_on=0), Physical(A_f=0.0)),
+             ("new (defaults)", Gains(), Physical()))
+    for label, g, p in cases:
+        plant, ctrl = PlantModel(p, n_modes=3, seed=0), TTARCModel(p, g)
+        h = 1e-3
+        n = int((end + 6.0) / h) + 1
+        alpha = np.zeros(n)
+        for k in range(n):
+            r = traj.evaluate(k * h)
+            o = ctrl.step(h, *r, plant.theta, plant.dtheta, plant.alpha, plant.dalpha, 0.0)
+            alpha[k] = plant.alpha
+            plant.step(h, o.u)
+        t = np.arange(n) * h
+        p2p = [float(np.ptp(alpha[(t >= end + a) & (t < end + a + 0.5)])) for a in np.arange(0.0, 6.0, 0.5)]
+        w = np.arange(len(p2p)) * 0.5
+        ok = np.array(p2p) > 1e-5
+        rate = float(np.polyfit(w[ok][:6], np.log(np.array(p2p)[ok][:6]), 1)[0]) if ok.sum() > 2 else math.nan
+        print(f"  {label:28s} " + " ".join(f"{math.degrees(x):.3f}" for x in p2p[:8]) + f"   {rate:+.2f} 1/s")
 
 
 def scenarios() -> None:
@@ -59,5 +97,7 @@ if __name__ == "__main__":
     args = ap.parse_args()
     np.set_printoptions(precision=3)
     linear()
+    describing_function()
     if not args.linear:
+        long_rest()
         scenarios()

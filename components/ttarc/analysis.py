@@ -72,3 +72,27 @@ def sampled_loop_poles(g: Gains, plant: Physical, ctrl: Physical = Physical(), n
     if not g.fast_in_reference:
         z = np.delete(z, np.argmin(np.abs(z - 1.0)))
     return np.log(z.astype(complex)) / h
+
+
+def friction_describing_function(amplitude: float, omega: float, p: Physical = Physical(), h: float = 1e-3,
+                                 compensated: bool = True, samples: int = 64) -> complex:
+    """First harmonic of the net Coulomb torque on the hub over the velocity, for a hub
+    velocity ``amplitude sin(omega t)`` [rad/s]: the plant's ``-A_f tanh(lambda_v theta')``
+    plus, if ``compensated``, the controller's ``+A_f tanh(lambda_v theta'(t_k))`` held
+    over each step of length h (the old design with exact velocities).  Its real part
+    is an equivalent viscous damping [N m s/rad]: positive takes energy out of the
+    oscillation, negative would feed a limit cycle.  Averaged over ``samples`` phases
+    of the sampling instants against the oscillation."""
+    period = 2.0 * math.pi / omega
+    n = max(2000, int(round(period / h)) * 200)
+    t = np.arange(n) * (period / n)
+    v = amplitude * np.sin(omega * t)
+    acc = 0j
+    for j in range(samples):
+        torque = -p.A_f * np.tanh(p.lambda_v * v)
+        if compensated:
+            t_k = np.floor((t - j * h / samples) / h) * h + j * h / samples  # last sampling instant
+            torque = torque + p.A_f * np.tanh(p.lambda_v * amplitude * np.sin(omega * t_k))
+        # first harmonic against the velocity's phasor; N = -F1/V1 so that N > 0 damps
+        acc += -2.0 * np.mean(torque * np.exp(-1j * omega * t)) / (-1j * amplitude)
+    return acc / samples

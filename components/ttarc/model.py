@@ -105,7 +105,7 @@ class Gains:
     # cannot cancel it; 0: u_f is added to u beside the slow law (the paper's form)
     fast_in_reference: int = 1
     p_w: float = -5.0           # double pole of the washout that returns z to 0 [1/s]
-    f_dead: float = 0.07        # |f_e| below this is noise to the fast loop's quasi-static deflection [N]
+    f_dead: float = 0.03        # |f_e| below this is noise to the fast loop's quasi-static deflection [N]
     # 1: friction compensation and its regressor on the reference velocity y_r'
     # (desired compensation); 0: on the measured hub velocity theta' (the paper's form)
     friction_on_reference: int = 1

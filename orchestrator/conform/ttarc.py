@@ -82,7 +82,11 @@ def _closed_loop(dut: Dut, panels: list) -> list:
     vals, _ = dut.values(PHYSICAL_UNITS)
     plant_params = {k: v for k, v in vals.items()}   # the plant is the controller's nominal model
     traj = {"t_first": LOOP_FIRST, "half_period": LOOP_STOP, "y_low": 0.0, "y_high": LOOP_HIGH}
-    conns = [("ref_traj.y_d", ["ttarc.y_r"]), ("ref_traj.dy_d", ["ttarc.dy_r"]), ("ref_traj.ddy_d", ["ttarc.ddy_r"]),
+    # a TTARC that also takes the desired acceleration before the impedance filter
+    # (ours, for its fast loop: docs/settling.md) gets it too; without an impedance it is y_r''
+    v = dut.info.vars.get("ddy_d")
+    dd = ["ttarc.ddy_r"] + (["ttarc.ddy_d"] if v is not None and v.causality == "input" else [])
+    conns = [("ref_traj.y_d", ["ttarc.y_r"]), ("ref_traj.dy_d", ["ttarc.dy_r"]), ("ref_traj.ddy_d", dd),
              *[(f"ref_plant.{v}", [f"ttarc.{v}"]) for v in ("theta", "dtheta", "alpha", "dalpha", "f_e")],
              ("ttarc.u", ["ref_plant.u"])]
     res = dut.run("closed_loop", stop=LOOP_STOP,
