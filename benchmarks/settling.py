@@ -58,7 +58,9 @@ def long_rest() -> None:
           f"{end:.3f} s, and the decay rate of the fit")
     cases = (("old design", old_design(), Physical()), ("old, adapt_on = 0", old_design(adapt_on=0), Physical()),
              ("old, adapt_on = 0, A_f = 0", old_design(adapt_on=0), Physical(A_f=0.0)),
-             ("new (defaults)", Gains(), Physical()))
+             ("new (defaults)", Gains(), Physical()),
+             ("new, friction_on_reference = 1", Gains(friction_on_reference=1), Physical()),
+             ("same, gamma_d = 0", Gains(friction_on_reference=1, rates=Gains().rates[:6] + (0.0,)), Physical()))
     for label, g, p in cases:
         plant, ctrl = PlantModel(p, n_modes=3, seed=0), TTARCModel(p, g)
         h = 1e-3
@@ -73,8 +75,8 @@ def long_rest() -> None:
         p2p = [float(np.ptp(alpha[(t >= end + a) & (t < end + a + 0.5)])) for a in np.arange(0.0, 6.0, 0.5)]
         w = np.arange(len(p2p)) * 0.5
         ok = np.array(p2p) > 1e-5
-        rate = float(np.polyfit(w[ok][:6], np.log(np.array(p2p)[ok][:6]), 1)[0]) if ok.sum() > 2 else math.nan
-        print(f"  {label:28s} " + " ".join(f"{math.degrees(x):.3f}" for x in p2p[:8]) + f"   {rate:+.2f} 1/s")
+        rate = float(np.polyfit(w[ok][:6], np.log(np.array(p2p)[ok][:6]), 1)[0]) if ok.sum() >= 2 else math.nan
+        print(f"  {label:32s} " + " ".join(f"{math.degrees(x):.3f}" for x in p2p[:8]) + f"   {rate:+.2f} 1/s")
 
 
 def scenarios() -> None:

@@ -62,9 +62,9 @@ def test_tracking_no_worse_than_the_old_design(free_motion):
     assert new.residual_vibration < 0.5 * old.residual_vibration
 
 
-def test_friction_compensation_is_still_at_rest(free_motion):
-    """With the compensation on the reference velocity the voltage at rest no longer
-    carries the +-A_f/kappa_1 = 0.078 V steps of tanh(lambda_v theta_hat')."""
+def test_voltage_chatters_less_at_rest_than_with_the_old_design(free_motion):
+    """The hub no longer rings with the tip, so the friction compensation stops
+    switching by 2 A_f/kappa_1 = 0.16 V with it; what is left is sensor noise."""
     st_new, st_old = (settling_metrics(free_motion[k].data) for k in ("new", "old"))
     assert max(st_new.u_p2p) < min(st_old.u_p2p)
 

@@ -21,7 +21,7 @@ import pytest
 from components.params import Physical
 from components.plant.model import PlantModel, Sensors
 from components.trajectory.model import TrajectoryModel
-from components.ttarc.model import PARAM_NAMES, Gains, TTARCModel, old_design
+from components.ttarc.model import PARAM_NAMES, Gains, TTARCModel
 
 H = 1e-3
 T_END = 9.0
@@ -106,10 +106,8 @@ def test_tracking_paper_trajectory_three_modes():
 
 
 def test_tracking_without_fast_feedback_is_tight():
-    """The slow loop alone (the prototype's 1e-4 rad class), with the friction
-    compensated on the measured velocity (old design): on the reference velocity
-    the uncompensated part near reversals costs about 1.5x (docs/settling.md)."""
-    r = cached("nofast_old", gains=old_design(fast_on=0))
+    """The slow loop alone (the prototype's 1e-4 rad class)."""
+    r = cached("nofast", gains=Gains(fast_on=0))
     print(f"\nfast_on = 0: RMS(e) = {r.rms():.3e} rad, steady = {[f'{x:.2e}' for x in r.steady()]} rad")
     assert r.rms() < 2e-4
     assert max(r.steady()) < 2e-4

@@ -134,14 +134,15 @@ def test_adapt_off_freezes_estimates():
 
 # -- the law: s' = u_s + u_f on the nominal one-mode model ------------------------------------------
 @pytest.mark.parametrize("gamma", [0.0, 0.5, 0.8])
-@pytest.mark.parametrize("design", ["old", "new"])
+@pytest.mark.parametrize("design", ["old", "new", "new, friction on y_r'"])
 def test_sliding_dynamics_identity_on_nominal_model(gamma, design):
     """With exact estimates, substituting u into the one-mode model (eq. 4)
     gives s' = y_G'' - x2eq' = u_s + u_f (eq. 13 without parameter error).
-    New design: s is taken about y_r + z (u_f = 0, the fast loop is in z'') and
-    the friction is compensated on y_r', so s' = u_s + c_fric (tanh(l theta') - tanh(l y_r'))."""
+    New design: s is taken about y_r + z (u_f = 0, the fast loop is in z''); with
+    the friction compensated on y_r', s' = u_s + c_fric (tanh(l theta') - tanh(l y_r'))."""
     p = Physical(u_max=1e3)  # no clipping for these random states
-    g = old_design(Gamma=gamma) if design == "old" else Gains(Gamma=gamma)
+    g = (old_design(Gamma=gamma) if design == "old" else
+         Gains(Gamma=gamma, friction_on_reference=int(design.endswith("y_r'"))))
     c = TTARCModel(p, g)
     th = c.nominal
     w = -g.p_w
@@ -160,7 +161,7 @@ def test_sliding_dynamics_identity_on_nominal_model(gamma, design):
             cc = g.mu_f * c.fast_gains()[1]
             dref = dy_r + c.v - o.q_f
             ddref = ddy_r - 2 * w * c.v + 2 * w * o.q_f - w * w * c.z - cc * dalpha
-            mismatch = th[4] * (math.tanh(p.lambda_v * dtheta) - math.tanh(p.lambda_v * dy_r))
+            mismatch = th[4] * (math.tanh(p.lambda_v * dtheta) - math.tanh(p.lambda_v * dy_r)) * g.friction_on_reference
             u_f = 0.0
         de = dtheta + gamma * dalpha - dref
         s_dot = ddth + gamma * ddal - (ddref - g.k1 * de)
@@ -259,5 +260,5 @@ def test_param_names_match_regressor():
     _, phi = c.evaluate(0, 0, 0, 0, 0.5, 0.01, 0.2, 0.3)
     assert phi[1:].tolist() == [0.01, 0.5, 0.2, math.tanh(100 * 0.5), 0.3, 1.0]
     # the new design's friction regressor is that of the reference velocity
-    _, phi = TTARCModel(Physical(), Gains()).evaluate(0, 0.004, 0, 0, 0.5, 0.01, 0.2, 0.3)
+    _, phi = TTARCModel(Physical(), Gains(friction_on_reference=1)).evaluate(0, 0.004, 0, 0, 0.5, 0.01, 0.2, 0.3)
     assert phi[4] == math.tanh(100 * 0.004)

@@ -43,8 +43,7 @@ through the slow loop (``k_s = k_r + h_s/eps``, the small-signal gain of
 u_s).  The Lyapunov argument above holds unchanged for ``s - s_f``, which
 obeys the same error equation without the u_f term.
 
-The new default design (issue 16, docs/settling.md), three switches that each
-restore the paper's form when 0 (``OLD_DESIGN``):
+The new default design (issue 16, docs/settling.md); ``OLD_DESIGN`` restores the old one:
 
 - ``fast_in_reference``: with y_G held by the slow loop, the zero dynamics
   ``alpha'' = K_cl alpha + N2 y_G''`` cannot be damped by a u_f that the slow loop
@@ -57,10 +56,10 @@ restore the paper's form when 0 (``OLD_DESIGN``):
   the quasi-static deflection of the desired motion and of the contact force
   (``f_q``: f_e outside a dead zone ``f_dead``); with the impedance's y_r'' in its
   place the loop through the observer's force estimate was unstable.
-- ``friction_on_reference``: the friction compensation and its regressor use
-  tanh(lambda_v y_r') (desired compensation): at rest it is exactly 0 instead of
-  flipping by 2 A_f/kappa_1 = 0.16 V with the sign of the noisy theta' estimate.
 - ``mu_f`` 0.3 and ``gamma_K_u`` 100 (old: 0.2 and 1000).
+- ``friction_on_reference`` (default 0, the paper's form): 1 compensates the friction
+  on tanh(lambda_v y_r') (desired compensation), exactly 0 at rest; it left a friction
+  limit cycle with the offset adaptation (hunting), and no less voltage noise.
 """
 from __future__ import annotations
 
@@ -107,8 +106,9 @@ class Gains:
     p_w: float = -5.0           # double pole of the washout that returns z to 0 [1/s]
     f_dead: float = 0.03        # |f_e| below this is noise to the fast loop's quasi-static deflection [N]
     # 1: friction compensation and its regressor on the reference velocity y_r'
-    # (desired compensation); 0: on the measured hub velocity theta' (the paper's form)
-    friction_on_reference: int = 1
+    # (desired compensation); 0: on the measured hub velocity theta' (the paper's form,
+    # the default: docs/settling.md says why the other one is not)
+    friction_on_reference: int = 0
 
     def check(self) -> None:
         for f in fields(self):
@@ -283,8 +283,7 @@ class TTARCModel:
         de = dtheta + g.Gamma * dalpha - dref
         s = de + g.k1 * e
         dx2eq = ddref - g.k1 * de
-        # desired compensation: at rest the reference velocity is 0, so the
-        # measured velocity's noise cannot flip the compensation (docs/settling.md)
+        # friction_on_reference: desired compensation, 0 at rest (docs/settling.md)
         fric = math.tanh(self.p.lambda_v * (dy_r if g.friction_on_reference else dtheta))
         comp = th[1] * alpha + th[2] * dtheta + th[3] * dalpha + th[4] * fric + th[5] * f_e + th[6]
         u_s = -g.k_r * s - g.h_s * min(1.0, max(-1.0, s / g.eps))

@@ -48,9 +48,9 @@
  * the paper's form: fast_in_reference, the fast loop shapes the slow loop's
  * reference y_r + z, z'' + 2w z' + w^2 z = -c eta', c = mu_f K_f2, w = -p_w,
  * eta = alpha - alpha_s, alpha_s = -(N2 y_d'' + n_fe f_q)/K_cl (f_q: f_e
- * outside the dead zone f_dead), kept as z and v = z' + c eta;
- * friction_on_reference, the friction compensation and its regressor on
- * tanh(lambda_v y_r').
+ * outside the dead zone f_dead), kept as z and v = z' + c eta; and
+ * friction_on_reference (default 0), the friction compensation and its
+ * regressor on tanh(lambda_v y_r').
  */
 #ifndef SLFM_TTARC_MODEL_H
 #define SLFM_TTARC_MODEL_H
