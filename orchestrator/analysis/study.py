@@ -656,8 +656,8 @@ def _ablation_reading(runs: dict, est: list) -> str:
            f"{off.residual_vibration:.2e} rad without (x{off.residual_vibration / on.residual_vibration:.1f}), "
            f"free-motion tip error {on.tip_free_rms:.2e} against {off.tip_free_rms:.2e} rad; the y_G tracking error "
            f"e_r is {'larger' if on.tracking_rms > off.tracking_rms else 'smaller'} with it "
-           f"({on.tracking_rms:.2e} against {off.tracking_rms:.2e} rad): u_f acts on y_G too, and the slow loop "
-           "sees it as a disturbance."),
+           f"({on.tracking_rms:.2e} against {off.tracking_rms:.2e} rad): to damp the tip the fast loop has to "
+           "move y_G (docs/settling.md)."),
            (f"Adaptation: on the off-nominal plant RMS e_r is {a_on.tracking_rms:.2e} rad with it and "
            f"{a_off.tracking_rms:.2e} rad without ({100 * (a_off.tracking_rms - a_on.tracking_rms) / a_off.tracking_rms:.0f} "
            f"% of the frozen-estimate error removed), tip error {a_on.tip_free_rms:.2e} against "
