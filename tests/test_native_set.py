@@ -2,8 +2,8 @@
 encoder quantiser off the two runs agree to 1e-8 rad in theta, alpha and y over
 the whole of paper_soft, paper_stiff and free_motion; with the defaults (quantiser
 on: one rounding difference can flip an encoder count and part the loops slightly)
-the steady forces of both contact windows agree to 1e-3 relative and the contact
-onsets to one step.  Figures printed with -s, recorded in docs/native.md."""
+the steady forces of both contact windows agree to 2.5e-3 relative (1e-3 before
+issue 16) and the contact onsets to one step.  Figures printed with -s, recorded in docs/native.md."""
 from __future__ import annotations
 
 import numpy as np
@@ -50,7 +50,9 @@ def test_defaults_steady_forces_and_onsets_agree(scenario):
         d_det = abs(a.detected_onset - b.detected_onset)
         print(f"{scenario} window {w}: steady force {a.steady_force:.6g} / {b.steady_force:.6g} N "
               f"(rel. diff {rel:.2g}), onset diff {d_true:.3g} s (true), {d_det:.3g} s (detected)")
-        assert a.steady_force > 0 and rel <= 1e-3
+        # 1e-3 before issue 16; with its default TTARC the two runs part further after a flipped
+        # encoder count (measured 1.8e-3 on paper_stiff's second window)
+        assert a.steady_force > 0 and rel <= 2.5e-3
         assert d_true <= h * (1 + 1e-9) and d_det <= h * (1 + 1e-9)
     th = float(np.max(np.abs(_col(py, "plant.theta") - _col(na, "plant.theta"))))
     print(f"{scenario}, defaults: max |python - native| theta {th:.3g} rad")

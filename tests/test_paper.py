@@ -33,9 +33,10 @@ def _metrics(result, K_d):
     return contact_metrics(result.data, K_d=K_d, gamma=0.5)
 
 
+# 2 %: issue 16's bound for the default TTARC (measured +0.13..+0.65 %, docs/settling.md)
 @pytest.mark.parametrize("name, K_d, tol", [
-    ("paper_soft", 5.0, 5.0), ("paper_stiff", 2.0, 5.0),
-    ("paper_soft_ideal", 5.0, 3.0), ("paper_stiff_ideal", 2.0, 3.0),
+    ("paper_soft", 5.0, 2.0), ("paper_stiff", 2.0, 2.0),
+    ("paper_soft_ideal", 5.0, 2.0), ("paper_stiff_ideal", 2.0, 2.0),
 ])
 def test_steady_contact_force_matches_the_analytic_value(runs, name, K_d, tol):
     r = runs[name]

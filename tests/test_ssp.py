@@ -57,7 +57,7 @@ def test_export_is_valid_ssp_1_0(paper_ssp):
     assert binding("plant", "n_modes") == ("Integer", "3")
     assert binding("plant", "seed") == ("Integer", "2024")                # experiment.seed, resolved
     conns = root.findall("ssd:System/ssd:Connections/ssd:Connection", NS)
-    assert len(conns) == 16 + 2                                            # + the two env sources
+    assert len(conns) == 17 + 2                                            # + the two env sources
     assert {(c.get("startElement"), c.get("startConnector"), c.get("endElement"), c.get("endConnector"))
             for c in conns} >= {("obs", "f_e_hat", "imp", "f_e"), ("obs", "f_e_hat", "ttarc", "f_e"),
                                 (None, "plant_env_K_e", "plant", "env_K_e")}
@@ -99,7 +99,8 @@ def test_fmpy_cross_check(paper_ssp):
     assert len(d) >= 20 and max(d.values()) == 0.0, d
     plain, _ = fmpy_simulate(paper_ssp)
     assert len(plain) == 14001            # one step past the stop time: 14000 additions of 0.001 < 14
-    assert abs(plain["ttarc.u"][0] - ours["ttarc.u"][1]) > 1e-3   # the first step saw zeroed inputs
+    # the first step saw zeroed inputs (2.6e-4 V apart with the TTARC of issue 16; rounding would be ~1e-16)
+    assert abs(plain["ttarc.u"][0] - ours["ttarc.u"][1]) > 1e-5
     d = _diffs(plain, ours)
     assert d["traj.y_d"] < 1e-10          # the trajectory alone only sees the accumulated time's rounding
 
