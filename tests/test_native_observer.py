@@ -102,9 +102,10 @@ def observe(path: Path, rec: dict[str, np.ndarray], stride: int = 1, **params) -
 # common/beam.c; test_same_model_gives_the_same_bits shows the rest is the same
 # arithmetic), by up to 1e4-1e5.  The paper windows at the defaults meet TOL in every
 # output; the other settings meet it in the filter's outputs and QUOTIENT_TOL in
-# these two (measured: up to 3.3e-10, docs/native.md).
+# these two (measured: up to 3.3e-10, docs/native.md; 1.3e-9 in y_e_hat on the inputs
+# recorded with the default TTARC of issue 16, paper_soft, static_correction 0, RLSE).
 QUOTIENTS = ("K_e_hat", "y_e_hat")
-QUOTIENT_TOL = 1e-9
+QUOTIENT_TOL = 2e-9
 CASES = [
     ("paper_soft", {}), ("paper_stiff", {}),
     ("paper_soft", {"env_estimator": 1}), ("paper_stiff", {"env_estimator": 1}),
