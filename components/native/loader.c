@@ -145,19 +145,35 @@ static void resources_path(const char *uri, char *out, size_t n)
     while (len > 1 && out[len - 1] == '/') out[--len] = '\0';
 }
 
-static void log_error(fmi2CallbackLogger logger, fmi2ComponentEnvironment env, const char *name,
-                      const char *msg)
+/* The category of a message that came without one (pythonfmu passes NULL):
+ * hosts print it or compare it with strcmp, and a NULL crashes some. */
+static const char *category_of(fmi2Status status)
+{
+    switch (status) {
+    case fmi2Warning: return "logStatusWarning";
+    case fmi2Discard: return "logStatusDiscard";
+    case fmi2Error: return "logStatusError";
+    case fmi2Fatal: return "logStatusFatal";
+    default: return "logAll";
+    }
+}
+
+static void log_status(fmi2CallbackLogger logger, fmi2ComponentEnvironment env, const char *name,
+                       fmi2Status status, const char *msg)
 {
     /* the message is passed as the format: some importers (fmpy) read only the format */
-    char safe[2 * PATH_MAX + 512];
+    size_t n = strlen(msg);
+    char *safe = malloc(2 * n + 1);
+    if (!safe) return;
     size_t j = 0;
-    for (size_t i = 0; msg[i] && j + 2 < sizeof safe; i++) {
+    for (size_t i = 0; msg[i]; i++) {
         if (msg[i] == '%') safe[j++] = '%';
         safe[j++] = msg[i];
     }
     safe[j] = '\0';
-    if (logger) logger(env, name ? name : "", fmi2Error, "logStatusError", safe);
+    if (logger) logger(env, name ? name : "", status, category_of(status), safe);
     else fprintf(stderr, "%s: %s\n", name ? name : "FMU", msg);
+    free(safe);
 }
 
 static void clear_categories(Instance *w)
@@ -182,6 +198,8 @@ static void forward_log(fmi2ComponentEnvironment env, fmi2String name, fmi2Statu
      * format and ignore the arguments.  A '%' is doubled for the hosts that
      * do format it. */
     const char *m = message ? message : "";
+    if (!name) name = w->name;
+    if (!category) category = category_of(status);
     if (!strchr(m, '%')) {
         w->logger(w->env, name, status, category, m);
         return;
@@ -206,7 +224,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn)
 {
-    char why[PATH_MAX + 256] = "";
+    static char why[16 * PATH_MAX]; /* the boot's report: every path it tried (used under the lock) */
     fmi2CallbackLogger logger = functions ? functions->logger : NULL;
     fmi2ComponentEnvironment env = functions ? functions->componentEnvironment : NULL;
     char resources[PATH_MAX];
@@ -214,10 +232,11 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     /* one lock for boot and instantiate: hosts may instantiate from several threads */
     pthread_mutex_lock(&lock);
     if (slfm_python_boot(resources, why, sizeof why) != 0 || load_inner(why, sizeof why) != 0) {
+        log_status(logger, env, instanceName, fmi2Error, why);
         pthread_mutex_unlock(&lock);
-        log_error(logger, env, instanceName, why);
         return NULL;
     }
+    if (*why) log_status(logger, env, instanceName, fmi2Warning, why); /* booted, with a caveat */
     Instance *w = calloc(1, sizeof *w);
     if (!w) {
         pthread_mutex_unlock(&lock);

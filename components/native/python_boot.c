@@ -31,17 +31,21 @@
  *     (valgrind: invalid reads in _uarray's globals_free); run before them,
  *     as in a plain Python process, it is clean.
  *
- * The recorded paths live in resources/slfm_python.txt (written by the build,
- * overridable by editing it on a deployment machine):
- *   line 1: libpython path, line 2: PYTHONHOME, lines 3..: extra sys.path entries
+ * Which interpreter: the environment named by SLFM_PYTHON if it is usable,
+ * else the paths in resources/slfm_python.txt (written by the build, editable
+ * on a deployment machine):
+ *   line 1: libpython path, line 2: PYTHONHOME, lines 3..: site-packages
+ * (see "choosing an interpreter" below and docs/interop.md).
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
 #include <limits.h>
 #include <pthread.h>
+#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <wchar.h>
 
 typedef int py_int_void(void);
@@ -98,39 +102,234 @@ static void chomp(char *s)
     while (n && (s[n - 1] == '\n' || s[n - 1] == '\r')) s[--n] = '\0';
 }
 
-int slfm_python_boot(const char *resources, char *why, size_t why_len)
-{
-    static int booted;
-    if (booted || dlsym(RTLD_DEFAULT, "Py_IsInitialized")) return 0;
+/* -- choosing an interpreter --------------------------------------------------
+ *
+ * Candidates, tried in this order, the first usable one wins:
+ *   1. the environment named by SLFM_PYTHON (a virtual environment or an
+ *      installation directory, what sys.prefix is there), so that an FMU
+ *      runs on another machine without editing its zip;
+ *   2. the paths recorded in resources/slfm_python.txt by the build (or by
+ *      whoever edited the file).
+ * A candidate is checked on the file system before anything is loaded (the
+ * first libpython dlopen'ed with RTLD_GLOBAL stays for the life of the
+ * process, so it must be the right one): libpython, the standard library
+ * under its home, every site-packages directory, and each package that
+ * resources/requirements.txt lists.  Every path looked at goes into the
+ * report that fmi2Instantiate logs when no candidate is usable. */
 
-    char cfg[PATH_MAX];
-    snprintf(cfg, sizeof cfg, "%s/slfm_python.txt", resources);
+#define MAX_SITES 8
+#define MAX_PKGS 16
+
+typedef struct {
+    char lib[PATH_MAX];
+    char home[PATH_MAX];
+    char site[MAX_SITES][PATH_MAX];
+    int n_site;
+} Candidate;
+
+typedef struct {
+    char *buf;
+    size_t len, cap;
+} Report;
+
+static void say(Report *r, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+static void say(Report *r, const char *fmt, ...)
+{
+    if (r->len + 1 >= r->cap) return;
+    va_list ap;
+    va_start(ap, fmt);
+    int n = vsnprintf(r->buf + r->len, r->cap - r->len, fmt, ap);
+    va_end(ap);
+    if (n > 0) r->len = r->len + (size_t)n < r->cap ? r->len + (size_t)n : r->cap - 1;
+}
+
+static int is_file(const char *p)
+{
+    struct stat st;
+    return stat(p, &st) == 0 && S_ISREG(st.st_mode);
+}
+
+static int is_dir(const char *p)
+{
+    struct stat st;
+    return stat(p, &st) == 0 && S_ISDIR(st.st_mode);
+}
+
+static void add_site(Candidate *c, const char *dir)
+{
+    for (int i = 0; i < c->n_site; i++)
+        if (strcmp(c->site[i], dir) == 0) return;
+    if (c->n_site < MAX_SITES) snprintf(c->site[c->n_site++], PATH_MAX, "%s", dir);
+}
+
+/* "3.11" from the recorded ".../libpython3.11.so.1.0": the version pythonfmu
+ * and the packages were built for, so also what SLFM_PYTHON must provide */
+static void python_version(const char *lib, char *ver, size_t n)
+{
+    const char *b = strrchr(lib, '/');
+    b = b ? b + 1 : lib;
+    snprintf(ver, n, "3.11");
+    if (strncmp(b, "libpython", 9) == 0) {
+        size_t k = strspn(b + 9, "0123456789.");
+        while (k && b[9 + k - 1] == '.') k--;
+        if (k && k < n) snprintf(ver, n, "%.*s", (int)k, b + 9);
+    }
+}
+
+static int read_recorded(const char *cfg, Candidate *c, Report *r)
+{
+    memset(c, 0, sizeof *c);
     FILE *f = fopen(cfg, "r");
     if (!f) {
-        snprintf(why, why_len, "not a Python host and no %s to find libpython", cfg);
+        say(r, "\n    cannot be read");
         return -1;
     }
-    char lib[PATH_MAX] = "", home[PATH_MAX] = "", line[PATH_MAX];
-    char code[16 * PATH_MAX] = "import sys, site\n";
-    if (!fgets(lib, sizeof lib, f) || !fgets(home, sizeof home, f)) {
-        fclose(f);
-        snprintf(why, why_len, "%s: expected libpython path and home on its first two lines", cfg);
-        return -1;
-    }
-    chomp(lib);
-    chomp(home);
-    while (fgets(line, sizeof line, f)) {
+    char line[PATH_MAX];
+    int ok = fgets(c->lib, sizeof c->lib, f) && fgets(c->home, sizeof c->home, f);
+    chomp(c->lib);
+    chomp(c->home);
+    while (ok && fgets(line, sizeof line, f)) {
         chomp(line);
-        if (!*line) continue;
-        size_t used = strlen(code);
-        /* repr-safe enough: paths we write never contain quotes or backslashes */
-        snprintf(code + used, sizeof code - used, "site.addsitedir(r'''%s''')\n", line);
+        if (*line) add_site(c, line);
     }
     fclose(f);
+    if (!ok || !*c->lib || !*c->home) {
+        say(r, "\n    expected libpython on line 1 and the Python home on line 2");
+        return -1;
+    }
+    return 0;
+}
 
-    void *h = dlopen(lib, RTLD_NOW | RTLD_GLOBAL);
+/* The paths a python of version `ver` in environment `env` would use.  A
+ * virtual environment (pyvenv.cfg) takes libpython and the standard library
+ * from the installation its "home" line names. */
+static int from_environment(const char *env, const char *ver, Candidate *c, Report *r)
+{
+    memset(c, 0, sizeof *c);
+    char cfg[PATH_MAX], line[PATH_MAX], base[PATH_MAX], p[PATH_MAX];
+    if (!is_dir(env)) {
+        say(r, "\n    %s: not a directory", env);
+        return -1;
+    }
+    snprintf(base, sizeof base, "%s", env);
+    int system_site = 1;
+    snprintf(cfg, sizeof cfg, "%s/pyvenv.cfg", env);
+    FILE *f = fopen(cfg, "r");
+    if (f) {
+        int have_home = 0;
+        system_site = 0;
+        while (fgets(line, sizeof line, f)) {
+            chomp(line);
+            char *eq = strchr(line, '=');
+            if (!eq) continue;
+            char *v = eq + 1;
+            while (*v == ' ' || *v == '\t') v++;
+            *eq = '\0';
+            for (char *e = eq - 1; e >= line && (*e == ' ' || *e == '\t'); e--) *e = '\0';
+            if (strcmp(line, "home") == 0) {
+                /* the directory of the base python executable: <prefix>/bin */
+                snprintf(base, sizeof base, "%s", v);
+                char *slash = strrchr(base, '/');
+                if (slash && strcmp(slash, "/bin") == 0) *slash = '\0';
+                have_home = 1;
+            } else if (strcmp(line, "include-system-site-packages") == 0) {
+                system_site = strcmp(v, "true") == 0;
+            }
+        }
+        fclose(f);
+        if (!have_home) {
+            say(r, "\n    %s: no \"home = ...\" line", cfg);
+            return -1;
+        }
+    }
+    static const char *const libs[] = {"%s/lib/libpython%s.so.1.0", "%s/lib/libpython%s.so",
+                                       "%s/lib/x86_64-linux-gnu/libpython%s.so.1.0"};
+    for (size_t i = 0; i < sizeof libs / sizeof *libs && !*c->lib; i++) {
+        snprintf(p, sizeof p, libs[i], base, ver);
+        if (is_file(p)) snprintf(c->lib, sizeof c->lib, "%s", p);
+        else say(r, "\n    libpython %s: missing", p);
+    }
+    if (!*c->lib) return -1;
+    snprintf(c->home, sizeof c->home, "%s", base);
+    snprintf(p, sizeof p, "%s/lib/python%s/site-packages", env, ver);
+    add_site(c, p);
+    if (system_site && strcmp(env, base) != 0) {
+        snprintf(p, sizeof p, "%s/lib/python%s/site-packages", base, ver);
+        add_site(c, p);
+    }
+    if (system_site) {
+        /* where Debian's python3 keeps its packages */
+        snprintf(p, sizeof p, "%s/lib/python3/dist-packages", base);
+        if (is_dir(p)) add_site(c, p);
+    }
+    return 0;
+}
+
+/* the import names of the packages in requirements.txt ("numpy==2.4.6" -> numpy) */
+static int required_packages(const char *resources, char pkgs[MAX_PKGS][64])
+{
+    char path[PATH_MAX], line[256];
+    snprintf(path, sizeof path, "%s/requirements.txt", resources);
+    FILE *f = fopen(path, "r");
+    if (!f) return 0;
+    int n = 0;
+    while (n < MAX_PKGS && fgets(line, sizeof line, f)) {
+        size_t k = strspn(line, "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_-.");
+        if (!k) continue;
+        snprintf(pkgs[n], 64, "%.*s", (int)(k < 63 ? k : 63), line);
+        for (char *q = pkgs[n]; *q; q++)
+            if (*q == '-' || *q == '.') *q = '_';
+        n++;
+    }
+    fclose(f);
+    return n;
+}
+
+static int check(const Candidate *c, const char *ver, char pkgs[MAX_PKGS][64], int n_pkgs, Report *r)
+{
+    char p[PATH_MAX];
+    int ok = 1;
+    int lib = is_file(c->lib);
+    say(r, "\n    libpython %s: %s", c->lib, lib ? "found" : "missing");
+    ok &= lib;
+    snprintf(p, sizeof p, "%s/lib/python%s/os.py", c->home, ver);
+    if (!is_file(p)) {
+        say(r, "\n    standard library %s (home %s): missing", p, c->home);
+        ok = 0;
+    }
+    if (!c->n_site) {
+        say(r, "\n    no site-packages directory listed");
+        ok = 0;
+    }
+    for (int i = 0; i < c->n_site; i++) {
+        int there = is_dir(c->site[i]);
+        say(r, "\n    site-packages %s: %s", c->site[i], there ? "found" : "missing");
+        ok &= there;
+    }
+    for (int k = 0; ok && k < n_pkgs; k++) {
+        int found = 0;
+        for (int i = 0; i < c->n_site && !found; i++) {
+            snprintf(p, sizeof p, "%s/%s/__init__.py", c->site[i], pkgs[k]);
+            found = is_file(p);
+            snprintf(p, sizeof p, "%s/%s.py", c->site[i], pkgs[k]);
+            found = found || is_file(p);
+        }
+        if (!found) {
+            say(r, "\n    package %s: in none of the site-packages above", pkgs[k]);
+            ok = 0;
+        }
+    }
+    return ok ? 0 : -1;
+}
+
+/* Brings up the interpreter of candidate c.  0: up; -1: libpython did not
+ * load (nothing changed, the next candidate may be tried); -2: up, but adding
+ * its site-packages failed. */
+static int start(const Candidate *c, Report *r)
+{
+    void *h = dlopen(c->lib, RTLD_NOW | RTLD_GLOBAL);
     if (!h) {
-        snprintf(why, why_len, "cannot load libpython %s: %s", lib, dlerror());
+        say(r, "\n    dlopen %s: %s", c->lib, dlerror());
         return -1;
     }
     py_int_void *is_init = (py_int_void *)dlsym(h, "Py_IsInitialized");
@@ -142,39 +341,102 @@ int slfm_python_boot(const char *resources, char *why, size_t why_len)
     p_restore = (py_restore *)dlsym(h, "PyEval_RestoreThread");
     p_finalize = (py_void_void *)dlsym(h, "Py_Finalize");
     if (!is_init || !init_ex || !decode || !sethome || !run || !save || !p_restore || !p_finalize) {
-        snprintf(why, why_len, "%s lacks part of the CPython API", lib);
+        say(r, "\n    %s lacks part of the CPython API", c->lib);
         return -1;
     }
-    if (!is_init()) {
-        /* the legacy flags, read by Py_InitializeEx: the FMU's file, not the
-         * host's environment, says which interpreter and packages it uses */
-        int *no_site = (int *)dlsym(h, "Py_NoSiteFlag");
-        int *ignore_env = (int *)dlsym(h, "Py_IgnoreEnvironmentFlag");
-        if (no_site) *no_site = 1;
-        if (ignore_env) *ignore_env = 1;
-        static wchar_t *whome; /* must outlive the interpreter */
-        whome = decode(home, NULL);
-        if (!whome) {
-            snprintf(why, why_len, "cannot decode Python home %s", home);
-            return -1;
+    if (is_init()) return 0;
+    static char code[MAX_SITES * (PATH_MAX + 32) + 32];
+    snprintf(code, sizeof code, "import sys, site\n");
+    for (int i = 0; i < c->n_site; i++) {
+        size_t used = strlen(code);
+        /* repr-safe enough: paths we write never contain quotes or backslashes */
+        snprintf(code + used, sizeof code - used, "site.addsitedir(r'''%s''')\n", c->site[i]);
+    }
+    /* the legacy flags, read by Py_InitializeEx: the chosen candidate, not the
+     * host's environment, says which interpreter and packages the FMU uses */
+    int *no_site = (int *)dlsym(h, "Py_NoSiteFlag");
+    int *ignore_env = (int *)dlsym(h, "Py_IgnoreEnvironmentFlag");
+    if (no_site) *no_site = 1;
+    if (ignore_env) *ignore_env = 1;
+    static wchar_t *whome; /* must outlive the interpreter */
+    whome = decode(c->home, NULL);
+    if (!whome) {
+        say(r, "\n    cannot decode Python home %s", c->home);
+        return -1;
+    }
+    sethome(whome);
+    init_ex(0);
+    int bad_path = run(code) != 0;
+    saved_thread = save(); /* release the GIL: pythonfmu takes it per call */
+    init_thread = pthread_self();
+    Dl_info self;
+    if (dladdr((void *)&finalize_at_exit, &self) && self.dli_fname)
+        dlopen(self.dli_fname, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE);
+    owned = 1;
+    atexit(finalize_at_exit);
+    if (bad_path) {
+        /* the interpreter stays up and owned by us; the next instantiate will not retry */
+        say(r, "\n    site.addsitedir failed for one of the site-packages above (traceback on stderr)");
+        return -2;
+    }
+    return 0;
+}
+
+int slfm_python_boot(const char *resources, char *why, size_t why_len)
+{
+    static int booted;
+    if (why_len) why[0] = '\0';
+    if (booted || dlsym(RTLD_DEFAULT, "Py_IsInitialized")) return 0;
+
+    Report r = {why, 0, why_len};
+    char cfg[PATH_MAX], ver[16], pkgs[MAX_PKGS][64];
+    snprintf(cfg, sizeof cfg, "%s/slfm_python.txt", resources);
+    int n_pkgs = required_packages(resources, pkgs);
+    static Candidate recorded, named;
+    char unread[PATH_MAX + 128] = "";
+    Report rr = {unread, 0, sizeof unread};
+    int have_recorded = read_recorded(cfg, &recorded, &rr) == 0;
+    say(&r, "not a Python host, and no usable Python for this FMU; tried:");
+    python_version(have_recorded ? recorded.lib : "", ver, sizeof ver);
+
+    const char *env = getenv("SLFM_PYTHON");
+    int n = 0, env_failed = 0;
+    if (env && *env) {
+        say(&r, "\n  %d. SLFM_PYTHON=%s (for Python %s):", ++n, env, ver);
+        if (from_environment(env, ver, &named, &r) == 0 && check(&named, ver, pkgs, n_pkgs, &r) == 0) {
+            int s = start(&named, &r);
+            if (s != -1) {
+                booted = 1;
+                if (s == -2) return -1;
+                why[0] = '\0';
+                return 0;
+            }
         }
-        sethome(whome);
-        init_ex(0);
-        int bad_path = run(code) != 0;
-        saved_thread = save(); /* release the GIL: pythonfmu takes it per call */
-        init_thread = pthread_self();
-        Dl_info self;
-        if (dladdr((void *)&finalize_at_exit, &self) && self.dli_fname)
-            dlopen(self.dli_fname, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE);
-        owned = 1;
-        atexit(finalize_at_exit);
-        if (bad_path) {
-            /* the interpreter stays up and owned by us; the next instantiate will not retry */
-            snprintf(why, why_len, "cannot add the site-packages listed in %s (traceback on stderr)", cfg);
-            booted = 1;
-            return -1;
+        env_failed = 1;
+    } else {
+        say(&r, " (SLFM_PYTHON is not set)");
+    }
+    say(&r, "\n  %d. the paths in %s:%s", ++n, cfg, unread);
+    if (have_recorded) {
+        if (check(&recorded, ver, pkgs, n_pkgs, &r) == 0) {
+            int s = start(&recorded, &r);
+            if (s != -1) {
+                booted = 1;
+                if (s == -2) return -1;
+                /* usable, but not what was asked for: the loader logs this as a warning */
+                if (env_failed)
+                    snprintf(why, why_len, "SLFM_PYTHON=%s is not a usable Python %s environment with the "
+                             "packages of %s/requirements.txt; using the paths in %s instead", env, ver,
+                             resources, cfg);
+                else
+                    why[0] = '\0';
+                return 0;
+            }
         }
     }
-    booted = 1;
-    return 0;
+    say(&r, "\nFix: set SLFM_PYTHON to a Python %s environment with a shared libpython (a venv or an "
+            "installation directory) that has the packages of %s/requirements.txt "
+            "(<env>/bin/pip install -r %s/requirements.txt), or write that environment's paths into "
+            "%s (see docs/interop.md)", ver, resources, resources, cfg);
+    return -1;
 }
