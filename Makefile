@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 SOURCES := $(shell find components -name '*.py' -o -name '*.c' -o -name '*.h' | grep -v __pycache__)
 
-.PHONY: all venv fmus demo study sweeps sweep-gamma sweep-robust test lint bench bench-sweep clean
+.PHONY: all venv tools fmus demo study sweeps sweep-gamma sweep-robust test lint bench bench-sweep clean
 
 all: demo
 
@@ -18,7 +18,25 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
-fmus/.built: $(STAMP) $(SOURCES)
+# Debian packages the build and the tests need where they are missing
+# (docs/interop.md): the mingw-w64 cross compiler for the win64 binaries of
+# the native FMUs, and wine to run them in the tests.  A quick check when they
+# are there; about a minute of apt-get on a fresh machine.
+APT_TOOLS := x86_64-w64-mingw32-gcc:gcc-mingw-w64-x86-64 x86_64-w64-mingw32-objdump:binutils-mingw-w64-x86-64 \
+	wine:wine wine64:wine64
+SUDO := $(if $(filter 0,$(shell id -u)),,sudo)
+
+tools:
+	@missing=""; for t in $(APT_TOOLS); do \
+	  command -v $${t%%:*} >/dev/null 2>&1 || [ -x /usr/lib/wine/$${t%%:*} ] || missing="$$missing $${t#*:}"; \
+	done; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing:$$missing"; \
+	  $(SUDO) apt-get update -q && \
+	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -q --no-install-recommends $$missing; \
+	fi
+
+fmus/.built: $(STAMP) $(SOURCES) | tools
 	$(BIN)/slfm build
 	touch $@
 

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from c_host import build_host
 from conftest import FMU_DIR, fmu_file
 from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave
@@ -31,22 +32,9 @@ TOL = 1e-12
 PD = {"Kp": 20.0, "Kd": 0.5, "ref": -0.3}
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def host(tmp_path_factory) -> Path:
-    import fmpy
-
-    cc = shutil.which("cc") or shutil.which("gcc")
-    if cc is None:
-        pytest.skip("no C compiler")
-    exe = tmp_path_factory.mktemp("host") / "host"
-    src = Path(__file__).parent / "c" / "host.c"
-    # -ffp-contract=off: the PD law must round exactly as Python's does
-    cmd = [cc, "-O2", "-Wall", "-Wextra", "-Wno-unused-parameter", "-Wno-format-truncation",
-           "-ffp-contract=off", f"-I{Path(fmpy.__file__).parent / 'c-code'}", str(src), "-o", str(exe), "-ldl"]
-    r = subprocess.run(cmd, capture_output=True, text=True, check=False)
-    assert r.returncode == 0, r.stderr
-    assert "warning" not in r.stderr, r.stderr
-    return exe
+    return build_host(tmp_path_factory.mktemp("host") / "host")
 
 
 class Unzipped:

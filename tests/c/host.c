@@ -5,13 +5,17 @@
  *
  * It reads a script (one command per line, '#' starts a comment):
  *
- *   fmu NAME DIR MODEL_ID GUID     load DIR/binaries/linux64/MODEL_ID.so, instantiate,
+ *   fmu NAME DIR MODEL_ID GUID     load DIR/binaries/linux64/MODEL_ID.so (built for Windows:
+ *                                  DIR/binaries/win64/MODEL_ID.dll), instantiate,
  *                                  fmi2SetupExperiment(t0 = 0), fmi2EnterInitializationMode
  *   real NAME VR VALUE             fmi2SetReal in initialization mode
  *   int NAME VR VALUE              fmi2SetInteger in initialization mode
  *   pd NAME VR_THETA VR_DTHETA VR_U KP KD REF
  *                                  the controller: before every step,
  *                                  u = -KP*(theta - REF) - KD*dtheta from NAME's outputs
+ *   wave NAME VR BASE AMP PERIOD   before every step, NAME.VR = BASE + AMP * tri(t / PERIOD),
+ *                                  tri a triangle wave 0 -> 1 -> 0 (no libm: the same
+ *                                  inputs on every platform)
  *   link SRC VR_OUT DST VR_IN      before every step, DST.VR_IN = SRC.VR_OUT
  *   record NAME VR                 a CSV column, sampled after every step
  *   unload each|last               how to shut down after the run: "last" (default)
@@ -27,13 +31,38 @@
  * failed (bad script, missing binary).
  */
 #define _GNU_SOURCE
-#include <dlfcn.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "fmi2Functions.h"
+
+#ifdef _WIN32
+#define WIN32_LEAN_AND_MEAN /* no winsock: its bind() */
+#include <windows.h>
+#define PLATFORM "win64"
+#define LIB_SUFFIX ".dll"
+#define URI_PREFIX "file:///" /* DIR is C:/... */
+static void *lib_open(const char *path) { return (void *)LoadLibraryA(path); }
+static void *lib_sym(void *lib, const char *sym) { return (void *)GetProcAddress((HMODULE)lib, sym); }
+static void lib_close(void *lib) { FreeLibrary((HMODULE)lib); }
+static const char *lib_error(void)
+{
+    static char text[64];
+    snprintf(text, sizeof text, "Windows error %lu", (unsigned long)GetLastError());
+    return text;
+}
+#else
+#include <dlfcn.h>
+#define PLATFORM "linux64"
+#define LIB_SUFFIX ".so"
+#define URI_PREFIX "file://"
+static void *lib_open(const char *path) { return dlopen(path, RTLD_NOW | RTLD_LOCAL); }
+static void *lib_sym(void *lib, const char *sym) { return dlsym(lib, sym); }
+static void lib_close(void *lib) { dlclose(lib); }
+static const char *lib_error(void) { return dlerror(); }
+#endif
 
 #define MAX_FMUS 8
 #define MAX_COLS 64
@@ -64,14 +93,24 @@ static struct { int src, dst; fmi2ValueReference out, in; } links[MAX_LINKS];
 static int n_links;
 static int unload_each;
 static struct { int on, fmu; fmi2ValueReference th, dth, u; double kp, kd, ref; } pd;
+#define MAX_WAVES 64
+static struct { int fmu; fmi2ValueReference vr; double base, amp, period; } waves[MAX_WAVES];
+static int n_waves;
+
+static double triangle(double x)
+{
+    double f = x - (double)(long)x; /* x >= 0 */
+    return f < 0.5 ? 2.0 * f : 2.0 - 2.0 * f;
+}
 
 static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status s, fmi2String cat,
                    fmi2String msg, ...)
 {
     va_list ap;
     va_start(ap, msg);
-    fprintf(stderr, "[%s %d %s] ", name ? name : "", (int)s, cat ? cat : "");
-    vfprintf(stderr, msg, ap);
+    /* a NULL is shown, not dereferenced: tests check that no FMU sends one */
+    fprintf(stderr, "[%s %d %s] ", name ? name : "<NULL>", (int)s, cat ? cat : "<NULL>");
+    vfprintf(stderr, msg ? msg : "<NULL>", ap);
     fputc('\n', stderr);
     va_end(ap);
 }
@@ -94,7 +133,7 @@ static void status(const char *call, Fmu *f, fmi2Status s)
 
 static void *bind(void *lib, const char *sym)
 {
-    void *p = dlsym(lib, sym);
+    void *p = lib_sym(lib, sym);
     if (!p) {
         fprintf(stderr, "host: %s missing\n", sym);
         exit(2);
@@ -108,17 +147,17 @@ static void load(const char *name, const char *dir, const char *id, const char *
     Fmu *f = &fmus[n_fmus++];
     snprintf(f->name, sizeof f->name, "%s", name);
     char path[4096], uri[4096];
-    snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", dir, id);
-    f->lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    snprintf(path, sizeof path, "%s/binaries/" PLATFORM "/%s" LIB_SUFFIX, dir, id);
+    f->lib = lib_open(path);
     if (!f->lib) {
-        fprintf(stderr, "host: dlopen %s: %s\n", path, dlerror());
+        fprintf(stderr, "host: loading %s: %s\n", path, lib_error());
         exit(2);
     }
 #define B(fn) f->fn = (fmi2##fn##TYPE *)bind(f->lib, "fmi2" #fn);
     B(Instantiate) B(FreeInstance) B(SetupExperiment) B(EnterInitializationMode)
     B(ExitInitializationMode) B(Terminate) B(GetReal) B(SetReal) B(SetInteger) B(DoStep)
 #undef B
-    snprintf(uri, sizeof uri, "file://%s/resources", dir);
+    snprintf(uri, sizeof uri, URI_PREFIX "%s/resources", dir);
     f->ok = 1;
     f->c = f->Instantiate(name, fmi2CoSimulation, guid, uri, &callbacks, fmi2False, fmi2False);
     printf("status instantiate %s %d\n", name, f->c ? 0 : 4);
@@ -163,6 +202,8 @@ static void run(double h, long n, const char *csv)
             double th = get(pd.fmu, pd.th), dth = get(pd.fmu, pd.dth);
             set(pd.fmu, pd.u, -pd.kp * (th - pd.ref) - pd.kd * dth);
         }
+        for (int j = 0; j < n_waves; j++)
+            set(waves[j].fmu, waves[j].vr, waves[j].base + waves[j].amp * triangle(t / waves[j].period));
         /* all links read before any is written: every FMU sees outputs at t_k */
         double vals[MAX_LINKS];
         for (int j = 0; j < n_links; j++) vals[j] = get(links[j].src, links[j].out);
@@ -188,13 +229,13 @@ static void run(double h, long n, const char *csv)
         printf("status free %s 0\n", fmus[i].name);
         fmus[i].c = NULL;
         if (unload_each) {
-            dlclose(fmus[i].lib);
+            lib_close(fmus[i].lib);
             fmus[i].lib = NULL;
         }
     }
     /* a tool unloads the FMUs before it exits, and so do we */
     for (int i = 0; i < n_fmus; i++) {
-        if (fmus[i].lib) dlclose(fmus[i].lib);
+        if (fmus[i].lib) lib_close(fmus[i].lib);
         fmus[i].lib = NULL;
     }
     fflush(stdout);
@@ -236,6 +277,12 @@ int main(int argc, char **argv)
             pd.fmu = find(a);
             pd.th = vr, pd.dth = vr2, pd.u = vr3;
             pd.kp = x, pd.kd = y, pd.ref = z;
+        } else if (!strcmp(cmd, "wave") &&
+                   sscanf(rest, "%63s %u %lf %lf %lf", a, &vr, &x, &y, &z) == 5 && z > 0.0) {
+            if (n_waves == MAX_WAVES) return 2;
+            waves[n_waves].fmu = find(a), waves[n_waves].vr = vr;
+            waves[n_waves].base = x, waves[n_waves].amp = y, waves[n_waves].period = z;
+            n_waves++;
         } else if (!strcmp(cmd, "link") && sscanf(rest, "%63s %u %63s %u", a, &vr, b, &vr2) == 4) {
             if (n_links == MAX_LINKS) return 2;
             links[n_links].src = find(a), links[n_links].out = vr;
