@@ -20,10 +20,11 @@ venv: $(STAMP)
 
 # Debian packages the build and the tests need where they are missing
 # (docs/interop.md): the mingw-w64 cross compiler for the win64 binaries of
-# the native FMUs, and wine to run them in the tests.  A quick check when they
+# the native FMUs, wine to run them in the tests, and cmake for fmpy's
+# source-FMU build (tests/test_native_sources.py).  A quick check when they
 # are there; about a minute of apt-get on a fresh machine.
 APT_TOOLS := x86_64-w64-mingw32-gcc:gcc-mingw-w64-x86-64 x86_64-w64-mingw32-objdump:binutils-mingw-w64-x86-64 \
-	wine:wine wine64:wine64
+	wine:wine wine64:wine64 cmake:cmake
 SUDO := $(if $(filter 0,$(shell id -u)),,sudo)
 
 tools:
