@@ -435,7 +435,9 @@ def build_native(block: str, dest_dir: Path) -> Path:
             for f in sorted(src.iterdir()):
                 _add(zf, f"sources/{f.name}", f.read_bytes())
         tmp.replace(target)
-    return target
+    from components.fmi.win64 import add_win64_binary  # it builds on this module
+
+    return add_win64_binary(target)  # from sources/ alone, as a Windows tool would
 
 
 def build_all_native(dest_dir: Path) -> list[Path]:

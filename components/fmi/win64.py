@@ -23,13 +23,15 @@ from pathlib import Path
 from fmpy import read_model_description
 from fmpy.model_description import read_build_description
 
-from components.fmi.build import _ZIP_DATE, BuildError, _fmi_headers
+from components.fmi.build import _ZIP_DATE, BuildError
 
 CROSS_CC = "x86_64-w64-mingw32-gcc"
 PLATFORM = "win64"
 # -ffp-contract=off as on linux64: no fused multiply-adds, the same rounding on both
-FLAGS = ("-shared", "-O2", "-std=gnu11", "-ffp-contract=off", "-static", "-static-libgcc", "-s",
-         "-Wl,--no-insert-timestamp")
+FLAGS = ("-shared", "-O2", "-ffp-contract=off", "-static", "-static-libgcc", "-s", "-Wl,--no-insert-timestamp",
+         "-Wl,--disable-auto-image-base")  # ld derives an image base from the output path otherwise
+# the C standard of a SourceFileSet's language attribute (FMI 3.0 build description)
+_STD = {"C89": "-std=c89", "C90": "-std=c90", "C99": "-std=c99", "C11": "-std=c11", "C17": "-std=c17"}
 INSTALL_HINT = "run `make tools` (Debian: apt-get install gcc-mingw-w64-x86-64)"
 
 
@@ -72,11 +74,14 @@ def compile_win64(fmu: Path, out: Path) -> Path:
         src = root / "sources"
         cmd = [cc, *FLAGS]
         for s in config.sourceFileSets:
-            cmd += [f"-I{src / d}" for d in s.includeDirectories]
+            if s.language in _STD:
+                cmd.append(_STD[s.language])
+            cmd += [f"-I{d}" for d in s.includeDirectories]
             cmd += [f"-D{d.name}" + ("" if d.value is None else f"={d.value}") for d in s.preprocessorDefinitions]
-        cmd += [f"-I{src}", f"-I{_fmi_headers()}"]
+        cmd.append("-I.")  # the FMU's own copy of the FMI headers included
         for s in config.sourceFileSets:
-            cmd += [str(src / f) for f in s.sourceFiles]
+            # relative to sources/ (the working directory): no temporary path in __FILE__, same bytes each time
+            cmd += list(s.sourceFiles)
         out.parent.mkdir(parents=True, exist_ok=True)
         cmd += ["-o", str(out), "-lm", "-lpthread"]
         r = subprocess.run(cmd, capture_output=True, text=True, check=False, cwd=src)
