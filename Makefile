@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 SOURCES := $(shell find components -name '*.py' -o -name '*.c' -o -name '*.h' | grep -v __pycache__)
 
-.PHONY: all venv tools fmus demo study sweeps sweep-gamma sweep-robust test lint bench bench-sweep clean
+.PHONY: all venv tools fmi-sim fmus demo study sweeps sweep-gamma sweep-robust test lint bench bench-sweep clean
 
 all: demo
 
@@ -37,6 +37,18 @@ tools:
 	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -q --no-install-recommends $$missing; \
 	fi
 
+# fmi-sim, a Rust FMI host that tests/test_fmi_sim.py runs every FMU in
+# (docs/interop.md): built from crates.io once, about 12 minutes on a busy
+# 2-core machine; it needs libclang.  Quick when installed.
+FMI_SIM_VERSION := 0.7.0
+CARGO ?= $(or $(shell command -v cargo),$(HOME)/.cargo/bin/cargo)
+
+fmi-sim:
+	@command -v fmi-sim >/dev/null 2>&1 || [ -x $(HOME)/.cargo/bin/fmi-sim ] || { \
+	  dpkg -s libclang-dev >/dev/null 2>&1 || { $(SUDO) apt-get update -q && \
+	    DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -q --no-install-recommends libclang-dev; }; \
+	  nice $(CARGO) install fmi-sim --version $(FMI_SIM_VERSION); }
+
 fmus/.built: $(STAMP) $(SOURCES) | tools
 	$(BIN)/slfm build
 	touch $@
@@ -61,7 +73,7 @@ sweep-robust: fmus
 
 sweeps: sweep-gamma sweep-robust
 
-test: fmus
+test: fmus fmi-sim
 	$(BIN)/python -m pytest -q
 
 lint: $(STAMP)

@@ -13,25 +13,18 @@ fmpy (a Python host: the FMU runs in the host's interpreter).
 from __future__ import annotations
 
 import json
-import os
 import re
-import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 from c_host import build_host
 from conftest import fmu_file
+from namespaces import BASE, SITE, VENV, moved_python, namespace, needs_namespaces
 from test_foreign_host import CLEAN_ENV, TOL, Setup, Unzipped
 
-pytestmark = pytest.mark.skipif(os.geteuid() != 0 or shutil.which("unshare") is None,
-                                reason="needs root and unshare(1) for mount namespaces")
+pytestmark = needs_namespaces
 
-VENV = Path(sys.prefix)
-BASE = Path(sys.base_prefix)
-SITE = Path(next(p for p in sys.path if p.startswith(str(VENV)) and p.endswith("site-packages")))
 N = 200
 CATEGORY = re.compile(r"^\[(\S+) (\d) (\S+)\] ", re.M)
 
@@ -42,27 +35,8 @@ def host(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="module")
-def moved(tmp_path_factory) -> dict[str, Path]:
-    """Mount points for "Python installed elsewhere": the base installation at
-    other/python and the venv at other/env, with a pyvenv.cfg naming the former."""
-    root = tmp_path_factory.mktemp("other")
-    paths = {"python": root / "python", "env": root / "env", "cfg": root / "pyvenv.cfg"}
-    paths["python"].mkdir()
-    paths["env"].mkdir()
-    cfg = (VENV / "pyvenv.cfg").read_text()
-    paths["cfg"].write_text(cfg.replace(str(BASE), str(paths["python"])))
-    return paths
-
-
-def namespace(argv: list[str], hide=(), binds=(), env=None, cwd=None) -> subprocess.CompletedProcess:
-    """Run argv with the directories in ``hide`` empty and each (src, dst) of ``binds`` mounted first."""
-    lines = ["set -e"]
-    lines += [f"mount --bind '{src}' '{dst}'" for src, dst in binds]
-    lines += [f"mount -t tmpfs slfm-hidden '{p}'" for p in hide]
-    lines.append('exec "$@"')
-    return subprocess.run(["unshare", "--mount", "--propagation", "private", "sh", "-c", "\n".join(lines),
-                           "sh", *argv], capture_output=True, text=True, env=env or CLEAN_ENV, cwd=cwd,
-                          timeout=300, check=False)
+def moved(tmp_path_factory) -> dict:
+    return moved_python(tmp_path_factory.mktemp("other"))
 
 
 def _plant(tmp_path: Path) -> Setup:
@@ -78,7 +52,7 @@ def _plant(tmp_path: Path) -> Setup:
 def run_c_host(host: Path, setup: Setup, tmp_path: Path, **kw):
     csv, script = tmp_path / "host.csv", tmp_path / "script.txt"
     script.write_text(setup.script(N, csv))
-    r = namespace([str(host), str(script)], cwd=tmp_path, **kw)
+    r = namespace([str(host), str(script)], kw.pop("env", CLEAN_ENV), cwd=tmp_path, **kw)
     statuses = {}
     for line in r.stdout.splitlines():
         _, call, name, code = line.split()
@@ -144,8 +118,7 @@ def test_slfm_python_on_another_machine(host, tmp_path, moved):
     place, whose base installation moved too.  The run matches fmpy in this process."""
     setup = _plant(tmp_path)
     env = dict(CLEAN_ENV, SLFM_PYTHON=str(moved["env"]))
-    binds = [(BASE, moved["python"]), (VENV, moved["env"]), (moved["cfg"], moved["env"] / "pyvenv.cfg")]
-    r, statuses, csv = run_c_host(host, setup, tmp_path, hide=[VENV, BASE], binds=binds, env=env)
+    r, statuses, csv = run_c_host(host, setup, tmp_path, hide=[VENV, BASE], binds=moved["binds"], env=env)
     assert r.returncode == 0 and statuses and all(v == 0 for v in statuses.values()), _show(r)
     assert not CATEGORY.findall(r.stderr), _show(r)  # nothing to say
     got = np.loadtxt(csv, delimiter=",", ndmin=2)
@@ -218,8 +191,8 @@ def run_fmpy(fmu: Unzipped, moved, tmp_path: Path, hide=()):
     script = tmp_path / "fmpy_run.py"
     script.write_text(FMPY_SCRIPT)
     python = moved["env"] / "bin" / "python"
-    r = namespace([str(python), str(script), str(fmu.dir), str(N)], hide=[VENV, *hide],
-                  binds=[(VENV, moved["env"])], env=CLEAN_ENV, cwd=tmp_path)
+    r = namespace([str(python), str(script), str(fmu.dir), str(N)], CLEAN_ENV, hide=[VENV, *hide],
+                  binds=[(VENV, moved["env"])], cwd=tmp_path)
     assert r.returncode in (0, 3), _show(r)  # an answer, not a signal
     return r, json.loads(r.stdout.splitlines()[-1])
 
