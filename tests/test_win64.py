@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from c_host import build_host
-from conftest import FMU_DIR, fmu_file
+from conftest import FMU_DIR, ROOT, fmu_file
 from fmpy.validation import validate_fmu
 from test_foreign_host import Unzipped
 
@@ -77,14 +77,13 @@ def test_win64_dll_imports_system_dlls_only(native_fmus, tmp_path):
 
 
 def test_win64_dll_is_what_the_sources_give(native_fmus, tmp_path):
-    """Rebuilt from the FMU's sources/ alone, twice: the same bytes as shipped (no timestamp)."""
+    """Rebuilt from the FMU's sources/ alone, in another directory: the same bytes as shipped."""
     fmu = native_fmus[0]
     with zipfile.ZipFile(fmu) as zf:
         name = next(n for n in zf.namelist() if n.startswith("binaries/win64/"))
         shipped = zf.read(name)
     dll = Path(name).name  # the export table names the DLL's own file
-    assert compile_win64(fmu, tmp_path / "a" / dll).read_bytes() == shipped
-    assert compile_win64(fmu, tmp_path / "b" / dll).read_bytes() == shipped
+    assert compile_win64(fmu, tmp_path / "again" / dll).read_bytes() == shipped
 
 
 def test_fmu_without_declared_sources_is_refused(tmp_path):
@@ -96,13 +95,15 @@ def test_fmu_without_declared_sources_is_refused(tmp_path):
 
 @pytest.fixture(scope="module")
 def wine(tmp_path_factory):
-    """A Windows host under wine: (command prefix, environment); its own wine prefix."""
-    prefix = tmp_path_factory.mktemp("wineprefix")
-    env = {"PATH": "/usr/bin:/bin", "HOME": str(prefix), "WINEPREFIX": str(prefix), "WINEDEBUG": "-all",
+    """A Windows host under wine: (command prefix, environment).  The wine
+    prefix (a few seconds to create) is kept in build/; its wineserver exits
+    by itself when idle."""
+    prefix = ROOT / "build" / "wineprefix"
+    prefix.parent.mkdir(exist_ok=True)
+    env = {"PATH": "/usr/bin:/bin", "HOME": str(prefix.parent), "WINEPREFIX": str(prefix), "WINEDEBUG": "-all",
            "WINEDLLOVERRIDES": "mscoree,mshtml="}  # no Mono/Gecko installer prompts
     exe = build_host(tmp_path_factory.mktemp("winhost") / "host.exe", windows=True)
-    yield [_tool("wine"), str(exe)], env
-    subprocess.run([_tool("wineserver"), "-k"], env=env, check=False, capture_output=True)
+    return [_tool("wine"), str(exe)], env
 
 
 def _script(f: Unzipped, dir_text: str, csv: str) -> tuple[str, list[str]]:
