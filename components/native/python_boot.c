@@ -143,6 +143,16 @@ static void say(Report *r, const char *fmt, ...)
     if (n > 0) r->len = r->len + (size_t)n < r->cap ? r->len + (size_t)n : r->cap - 1;
 }
 
+/* A path into p (PATH_MAX bytes); one too long for it becomes "", which no check finds. */
+static void join(char *p, const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    int n = vsnprintf(p, PATH_MAX, fmt, ap);
+    va_end(ap);
+    if (n < 0 || n >= PATH_MAX) p[0] = '\0';
+}
+
 static int is_file(const char *p)
 {
     struct stat st;
@@ -245,21 +255,21 @@ static int from_environment(const char *env, const char *ver, Candidate *c, Repo
     static const char *const libs[] = {"%s/lib/libpython%s.so.1.0", "%s/lib/libpython%s.so",
                                        "%s/lib/x86_64-linux-gnu/libpython%s.so.1.0"};
     for (size_t i = 0; i < sizeof libs / sizeof *libs && !*c->lib; i++) {
-        snprintf(p, sizeof p, libs[i], base, ver);
+        join(p, libs[i], base, ver);
         if (is_file(p)) snprintf(c->lib, sizeof c->lib, "%s", p);
         else say(r, "\n    libpython %s: missing", p);
     }
     if (!*c->lib) return -1;
     snprintf(c->home, sizeof c->home, "%s", base);
-    snprintf(p, sizeof p, "%s/lib/python%s/site-packages", env, ver);
+    join(p, "%s/lib/python%s/site-packages", env, ver);
     add_site(c, p);
     if (system_site && strcmp(env, base) != 0) {
-        snprintf(p, sizeof p, "%s/lib/python%s/site-packages", base, ver);
+        join(p, "%s/lib/python%s/site-packages", base, ver);
         add_site(c, p);
     }
     if (system_site) {
         /* where Debian's python3 keeps its packages */
-        snprintf(p, sizeof p, "%s/lib/python3/dist-packages", base);
+        join(p, "%s/lib/python3/dist-packages", base);
         if (is_dir(p)) add_site(c, p);
     }
     return 0;
@@ -292,7 +302,7 @@ static int check(const Candidate *c, const char *ver, char pkgs[MAX_PKGS][64], i
     int lib = is_file(c->lib);
     say(r, "\n    libpython %s: %s", c->lib, lib ? "found" : "missing");
     ok &= lib;
-    snprintf(p, sizeof p, "%s/lib/python%s/os.py", c->home, ver);
+    join(p, "%s/lib/python%s/os.py", c->home, ver);
     if (!is_file(p)) {
         say(r, "\n    standard library %s (home %s): missing", p, c->home);
         ok = 0;
@@ -309,9 +319,9 @@ static int check(const Candidate *c, const char *ver, char pkgs[MAX_PKGS][64], i
     for (int k = 0; ok && k < n_pkgs; k++) {
         int found = 0;
         for (int i = 0; i < c->n_site && !found; i++) {
-            snprintf(p, sizeof p, "%s/%s/__init__.py", c->site[i], pkgs[k]);
+            join(p, "%s/%s/__init__.py", c->site[i], pkgs[k]);
             found = is_file(p);
-            snprintf(p, sizeof p, "%s/%s.py", c->site[i], pkgs[k]);
+            join(p, "%s/%s.py", c->site[i], pkgs[k]);
             found = found || is_file(p);
         }
         if (!found) {
