@@ -106,7 +106,15 @@ def wine(tmp_path_factory):
     return [_tool("wine"), str(exe)], env
 
 
-def _script(f: Unzipped, dir_text: str, csv: str) -> tuple[str, list[str]]:
+def _steps(f: Unzipped) -> list[float]:
+    """N steps of 1 ms, and N steps over the FMU's default experiment (a block such as Trajectory
+    is still before its first transition after N steps of 1 ms)."""
+    d = f.md.defaultExperiment
+    whole = float(d.stopTime) / N if d is not None and d.stopTime else H
+    return [H] if whole == H else [H, whole]
+
+
+def _script(f: Unzipped, h: float, dir_text: str, csv: str) -> tuple[str, list[str]]:
     """Every Real input driven by its own triangle wave from its start value; every Real output recorded."""
     inputs = [v for v in f.md.modelVariables if v.causality == "input" and v.type == "Real"]
     outputs = f.outputs()
@@ -116,7 +124,7 @@ def _script(f: Unzipped, dir_text: str, csv: str) -> tuple[str, list[str]]:
         amp = 0.5 * abs(start) if start else 1.0
         lines.append(f"wave {f.id} {v.valueReference} {start!r} {amp!r} {0.25 + 0.1 * j!r}")
     lines += [f"record {f.id} {f.vr(name)}" for name in outputs]
-    lines.append(f"run {H!r} {N} {csv}")
+    lines.append(f"run {h!r} {N} {csv}")
     return "\n".join(lines) + "\n", outputs
 
 
@@ -132,20 +140,22 @@ def test_win64_under_wine_matches_linux64(native_fmus, wine, tmp_path):
     host = build_host(tmp_path / "host")
     for fmu in native_fmus:
         f = Unzipped(fmu, tmp_path, fmu.stem)
-        lin_script, outputs = _script(f, str(f.dir), str(tmp_path / f"{f.id}.linux.csv"))
-        (tmp_path / "linux.txt").write_text(lin_script)
-        _run([str(host)], tmp_path / "linux.txt", {"PATH": "/usr/bin:/bin"}, tmp_path)
-        win_script, _ = _script(f, "Z:" + str(f.dir), "Z:" + str(tmp_path / f"{f.id}.win64.csv"))
-        (tmp_path / "win64.txt").write_text(win_script)
-        _run(wine[0], tmp_path / "win64.txt", wine[1], tmp_path)
-        lin = np.loadtxt(tmp_path / f"{f.id}.linux.csv", delimiter=",", ndmin=2)
-        win = np.loadtxt(tmp_path / f"{f.id}.win64.csv", delimiter=",", ndmin=2)
-        assert lin.shape == win.shape == (N, 1 + len(outputs))
-        assert np.array_equal(lin[:, 0], win[:, 0])
-        diff = np.max(np.abs(win - lin), axis=0)[1:]
-        scale = np.maximum(1.0, np.max(np.abs(lin), axis=0)[1:])
-        worst = int(np.argmax(diff / scale))
-        print(f"{f.id}: win64 under wine vs linux64, {N} steps, {len(outputs)} outputs: max |diff| "
-              f"{diff.max():.3g} ({outputs[int(np.argmax(diff))]}), max |diff|/range {np.max(diff / scale):.3g} "
-              f"({outputs[worst]}); {int(np.sum(win != lin))} of {win.size} values differ")
-        assert np.all(diff <= TOL * scale), dict(zip(outputs, diff))
+        for h in _steps(f):
+            lin_csv, win_csv = tmp_path / f"{f.id}.linux.csv", tmp_path / f"{f.id}.win64.csv"
+            lin_script, outputs = _script(f, h, str(f.dir), str(lin_csv))
+            (tmp_path / "linux.txt").write_text(lin_script)
+            _run([str(host)], tmp_path / "linux.txt", {"PATH": "/usr/bin:/bin"}, tmp_path)
+            win_script, _ = _script(f, h, "Z:" + str(f.dir), "Z:" + str(win_csv))
+            (tmp_path / "win64.txt").write_text(win_script)
+            _run(wine[0], tmp_path / "win64.txt", wine[1], tmp_path)
+            lin = np.loadtxt(lin_csv, delimiter=",", ndmin=2)
+            win = np.loadtxt(win_csv, delimiter=",", ndmin=2)
+            assert lin.shape == win.shape == (N, 1 + len(outputs))
+            assert np.array_equal(lin[:, 0], win[:, 0])
+            diff = np.max(np.abs(win - lin), axis=0)[1:]
+            scale = np.maximum(1.0, np.max(np.abs(lin), axis=0)[1:])
+            moving = int(np.sum(np.ptp(lin[:, 1:], axis=0) > 0))
+            print(f"{f.id}: win64 under wine vs linux64, {N} steps of {h * 1e3:g} ms, {len(outputs)} outputs "
+                  f"({moving} not constant): max |diff| {diff.max():.3g} ({outputs[int(np.argmax(diff))]}), "
+                  f"max |diff|/range {np.max(diff / scale):.3g}; {int(np.sum(win != lin))} of {win.size} differ")
+            assert np.all(diff <= TOL * scale), dict(zip(outputs, diff))
