@@ -114,18 +114,21 @@ def _steps(f: Unzipped) -> list[float]:
     return [H] if whole == H else [H, whole]
 
 
-def _script(f: Unzipped, h: float, dir_text: str, csv: str) -> tuple[str, list[str]]:
-    """Every Real input driven by its own triangle wave from its start value; every Real output recorded."""
-    inputs = [v for v in f.md.modelVariables if v.causality == "input" and v.type == "Real"]
-    outputs = f.outputs()
-    lines = [f"fmu {f.id} {dir_text} {f.id} {f.md.guid}"]
-    for j, v in enumerate(inputs):
-        start = float(v.start or 0.0)
-        amp = 0.5 * abs(start) if start else 1.0
-        lines.append(f"wave {f.id} {v.valueReference} {start!r} {amp!r} {0.25 + 0.1 * j!r}")
-    lines += [f"record {f.id} {f.vr(name)}" for name in outputs]
-    lines.append(f"run {h!r} {N} {csv}")
-    return "\n".join(lines) + "\n", outputs
+def _script(fmus: list[Unzipped], h: float, windows: bool, csv: Path) -> str:
+    """All FMUs side by side (not connected): every Real input driven by its own triangle
+    wave from its start value, every Real output recorded."""
+    path = (lambda p: "Z:" + str(p)) if windows else str  # wine's drive Z: is /
+    lines = []
+    for f in fmus:
+        lines.append(f"fmu {f.id} {path(f.dir)} {f.id} {f.md.guid}")
+        inputs = [v for v in f.md.modelVariables if v.causality == "input" and v.type == "Real"]
+        for j, v in enumerate(inputs):
+            start = float(v.start or 0.0)
+            amp = 0.5 * abs(start) if start else 1.0
+            lines.append(f"wave {f.id} {v.valueReference} {start!r} {amp!r} {0.25 + 0.1 * j!r}")
+        lines += [f"record {f.id} {f.vr(name)}" for name in f.outputs()]
+    lines.append(f"run {h!r} {N} {path(csv)}")
+    return "\n".join(lines) + "\n"
 
 
 def _run(cmd: list[str], script: Path, env: dict, cwd: Path):
@@ -137,25 +140,29 @@ def _run(cmd: list[str], script: Path, env: dict, cwd: Path):
 
 
 def test_win64_under_wine_matches_linux64(native_fmus, wine, tmp_path):
+    """One linux64 and one win64 host process per step size, every native FMU in each."""
     host = build_host(tmp_path / "host")
-    for fmu in native_fmus:
-        f = Unzipped(fmu, tmp_path, fmu.stem)
-        for h in _steps(f):
-            lin_csv, win_csv = tmp_path / f"{f.id}.linux.csv", tmp_path / f"{f.id}.win64.csv"
-            lin_script, outputs = _script(f, h, str(f.dir), str(lin_csv))
-            (tmp_path / "linux.txt").write_text(lin_script)
-            _run([str(host)], tmp_path / "linux.txt", {"PATH": "/usr/bin:/bin"}, tmp_path)
-            win_script, _ = _script(f, h, "Z:" + str(f.dir), "Z:" + str(win_csv))
-            (tmp_path / "win64.txt").write_text(win_script)
-            _run(wine[0], tmp_path / "win64.txt", wine[1], tmp_path)
-            lin = np.loadtxt(lin_csv, delimiter=",", ndmin=2)
-            win = np.loadtxt(win_csv, delimiter=",", ndmin=2)
-            assert lin.shape == win.shape == (N, 1 + len(outputs))
-            assert np.array_equal(lin[:, 0], win[:, 0])
-            diff = np.max(np.abs(win - lin), axis=0)[1:]
-            scale = np.maximum(1.0, np.max(np.abs(lin), axis=0)[1:])
-            moving = int(np.sum(np.ptp(lin[:, 1:], axis=0) > 0))
+    fmus = [Unzipped(fmu, tmp_path, fmu.stem) for fmu in native_fmus]
+    for h in sorted({h for f in fmus for h in _steps(f)}):
+        group = [f for f in fmus if h in _steps(f)]
+        lin_csv, win_csv = tmp_path / "linux.csv", tmp_path / "win64.csv"
+        (tmp_path / "linux.txt").write_text(_script(group, h, False, lin_csv))
+        _run([str(host)], tmp_path / "linux.txt", {"PATH": "/usr/bin:/bin"}, tmp_path)
+        (tmp_path / "win64.txt").write_text(_script(group, h, True, win_csv))
+        _run(wine[0], tmp_path / "win64.txt", wine[1], tmp_path)
+        lin = np.loadtxt(lin_csv, delimiter=",", ndmin=2)
+        win = np.loadtxt(win_csv, delimiter=",", ndmin=2)
+        assert lin.shape == win.shape == (N, 1 + sum(len(f.outputs()) for f in group))
+        assert np.array_equal(lin[:, 0], win[:, 0])
+        col = 1
+        for f in group:
+            outputs = f.outputs()
+            a, b = lin[:, col:col + len(outputs)], win[:, col:col + len(outputs)]
+            col += len(outputs)
+            diff = np.max(np.abs(b - a), axis=0)
+            scale = np.maximum(1.0, np.max(np.abs(a), axis=0))
+            moving = int(np.sum(np.ptp(a, axis=0) > 0))
             print(f"{f.id}: win64 under wine vs linux64, {N} steps of {h * 1e3:g} ms, {len(outputs)} outputs "
                   f"({moving} not constant): max |diff| {diff.max():.3g} ({outputs[int(np.argmax(diff))]}), "
-                  f"max |diff|/range {np.max(diff / scale):.3g}; {int(np.sum(win != lin))} of {win.size} differ")
-            assert np.all(diff <= TOL * scale), dict(zip(outputs, diff))
+                  f"max |diff|/range {np.max(diff / scale):.3g}; {int(np.sum(a != b))} of {a.size} differ")
+            assert np.all(diff <= TOL * scale), (f.id, h, dict(zip(outputs, diff)))

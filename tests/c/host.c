@@ -65,7 +65,7 @@ static const char *lib_error(void) { return dlerror(); }
 #endif
 
 #define MAX_FMUS 8
-#define MAX_COLS 64
+#define MAX_COLS 128
 #define MAX_LINKS 64
 
 typedef struct {
