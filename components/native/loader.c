@@ -176,6 +176,12 @@ static void log_status(fmi2CallbackLogger logger, fmi2ComponentEnvironment env, 
     free(safe);
 }
 
+static void log_error(fmi2CallbackLogger logger, fmi2ComponentEnvironment env, const char *name,
+                      const char *msg)
+{
+    log_status(logger, env, name, fmi2Error, msg);
+}
+
 static void clear_categories(Instance *w)
 {
     for (size_t i = 0; i < w->n_categories; i++) free(w->categories[i]);
@@ -224,7 +230,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn)
 {
-    static char why[16 * PATH_MAX]; /* the boot's report: every path it tried (used under the lock) */
+    char why[8192] = ""; /* the boot's report names every path it tried */
     fmi2CallbackLogger logger = functions ? functions->logger : NULL;
     fmi2ComponentEnvironment env = functions ? functions->componentEnvironment : NULL;
     char resources[PATH_MAX];
@@ -232,8 +238,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     /* one lock for boot and instantiate: hosts may instantiate from several threads */
     pthread_mutex_lock(&lock);
     if (slfm_python_boot(resources, why, sizeof why) != 0 || load_inner(why, sizeof why) != 0) {
-        log_status(logger, env, instanceName, fmi2Error, why);
         pthread_mutex_unlock(&lock);
+        log_error(logger, env, instanceName, why);
         return NULL;
     }
     if (*why) log_status(logger, env, instanceName, fmi2Warning, why); /* booted, with a caveat */
