@@ -113,11 +113,13 @@ def test_unusable_slfm_python_is_reported_too(host, tmp_path, moved):
     assert msg.index("SLFM_PYTHON=") < msg.index("2. the paths in")
 
 
-def test_slfm_python_on_another_machine(host, tmp_path, moved):
+@pytest.mark.parametrize("named", ["env", "env/", "env/bin/python"])
+def test_slfm_python_on_another_machine(host, tmp_path, moved, named):
     """The build's paths are gone; SLFM_PYTHON names the environment at its new
-    place, whose base installation moved too.  The run matches fmpy in this process."""
+    place (or its python), whose base installation moved too.  The run matches
+    fmpy in this process."""
     setup = _plant(tmp_path)
-    env = dict(CLEAN_ENV, SLFM_PYTHON=str(moved["env"]))
+    env = dict(CLEAN_ENV, SLFM_PYTHON=str(moved["env"].parent) + "/" + named)
     r, statuses, csv = run_c_host(host, setup, tmp_path, hide=[VENV, BASE], binds=moved["binds"], env=env)
     assert r.returncode == 0 and statuses and all(v == 0 for v in statuses.values()), _show(r)
     assert not CATEGORY.findall(r.stderr), _show(r)  # nothing to say

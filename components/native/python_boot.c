@@ -275,6 +275,23 @@ static int from_environment(const char *env, const char *ver, Candidate *c, Repo
     return 0;
 }
 
+/* The environment SLFM_PYTHON names: a directory as given (without trailing
+ * slashes), or, for an interpreter such as <env>/bin/python, that <env>. */
+static void environment_dir(const char *value, char *out)
+{
+    join(out, "%s", value);
+    size_t n = strlen(out);
+    while (n > 1 && out[n - 1] == '/') out[--n] = '\0';
+    struct stat st; /* lstat: a venv's python is a link into an installation found later */
+    if (lstat(out, &st) != 0 || S_ISDIR(st.st_mode)) return;
+    char *slash = strrchr(out, '/');
+    if (!slash) return;
+    *slash = '\0';
+    slash = strrchr(out, '/');
+    if (slash && strcmp(slash, "/bin") == 0 && slash != out) *slash = '\0';
+    else join(out, "%s", value); /* not <env>/bin/<file>: reported as not a directory */
+}
+
 /* the import names of the packages in requirements.txt ("numpy==2.4.6" -> numpy) */
 static int required_packages(const char *resources, char pkgs[MAX_PKGS][64])
 {
@@ -412,8 +429,11 @@ int slfm_python_boot(const char *resources, char *why, size_t why_len)
     const char *env = getenv("SLFM_PYTHON");
     int n = 0, env_failed = 0;
     if (env && *env) {
+        char dir[PATH_MAX];
+        environment_dir(env, dir);
         say(&r, "\n  %d. SLFM_PYTHON=%s (for Python %s):", ++n, env, ver);
-        if (from_environment(env, ver, &named, &r) == 0 && check(&named, ver, pkgs, n_pkgs, &r) == 0) {
+        if (strcmp(dir, env) != 0) say(&r, "\n    the environment %s", dir);
+        if (from_environment(dir, ver, &named, &r) == 0 && check(&named, ver, pkgs, n_pkgs, &r) == 0) {
             int s = start(&named, &r);
             if (s != -1) {
                 booted = 1;
