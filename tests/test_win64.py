@@ -107,8 +107,10 @@ def wine(tmp_path_factory):
 
 
 def _steps(f: Unzipped) -> list[float]:
-    """N steps of 1 ms, and N steps over the FMU's default experiment (a block such as Trajectory
-    is still before its first transition after N steps of 1 ms)."""
+    """N steps of 1 ms; for a block without inputs (Trajectory: nothing moves in the first
+    second), also N steps spanning its default experiment."""
+    if any(v.causality == "input" and v.type == "Real" for v in f.md.modelVariables):
+        return [H]
     d = f.md.defaultExperiment
     whole = float(d.stopTime) / N if d is not None and d.stopTime else H
     return [H] if whole == H else [H, whole]
