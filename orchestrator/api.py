@@ -7,9 +7,11 @@
     result.data["plant.theta"], result.data["time"]
     result.meta              # what the JSON metadata file holds
 
-Bad input (the scenario, an override, an FMU that does not fit) raises
-:class:`ScenarioError`; a run that an FMU stops returns a Result with status
-"failed" and the values up to the failure.
+Bad input (the scenario, an override, an FMU that does not fit, an output
+directory that cannot be written) raises :class:`ScenarioError`, before any
+FMU steps; a run that an FMU stops returns a Result with status "failed" and
+the values up to the failure; results that cannot be written raise
+:class:`~orchestrator.files.OutputError` (its ``result`` holds them).
 """
 from __future__ import annotations
 
@@ -23,6 +25,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from .algorithm import simulate
+from .files import OutputError, check_output_dir
 from .interface import Wiring, wire
 from .observers import Observer, ProgressBar, StepTimer
 from .results import Result, structured, write
@@ -92,6 +95,8 @@ def run_scenario(path_or_scenario, overrides: dict | None = None, out_dir=None, 
     merged = _merge(overrides, fmu, param, start)
     sc = _scenario(path_or_scenario, merged)
     wiring = wire(sc)
+    if out_dir is not None:
+        check_output_dir(out_dir, "out_dir")
     exp = sc.experiment
     timer = StepTimer()
     obs = [timer] + list(observers or [])
@@ -129,7 +134,12 @@ def run_scenario(path_or_scenario, overrides: dict | None = None, out_dir=None, 
     result = Result(data=data, meta=meta, status=outcome.status, error=outcome.error)
     meta["wall_time_s"] = time.perf_counter() - t_wall
     if out_dir is not None:
-        result.files = write(Path(out_dir), sc.name, result)
+        try:
+            result.files = write(Path(out_dir), sc.name, result)
+        except OutputError as exc:
+            result.files = getattr(exc, "files", {})
+            exc.result = result
+            raise
     if outcome.interrupted:
         raise KeyboardInterrupt(outcome.error)
     return result

@@ -65,9 +65,10 @@ def _load(path: Path):
 
 def _cmd_run(args) -> int:
     from orchestrator.api import run_scenario
+    from orchestrator.files import check_output_dir
 
     scenario = Path(args.scenario)
-    out = Path(args.out) if args.out else Path("results") / scenario.stem
+    out = check_output_dir(Path(args.out) if args.out else Path("results") / scenario.stem, "--out")
     result = run_scenario(_load(scenario), _overrides(args), out_dir=out, quiet=args.quiet)
     files = ", ".join(str(f) for f in result.files.values())
     if result.status != "ok":
@@ -94,8 +95,10 @@ def _cmd_check(args) -> int:
 
 
 def _cmd_export_ssp(args) -> int:
+    from orchestrator.files import check_output_file
     from orchestrator.ssp import export_ssp
 
+    check_output_file(Path(args.out), "export-ssp out")
     path = export_ssp(Path(args.scenario), Path(args.out), _overrides(args))
     if not args.quiet:
         print(f"{args.scenario} -> {path}")
@@ -117,29 +120,42 @@ def _cmd_sweep(args) -> int:
                             ("--dask-local", args.dask_local)) if v is not None]
     if len(given) > 1:
         raise CliError(f"{' and '.join(given)}: give one executor (local --workers N, --scheduler, or --dask-local N)")
+    from orchestrator.files import check_output_dir
+    from orchestrator.limits import hint, limit
+
     for flag, v in (("--workers", args.workers), ("--dask-local", args.dask_local)):
         if v is not None and v < 1:
             raise CliError(f"{flag} {v}: needs at least 1 worker")
+        if v is not None and v > limit("workers"):
+            raise CliError(f"{flag} {v}: too many workers; {hint('workers')}")
+    if args.dry_run not in (None, "all"):
+        n = args.dry_run.strip()
+        if not n.isdigit():
+            raise CliError(f"--dry-run {args.dry_run}: give the number of runs to list (>= 0), or none for all")
+        args.dry_run = int(n)
+    if args.out:
+        check_output_dir(Path(args.out), "--out")
     base = _overrides(args)
     design, sc = load_design(Path(args.sweep), grid=args.grid, vary=args.vary, samples=args.samples,
                              seed=args.sweep_seed, metrics=args.metrics, base_overrides=base)
     stem = Path(args.sweep).stem
     out = Path(args.out) if args.out else Path("results") / "sweeps" / stem
-    if args.dry_run or args.reproduce is not None:
+    if args.dry_run is not None or args.reproduce is not None:
+        from itertools import islice
+
         from orchestrator.sweep.design import describe
 
-        runs = design.runs()
         if args.reproduce is not None:
-            if not 0 <= args.reproduce < len(runs):
-                raise CliError(f"--reproduce {args.reproduce}: the sweep has runs 0 .. {len(runs) - 1}")
-            print(reproduce_command(design, runs[args.reproduce]))
+            if not 0 <= args.reproduce < design.n_runs:
+                raise CliError(f"--reproduce {args.reproduce}: the sweep has runs 0 .. {design.n_runs - 1}")
+            print(reproduce_command(design, design.run(args.reproduce)))
             if args.run:
                 r = reproduce(design, args.reproduce, out_dir=out / "reproduced" / f"run_{args.reproduce:05d}")
                 print(f"run {args.reproduce}: {r.status}" + (f": {r.error}" if r.error else "")
                       + f" -> {', '.join(str(f) for f in r.files.values())}")
             return 0
         print(describe(design))
-        for r in runs[: args.dry_run or None]:
+        for r in islice(design.iter_runs(), None if args.dry_run == "all" else args.dry_run):
             print(f"  run {r.index}: seed {r.seed}, " + ", ".join(f"{k} = {v!r}" for k, v in r.values.items()))
         return 0
     executor = "dask" if (args.scheduler is not None or args.dask_local is not None) else "local"
@@ -224,8 +240,8 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--retry-failed", action="store_true", help="on resume, run again the rows that are not ok")
     sw.add_argument("--fresh", action="store_true", help="discard the table in --out and start again")
     sw.add_argument("--strict", action="store_true", help="exit 1 if any run is not ok")
-    sw.add_argument("--dry-run", type=int, nargs="?", const=0, metavar="N",
-                    help="list the runs (the first N) without running them")
+    sw.add_argument("--dry-run", nargs="?", const="all", metavar="N",
+                    help="list the runs (all, or the first N) without running them")
     sw.add_argument("--reproduce", type=int, metavar="I", help="print the slfm run command that repeats run I")
     sw.add_argument("--run", action="store_true", help="with --reproduce: also run it, into <out>/reproduced/")
     sw.add_argument("--fmu", action="append", metavar="COMP=PATH", help="replace a component's FMU in every run")
@@ -242,14 +258,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from orchestrator.scenario import ScenarioError
+    from orchestrator.files import OutputError
+    from orchestrator.scenario import ScenarioError, one_line
 
     args = build_parser().parse_args(argv)
     try:
         rc = args.func(args)
     except (CliError, ScenarioError) as exc:
-        print(f"slfm: error: {exc}", file=sys.stderr)
+        print(f"slfm: error: {one_line(str(exc))}", file=sys.stderr)
         rc = 2
+    except OutputError as exc:
+        print(f"slfm: error: {one_line(str(exc))}", file=sys.stderr)
+        rc = 1
     except KeyboardInterrupt:
         print("slfm: interrupted", file=sys.stderr)
         rc = 130
@@ -269,6 +289,9 @@ def _exit_now(rc: int) -> None:
     from orchestrator.slave import Extracted
 
     Extracted.remove_all()  # os._exit skips atexit handlers
+    ssp = sys.modules.get("orchestrator.ssp")
+    if ssp is not None:
+        ssp.remove_unpacked()   # an archive `slfm run x.ssp` unpacked
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(rc)

@@ -14,7 +14,16 @@ from fnmatch import fnmatchcase
 from pathlib import Path
 from typing import Any
 
-from .scenario import Connection, Scenario, ScenarioError, Source, Value, suggest
+from .scenario import (
+    Connection,
+    Scenario,
+    ScenarioError,
+    Source,
+    Value,
+    integer_problem,
+    suggest,
+    variable_name_problem,
+)
 from .units import SCENARIO_UNITS
 
 _NOVALUE = object()
@@ -244,6 +253,8 @@ def wire(sc: Scenario, infos: dict[str, FmuInfo] | None = None) -> Wiring:
             raise ScenarioError(sc.path, s.key, s.type, f"{'.'.join(s.target)} is {v.type}: only a constant source can drive it")
         if v.type in ("Integer", "Boolean") and float(s.value) != int(s.value):
             raise ScenarioError(sc.path, s.key, s.value, f"{'.'.join(s.target)} is {v.type}: needs a whole number")
+        if v.type == "Integer" and integer_problem(int(s.value)):
+            raise ScenarioError(sc.path, s.key, s.value, f"{'.'.join(s.target)}: {integer_problem(int(s.value))}")
         if v.type == "String":
             raise ScenarioError(sc.path, s.key, s.type, f"{'.'.join(s.target)} is a String input: not supported")
         if s.unit is not None and v.unit is not None and s.unit != v.unit:
@@ -271,6 +282,10 @@ def wire(sc: Scenario, infos: dict[str, FmuInfo] | None = None) -> Wiring:
                 f" (components: {', '.join(comps)})" if _is_glob(comp) else
                 f" of {comp}{suggest(var, infos[comp].outputs())}"))
         for c, v in found:
+            problem = variable_name_problem(v.name)
+            if problem:
+                raise ScenarioError(sc.path, key, f"{c}.{v.name}", f"{infos[c].path.name}: {problem}; "
+                                    "rename it with [components.<name>.map]")
             if v.type == "String":
                 raise ScenarioError(sc.path, key, f"{c}.{v.name}", "String variables cannot be recorded")
             if (c, v.name) not in seen:
@@ -287,7 +302,41 @@ def wire(sc: Scenario, infos: dict[str, FmuInfo] | None = None) -> Wiring:
         for d in conn.dst:
             if pos[conn.src[0]] >= pos[d[0]]:
                 delayed.append((".".join(conn.src), ".".join(d)))
-    return Wiring(sc, comps, record, order, delayed)
+    wiring = Wiring(sc, comps, record, order, delayed)
+    check_sizes(wiring)
+    return wiring
+
+
+def check_sizes(w: Wiring) -> None:
+    """The run's memory and the FMUs' substeps within their bounds (limits.py)."""
+    from .limits import hint, limit, run_memory_bytes
+
+    sc, exp = w.scenario, w.scenario.experiment
+    varying = sum(1 for cw in w.comps.values() for d in cw.inputs
+                  if d.source is not None and d.source.type != "constant")
+    need = run_memory_bytes(exp.n_steps, sc.record.decimation, len(w.record), varying)
+    if need > limit("memory_mb") * 2**20:
+        raise ScenarioError(sc.path, "record", f"{exp.n_steps} steps x {len(w.record)} recorded variables",
+                            f"needs about {need / 2**20:.0f} MiB; {hint('memory_mb')} MiB; record fewer variables "
+                            "or raise record.decimation")
+    for name, cw in w.comps.items():
+        # a block that integrates in substeps of at most max_substep (plant, observer)
+        v = cw.info.vars.get("max_substep")
+        if v is None or v.causality != "parameter" or v.type != "Real":
+            continue
+        given = [(val, key) for pv, val, key in cw.parameters if pv.name == "max_substep"]
+        val, key = given[-1] if given else (v.start, f"components.{name}.fmu")
+        try:
+            val = float(val)
+        except (TypeError, ValueError):
+            continue
+        if not val > 0:
+            continue   # the FMU itself refuses it, naming the parameter
+        n_sub = exp.step / val
+        if n_sub > limit("substeps"):
+            file = key.split(" ", 1)[0] if key.startswith("--") else sc.path
+            raise ScenarioError(file, key, val, f"{name}.max_substep gives {n_sub:.3g} substeps per step of "
+                                                f"{exp.step!r} s; {hint('substeps')}")
 
 
 def gauss_seidel_order(sc: Scenario, comps: dict[str, CompWiring]) -> list[str]:
@@ -347,6 +396,8 @@ class _Checker:
         if v.type == "Integer":
             if isinstance(x, bool) or not (isinstance(x, int) or (isinstance(x, float) and x.is_integer())):
                 raise bad("is Integer; expected a whole number")
+            if integer_problem(int(x)):
+                raise bad(f"is Integer; {integer_problem(int(x))}")
             return int(x)
         if v.type == "Boolean":
             if not isinstance(x, bool):

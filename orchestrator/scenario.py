@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 import sys
 import tomllib
 from dataclasses import dataclass, field
@@ -24,6 +25,45 @@ ORDERINGS = ("gauss-seidel", "jacobi")
 SOURCE_TYPES = ("constant", "step", "table", "csv")
 INTERPOLATIONS = ("previous", "linear")
 GRID_RTOL = 1e-9
+FMI_INTEGER = (-2**31, 2**31 - 1)    # an FMI 2.0 Integer is a C int
+# names that end up in the CSV header and in generated TOML (docs/scenarios.md, "Names")
+COMPONENT_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_-]*\Z")
+_BAD_IN_VARIABLE = re.compile(r'[,"\x00-\x1f\x7f]')
+
+
+def component_name_problem(name) -> str | None:
+    """Why ``name`` cannot be a component name, or None."""
+    if not isinstance(name, str) or not COMPONENT_NAME.match(name):
+        return ("a component name is a letter or '_' followed by letters, digits, '_' or '-' "
+                "(it becomes part of CSV column names)")
+    return None
+
+
+def variable_name_problem(name) -> str | None:
+    """Why ``name`` cannot be a (recorded) variable name, or None."""
+    if not isinstance(name, str) or not name or name != name.strip():
+        return "a variable name must be non-empty, without leading or trailing spaces"
+    bad = _BAD_IN_VARIABLE.search(name)
+    if bad:
+        return f"a variable name must not contain {bad.group()!r} (it would break the CSV header)"
+    return None
+
+
+def integer_problem(x) -> str | None:
+    """Why ``x`` is not an FMI Integer (a 32-bit signed int), or None."""
+    lo, hi = FMI_INTEGER
+    if not lo <= x <= hi:
+        return f"out of the range of an FMI Integer ({lo} .. {hi})"
+    return None
+
+
+_CONTROL = re.compile(r"[\x00-\x1f\x7f]")
+
+
+def one_line(text: str) -> str:
+    """``text`` with control characters escaped: a message stays one line whatever
+    a file's names and keys hold."""
+    return _CONTROL.sub(lambda m: repr(m.group())[1:-1], text)
 
 
 class ScenarioError(Exception):
@@ -33,7 +73,7 @@ class ScenarioError(Exception):
         self.file, self.key, self.value, self.problem = str(file), key, value, problem
         where = self.file + (f": {key}" if key else "")
         shown = "" if value is _NOVALUE else f" = {value!r}"
-        super().__init__(f"{where}{shown}: {problem}")
+        super().__init__(one_line(f"{where}{shown}: {problem}"))
 
 
 _NOVALUE = object()
@@ -147,8 +187,9 @@ class Scenario:
 
 # -- helpers -------------------------------------------------------------------------
 class _Reader:
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, confine: Path | None = None):
         self.path = path
+        self.confine = confine     # files the scenario names must lie under it (an SSP archive's)
 
     def err(self, key, value, problem) -> ScenarioError:
         return ScenarioError(self.path, key, value, problem)
@@ -207,6 +248,8 @@ def grid_steps(start: float, stop: float, step: float) -> int:
     Accepted misfit: GRID_RTOL of the step count, plus the rounding of the
     endpoints themselves (a span far from t = 0 carries their rounding)."""
     n = (stop - start) / step
+    if not math.isfinite(n) or n > 2**62:
+        return -1
     k = round(n)
     slack = GRID_RTOL * max(1.0, abs(n)) + 4 * sys.float_info.epsilon * max(abs(start), abs(stop)) / step
     if k < 1 or abs(n - k) > slack:
@@ -217,19 +260,16 @@ def grid_steps(start: float, stop: float, step: float) -> int:
 # -- the parser ----------------------------------------------------------------------
 def load_scenario(path, overrides: dict | None = None) -> Scenario:
     """Read and check a scenario file; ``overrides`` as for :func:`run_scenario`."""
+    from .files import read_text
+
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ScenarioError(path, None, _NOVALUE, "scenario file not found") from None
-    except OSError as exc:
-        raise ScenarioError(path, None, _NOVALUE, f"cannot read: {exc.strerror}") from None
-    return parse_scenario(text, path, overrides)
+    return parse_scenario(read_text(path, "scenario file"), path, overrides)
 
 
-def parse_scenario(text: str, path, overrides: dict | None = None) -> Scenario:
+def parse_scenario(text: str, path, overrides: dict | None = None, *, confine=None) -> Scenario:
+    """``confine``: a directory every file the scenario names must lie in (an unpacked archive)."""
     path = Path(path)
-    r = _Reader(path)
+    r = _Reader(path, confine)
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -266,6 +306,17 @@ def _experiment(r: _Reader, t: dict) -> Experiment:
         raise r.err("experiment.step", t["step"], "must be > 0")
     if stop <= start:
         raise r.err("experiment.stop", t["stop"], f"must be after experiment.start = {start!r}")
+    # t_k = start + k*h must be distinct points: h well above the float spacing at the ends
+    resolution = 2**10 * sys.float_info.epsilon * max(abs(start), abs(stop))
+    if step < resolution:
+        raise r.err("experiment.step", t["step"], f"is below the time resolution at t = {max(abs(start), abs(stop))!r} s "
+                                                  f"(a step must be >= {resolution!r} s there)")
+    from .limits import hint, limit
+
+    span = (stop - start) / step
+    if not math.isfinite(span) or span > limit("steps") + 0.5:
+        raise r.err("experiment.stop", t["stop"], f"(stop - start) / step = {span!r} steps: too many; "
+                                                  f"{hint('steps')}")
     n = grid_steps(start, stop, step)
     if n < 0:
         raise r.err("experiment.stop", t["stop"],
@@ -278,8 +329,8 @@ def _experiment(r: _Reader, t: dict) -> Experiment:
     if order is not None and (not isinstance(order, list) or not all(isinstance(c, str) for c in order)):
         raise r.err("experiment.order", order, "must be a list of component names")
     seed = t.get("seed")
-    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)):
-        raise r.err("experiment.seed", seed, "must be an integer")
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**31):
+        raise r.err("experiment.seed", seed, "must be an integer in 0 .. 2**31-1 (an FMI Integer)")
     return Experiment(start=start, stop=stop, step=step, n_steps=n, ordering=ordering, order=order, seed=seed)
 
 
@@ -310,8 +361,9 @@ def _components(r: _Reader, t: dict, base: Path) -> dict[str, Component]:
     comps = {}
     for name, c in t.items():
         key = f"components.{name}"
-        if "." in name or not name:
-            raise r.err(key, name, "component names must be non-empty and contain no '.'")
+        problem = component_name_problem(name)
+        if problem:
+            raise r.err(key, name, problem)
         c = r.table(c, key)
         r.keys(c, key, ("fmu", "parameters", "start", "map"), required=("fmu",))
         if not isinstance(c["fmu"], str):
@@ -332,6 +384,9 @@ def _map(r: _Reader, t, key: str) -> dict[str, MapEntry]:
     taken: dict[str, str] = {}
     for contract, spec in r.table(t, key).items():
         k = f"{key}.{contract}"
+        problem = variable_name_problem(contract)
+        if problem:
+            raise r.err(k, contract, problem)
         if isinstance(spec, str):
             spec = {"name": spec}
         if not isinstance(spec, dict):
@@ -407,9 +462,19 @@ def _sources(r: _Reader, t: dict, base: Path) -> list[Source]:
         src = Source(ref, typ, key, interpolation=spec.get("interpolation", "previous"))
         units = set()
 
-        def num(value, k, unit=unit, units=units):
+        def num(value, k, unit=unit, units=units, key=key):
             v, u = r.number(value, k, unit_of=unit)
+            if unit is not None and isinstance(value, str):
+                declared = r._convert(1.0, unit, f"{key}.unit", unit)[1]
+                if u != declared:
+                    raise r.err(k, value, f"is in {u!r} but {key}.unit = {unit!r} is in {declared!r}")
             units.add(u)
+            return v
+
+        def when(value, k):
+            v, u = r.number(value, k)
+            if u not in (None, "s"):
+                raise r.err(k, value, f"must be a time, not in {u}")
             return v
 
         if src.interpolation not in INTERPOLATIONS:
@@ -418,7 +483,7 @@ def _sources(r: _Reader, t: dict, base: Path) -> list[Source]:
         if typ == "constant":
             src.value = num(spec["value"], f"{key}.value")
         elif typ == "step":
-            src.time = r.number(spec["time"], f"{key}.time")[0]
+            src.time = when(spec["time"], f"{key}.time")
             src.before = num(spec.get("before", 0.0), f"{key}.before")
             src.after = num(spec["after"], f"{key}.after")
         elif typ == "table":
@@ -428,13 +493,16 @@ def _sources(r: _Reader, t: dict, base: Path) -> list[Source]:
                     raise r.err(f"{key}.{k}", lst, "must be a non-empty array")
             if len(times) != len(values):
                 raise r.err(f"{key}.values", values, f"has {len(values)} entries, times has {len(times)}")
-            src.times = [r.number(x, f"{key}.times[{i}]")[0] for i, x in enumerate(times)]
+            src.times = [when(x, f"{key}.times[{i}]") for i, x in enumerate(times)]
             src.values = [num(x, f"{key}.values[{i}]") for i, x in enumerate(values)]
             _check_times(r, src.times, f"{key}.times")
         else:
             if not isinstance(spec["file"], str):
                 raise r.err(f"{key}.file", spec["file"], "must be a path string")
             src.file = base / spec["file"]
+            if r.confine is not None and not _inside(src.file, r.confine):
+                # an archive's scenario: a path out of it is neither read nor shown
+                raise r.err(f"{key}.file", _NOVALUE, "a CSV source must lie inside the archive")
             src.times, src.values = _read_csv(r, src.file, f"{key}.file", spec["file"])
             if unit is not None:
                 src.values = [r._convert(v, unit, f"{key}.unit", unit)[0] for v in src.values]
@@ -453,14 +521,21 @@ def _check_times(r, times, key):
             raise r.err(f"{key}[{i}]", times[i], f"times must not decrease (previous {times[i - 1]!r})")
 
 
+def _inside(path: Path, root: Path) -> bool:
+    return Path(path).resolve().is_relative_to(Path(root).resolve())
+
+
 def _read_csv(r: _Reader, file: Path, key: str, raw: str):
     import csv
+    import io
 
+    from .files import read_text
+
+    text = read_text(file, "CSV file", where=r.path, key=key, value=raw)
     try:
-        with open(file, newline="", encoding="utf-8") as f:
-            rows = list(csv.reader(f))
-    except FileNotFoundError:
-        raise r.err(key, raw, f"CSV file not found ({file})") from None
+        rows = list(csv.reader(io.StringIO(text, newline="")))
+    except csv.Error as exc:
+        raise ScenarioError(file, None, _NOVALUE, f"malformed CSV: {exc}") from None
     if not rows or [c.strip() for c in rows[0][:2]] != ["time", "value"]:
         raise ScenarioError(file, "header", rows[0] if rows else "", "first line must be 'time,value'")
     times, values = [], []
@@ -534,11 +609,12 @@ def _check_names(r: _Reader, sc: Scenario) -> None:
 
 def load_map(path, comp: str) -> dict[str, MapEntry]:
     """A map file (``--map comp=file.toml``): the body of a ``[components.<comp>.map]`` table."""
+    from .files import read_text
+
     path = Path(path)
+    text = read_text(path, "map file", where="--map", key=comp, value=str(path))
     try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ScenarioError("--map", comp, str(path), "map file not found") from None
+        doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(path, None, _NOVALUE, f"malformed TOML: {exc}") from None
     return _map(_Reader(path), doc, "map")

@@ -19,18 +19,16 @@ connected to the input it drives), which a tool can drive from outside.
 """
 from __future__ import annotations
 
-import atexit
 import json
 import math
-import shutil
-import tempfile
 import zipfile
 from pathlib import Path
 
 from lxml import etree
 
+from . import ssp_archive
 from .interface import Wiring, to_fmu, wire
-from .scenario import Scenario, ScenarioError, load_scenario, parse_scenario
+from .scenario import Scenario, ScenarioError, component_name_problem, load_scenario, parse_scenario
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -73,14 +71,22 @@ def export_ssp(scenario, out, overrides: dict | None = None) -> Path:
     resources = _resource_names(w)
     root = _ssd(sc, w, resources)
     xml = etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(".ssp.part")
-    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
-        zf.writestr("SystemStructure.ssd", xml)
-        for src, name in sorted(set(resources.values()), key=lambda p: p[1]):
-            # FMUs are zips already: stored, not compressed again
-            zf.write(src, f"resources/{name}", compress_type=zipfile.ZIP_STORED)
-    tmp.replace(out)
+    from .files import OutputError, atomic_write, check_output_file
+
+    check_output_file(out, "export-ssp out")
+
+    def write(f):
+        with zipfile.ZipFile(f, "w", zipfile.ZIP_DEFLATED) as zf:
+            zf.writestr("SystemStructure.ssd", xml)
+            for src, name in sorted(set(resources.values()), key=lambda p: p[1]):
+                # FMUs are zips already: stored, not compressed again
+                zf.write(src, f"resources/{name}", compress_type=zipfile.ZIP_STORED)
+
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write(out, write)
+    except OSError as exc:
+        raise OutputError(f"cannot write {out}: {exc.strerror}; nothing was written") from None
     return out
 
 
@@ -212,29 +218,9 @@ def _annotation(sc: Scenario, w: Wiring, varying) -> dict:
 
 
 # -- import ------------------------------------------------------------------------
-_CACHE: dict[tuple[str, int, int], Path] = {}
-
-
-def _extract(path: Path) -> Path:
-    """The archive unzipped once per process (its FMUs must outlive a run; see slave.Extracted)."""
-    st = path.stat()
-    key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
-    if key not in _CACHE:
-        d = Path(tempfile.mkdtemp(prefix="slfm_ssp_"))
-        with zipfile.ZipFile(path) as zf:
-            for n in zf.namelist():
-                if n.startswith("/") or ".." in Path(n).parts:
-                    raise ScenarioError(path, "zip entry", n, "unsafe path in the archive")
-            zf.extractall(d)
-        _CACHE[key] = d
-    return _CACHE[key]
-
-
-@atexit.register
-def _cleanup() -> None:
-    for d in _CACHE.values():
-        shutil.rmtree(d, ignore_errors=True)
-    _CACHE.clear()
+def remove_unpacked() -> None:
+    """Every archive this process unpacked, removed (the CLI calls it before its fast exit)."""
+    ssp_archive.remove_unpacked()
 
 
 def validate_ssd(xml: bytes | etree._Element, where="SystemStructure.ssd") -> None:
@@ -242,7 +228,7 @@ def validate_ssd(xml: bytes | etree._Element, where="SystemStructure.ssd") -> No
     import fmpy
 
     schema = etree.XMLSchema(file=str(Path(fmpy.__file__).parent / "ssp" / "schema" / "SystemStructureDescription.xsd"))
-    root = xml if isinstance(xml, etree._Element) else etree.fromstring(xml)
+    root = xml if isinstance(xml, etree._Element) else ssp_archive.parse_xml(xml, where, "SystemStructure.ssd")
     if not schema.validate(root):
         errs = "; ".join(f"line {e.line}: {e.message}" for e in list(schema.error_log)[:3])
         raise ScenarioError(where, "SystemStructure.ssd", "", f"not valid SSP 1.0: {errs}")
@@ -253,24 +239,38 @@ def read_ssp(path) -> Scenario:
     and experiment, plus our annotation when present (else: no sources, every
     output recorded, and the step must come from the annotation)."""
     path = Path(path)
-    if not path.is_file():
+    if not path.exists():
         raise ScenarioError(path, None, str(path), "SSP file not found")
+    if path.is_dir():
+        raise ScenarioError(path, None, str(path), "the SSP file is a directory")
+    d = ssp_archive.unpack(path)
     try:
-        d = _extract(path)
-        xml = (d / "SystemStructure.ssd").read_bytes()
-    except (zipfile.BadZipFile, FileNotFoundError) as exc:
-        raise ScenarioError(path, None, str(path), f"not an SSP archive: {exc}") from None
-    root = etree.fromstring(xml)
+        return _read_unpacked(path, d)
+    except BaseException:
+        ssp_archive.forget(d)   # nothing of a refused archive stays behind
+        raise
+
+
+def _read_unpacked(path: Path, d: Path) -> Scenario:
+    from .files import read_bytes
+
+    ssd = d / "SystemStructure.ssd"
+    if not ssd.is_file():
+        raise ScenarioError(path, None, str(path), "not an SSP archive: it has no SystemStructure.ssd")
+    root = ssp_archive.parse_xml(read_bytes(ssd, "SystemStructure.ssd", where=path, key="SystemStructure.ssd"),
+                                 path, "SystemStructure.ssd")
     validate_ssd(root, path)
+    where = f"ssd:Annotation {ANNOTATION}"
     ann = root.find(f"ssd:Annotations/ssc:Annotation[@type='{ANNOTATION}']/slfm:Scenario", NS)
-    extra = json.loads(ann.text) if ann is not None else {}
+    extra = ssp_archive.check_annotation(ann.text if ann is not None else None, path, where)
     system = root.find("ssd:System", NS)
+    if system is None:
+        raise ScenarioError(path, "ssd:System", "", "missing")
     if system.find("ssd:Elements/ssd:System", NS) is not None:
         raise ScenarioError(path, "ssd:System", system.get("name"), "nested systems are not supported")
     exp_el = root.find("ssd:DefaultExperiment", NS)
-    start = float(exp_el.get("startTime", extra.get("start", 0.0))) if exp_el is not None else extra.get("start", 0.0)
-    stop = exp_el.get("stopTime") if exp_el is not None else None
-    stop = float(stop) if stop is not None else extra.get("stop")
+    start = ssp_archive.number_attr(exp_el, "startTime", path, "ssd:DefaultExperiment", extra.get("start", 0.0))
+    stop = ssp_archive.number_attr(exp_el, "stopTime", path, "ssd:DefaultExperiment", extra.get("stop"))
     step = extra.get("step")
     if stop is None:
         raise ScenarioError(path, "ssd:DefaultExperiment", "", "no stopTime")
@@ -289,11 +289,15 @@ def read_ssp(path) -> Scenario:
     components = system.findall("ssd:Elements/ssd:Component", NS)
     for c in components:
         name, source = c.get("name"), c.get("source")
+        problem = component_name_problem(name)
+        if problem:
+            raise ScenarioError(path, "ssd:Component", name, problem)
         if c.get("type", "application/x-fmu-sharedlibrary") != "application/x-fmu-sharedlibrary":
             raise ScenarioError(path, f"ssd:Component {name}", c.get("type"), "only FMU components are supported")
-        fmu = (d / source).resolve()
-        if d.resolve() not in fmu.parents:
-            raise ScenarioError(path, f"ssd:Component {name}.source", source, "must be inside the archive")
+        fmu = (d / (source or "")).resolve()
+        if not source or d.resolve() not in fmu.parents:
+            # not followed, not shown: the path may point anywhere on this machine
+            raise ScenarioError(path, f"ssd:Component {name}.source", "", "must be a file inside the archive")
         info = read_fmu(fmu, path, f"ssd:Component {name}.source")
         lines += ["", f"[components.{_key(name)}]", f"fmu = {_toml(str(fmu))}"]
         params, starts = [], []
@@ -302,10 +306,10 @@ def read_ssp(path) -> Scenario:
                 raise ScenarioError(path, f"ssd:Component {name} ParameterBinding.source", p.get("source"),
                                     "only inline ssv:ParameterSet bindings are supported")
             for par in p.findall("ssd:ParameterValues/ssv:ParameterSet/ssv:Parameters/ssv:Parameter", NS):
-                pname, val = par.get("name"), _ssv_value(par)
+                pname, val = par.get("name"), _ssv_value(par, path, f"ssd:Component {name} ssv:Parameter")
                 contract, m = rev.get(name, {}).get(pname, (pname, None))
                 if m is not None and isinstance(val, float):
-                    val = val * m["factor"] + m["offset"]
+                    val = val * m.get("factor", 1.0) + m.get("offset", 0.0)
                 v = info.vars.get(pname)
                 (starts if v is not None and v.causality == "input" else params).append((contract, val))
         for table, items in (("parameters", params), ("start", starts)):
@@ -317,8 +321,8 @@ def read_ssp(path) -> Scenario:
                 spec = {"name": m["name"]}
                 if m.get("unit"):
                     spec["unit"] = m["unit"]
-                elif m["factor"] != 1.0 or m["offset"] != 0.0:
-                    spec.update(factor=m["factor"], offset=m["offset"])
+                elif m.get("factor", 1.0) != 1.0 or m.get("offset", 0.0) != 0.0:
+                    spec.update(factor=m.get("factor", 1.0), offset=m.get("offset", 0.0))
                 lines.append(f"{_key(k)} = {_toml(spec)}")
     # connections: ours grouped by source; a system input connector is a source
     by_src: dict[str, list[str]] = {}
@@ -334,7 +338,11 @@ def read_ssp(path) -> Scenario:
         lt = conn.find("ssc:LinearTransformation", NS)
         if lt is not None and not maps:
             # a foreign SSP's conversion: a map on the driven input (target = factor*source + offset)
-            f, o = float(lt.get("factor", 1.0)), float(lt.get("offset", 0.0))
+            lt_key = f"ssd:Connection {se}.{sconn} -> {ee}.{econn} ssc:LinearTransformation"
+            f = ssp_archive.number_attr(lt, "factor", path, lt_key, 1.0)
+            o = ssp_archive.number_attr(lt, "offset", path, lt_key, 0.0)
+            if f == 0.0:
+                raise ScenarioError(path, f"{lt_key}@factor", lt.get("factor"), "must not be 0 (it is inverted)")
             conn_maps.setdefault(ee, {})[econn] = {"name": econn, "factor": 1.0 / f, "offset": -o / f}
         by_src.setdefault(f"{se}.{rev.get(se, {}).get(sconn, (sconn,))[0]}", []).append(end)
     for comp, ms in conn_maps.items():
@@ -349,21 +357,38 @@ def read_ssp(path) -> Scenario:
             spec = {k: v for k, v in spec.items() if k != "connector"}
             lines.append(f"{_toml(target)} = {_toml(spec)}")
     rec = extra.get("record", {"variables": ["*.*"], "decimation": 1})
-    lines += ["", "[record]", f"variables = {_toml(rec['variables'])}", f"decimation = {_toml(rec['decimation'])}"]
+    lines += ["", "[record]", f"variables = {_toml(rec.get('variables', ['*.*']))}",
+              f"decimation = {_toml(rec.get('decimation', 1))}"]
     if extra.get("seed") is not None:
         lines.insert(5, f"seed = {_toml(extra['seed'])}")
     text = "\n".join(lines) + "\n"
-    # parsed next to the archive: errors name the .ssp; FMU paths are absolute
-    return parse_scenario(text, path)
+    # parsed next to the archive: errors name the .ssp; FMU paths are absolute,
+    # and no file outside the unpacked archive is read
+    return parse_scenario(text, path, confine=d)
 
 
-def _ssv_value(par):
+def _ssv_value(par, path, where):
+    """An ssv:Parameter's value in its declared type (a ScenarioError if it is not one)."""
     for typ in ("Real", "Integer", "Boolean", "String"):
         e = par.find(f"ssv:{typ}", NS)
-        if e is not None:
-            v = e.get("value")
-            return float(v) if typ == "Real" else int(v) if typ == "Integer" else \
-                (v.strip() in ("true", "1")) if typ == "Boolean" else v
+        if e is None:
+            continue
+        v = e.get("value")
+        key = f"{where} {par.get('name')}"
+        if v is None:
+            raise ScenarioError(path, key, "", f"ssv:{typ} has no value")
+        if typ == "Real":
+            return ssp_archive.number_attr(e, "value", path, key)
+        if typ == "Integer":
+            try:
+                return int(v.strip())
+            except ValueError:
+                raise ScenarioError(path, key, v, "ssv:Integer must be a whole number") from None
+        if typ == "Boolean":
+            if v.strip() not in ("true", "false", "1", "0"):
+                raise ScenarioError(path, key, v, "ssv:Boolean must be true, false, 1 or 0")
+            return v.strip() in ("true", "1")
+        return v
     return None
 
 

@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..limits import hint, limit
 from ..scenario import Scenario, ScenarioError, load_scenario, parse_cli_value, suggest
 
 DISTRIBUTIONS = {"uniform": ("low", "high"), "loguniform": ("low", "high"), "normal": ("mean", "std")}
@@ -118,26 +119,42 @@ class Design:
         return cols
 
     def runs(self) -> list[Run]:
-        points = list(itertools.product(*[f.values for f in self.grid])) if self.grid else [()]
+        return list(self.iter_runs())
+
+    def iter_runs(self):
+        """The runs in index order, made one at a time (a dry run lists the first N of a large sweep)."""
+        points = itertools.product(*[f.values for f in self.grid]) if self.grid else [()]
         n_s = max(self.samples, 1)
-        draws = [self._draws(j) for j in range(self.samples)] if self.samples else [()]
-        out = []
+        draws: dict[int, tuple] = {}
         for p, point in enumerate(points):
             for j in range(n_s):
-                i = p * n_s + j
-                assigned = list(zip(self.grid, point)) + list(zip(self.vary, draws[j]))
-                values, param, scale = {}, {}, {}
-                for f, v in assigned:
-                    values[f.column] = v
-                    if f.target == "source":
-                        scale[f.ref] = float(v)
-                    elif f.factor:
-                        param[f.ref] = values[f.ref] = float(v) * f.base
-                    else:
-                        param[f.ref] = v
-                seed = run_seed(self.seed, i)
-                out.append(Run(i, seed, values, {"param": param, "scale": scale, "seed": seed}))
-        return out
+                if j not in draws:
+                    draws[j] = self._draws(j) if self.samples else ()
+                yield self._run(p * n_s + j, point, draws[j])
+
+    def run(self, i: int) -> Run:
+        """Run ``i`` alone, without making the others."""
+        n_s = max(self.samples, 1)
+        p, j = divmod(i, n_s)
+        point = []
+        for f in reversed(self.grid):        # the last grid factor varies fastest
+            p, k = divmod(p, len(f.values))
+            point.append(f.values[k])
+        return self._run(i, tuple(reversed(point)), self._draws(j) if self.samples else ())
+
+    def _run(self, i: int, point: tuple, draws: tuple) -> Run:
+        assigned = list(zip(self.grid, point)) + list(zip(self.vary, draws))
+        values, param, scale = {}, {}, {}
+        for f, v in assigned:
+            values[f.column] = v
+            if f.target == "source":
+                scale[f.ref] = float(v)
+            elif f.factor:
+                param[f.ref] = values[f.ref] = float(v) * f.base
+            else:
+                param[f.ref] = v
+        seed = run_seed(self.seed, i)
+        return Run(i, seed, values, {"param": param, "scale": scale, "seed": seed})
 
     def _draws(self, j: int) -> tuple:
         rng = np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(1, j)))
@@ -203,6 +220,8 @@ def parse_grid(name: str, raw, where, key) -> Factor:
         a, b, n = _numbers(parts, where, key, "linspace's START, STOP and N")
         if n < 1 or n != int(n):
             raise _err(where, key, raw, "linspace's N must be a whole number >= 1")
+        if n > limit("runs"):
+            raise _err(where, key, raw, f"linspace's N is more runs than a sweep may have; {hint('runs')}")
         values = [float(x) for x in np.linspace(a, b, int(n))]
     elif isinstance(raw, str):
         values = [parse_cli_value(x.strip()) for x in raw.split(",") if x.strip()]
@@ -266,11 +285,12 @@ def load_design(path, *, grid=None, vary=None, samples: int | None = None, seed:
     """A design from a sweep file (or a scenario with a ``[sweep]`` table, or a plain
     scenario), with the command line's ``--grid``/``--vary`` (added, or replacing a
     factor of the same name), ``--samples``, ``--seed``; resolved against the scenario."""
+    from ..files import read_text
+
     path = Path(path)
+    text = read_text(path, "sweep file")
     try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise _err(path, None, None, "sweep file not found") from None
+        doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise _err(path, None, None, f"malformed TOML: {exc}") from None
     sw = doc.get("sweep", {})
@@ -283,7 +303,7 @@ def load_design(path, *, grid=None, vary=None, samples: int | None = None, seed:
         if not isinstance(sw["scenario"], str):
             raise _err(path, "sweep.scenario", sw["scenario"], "must be a path (relative to the sweep file)")
         scenario = (path.resolve().parent / sw["scenario"]).resolve()
-        if not scenario.is_file():
+        if not scenario.exists():
             raise _err(path, "sweep.scenario", sw["scenario"], f"scenario file not found: {scenario}")
     elif "experiment" in doc:
         scenario = path.resolve()
@@ -310,6 +330,10 @@ def load_design(path, *, grid=None, vary=None, samples: int | None = None, seed:
         raise _err(path, "sweep.samples", d.samples, "vary factors need samples >= 1 (--samples N)")
     if not d.factors:
         raise _err(path, "sweep", None, "nothing to sweep: give grid or vary factors (--grid, --vary)")
+    if d.n_runs > limit("runs"):
+        sizes = " x ".join(str(len(f.values)) for f in d.grid) or "1"
+        raise _err(path, "sweep", f"{sizes} grid points x {max(d.samples, 1)} samples",
+                   f"{d.n_runs} runs: too many; {hint('runs')}")
     refs = [f.ref for f in d.factors]
     twice = sorted({r for r in refs if refs.count(r) > 1})
     if twice:

@@ -111,8 +111,10 @@ def columns_of(design: Design, metric_cols: list[str]) -> list[str]:
 def _fingerprint_check(path: Path, fp: dict, fresh: bool) -> None:
     if path.exists() and not fresh:
         try:
-            old = json.loads(path.read_text(encoding="utf-8")).get("fingerprint")
-        except (json.JSONDecodeError, OSError):
+            doc = json.loads(path.read_text(encoding="utf-8"))
+            old = doc.get("fingerprint") if isinstance(doc, dict) else None
+            old = old if isinstance(old, dict) else None
+        except (ValueError, OSError):   # not JSON, not UTF-8, unreadable: not the same sweep
             old = None
         if old != fp:
             diff = sorted(k for k in fp if old is None or old.get(k) != fp[k])
@@ -133,8 +135,9 @@ def run_sweep(design: Design, sc: Scenario, out_dir, *, executor: str = "local",
               scheduler: str | None = None, save_runs: bool = False, retry_failed: bool = False,
               fresh: bool = False, observers: list[SweepObserver] | None = None,
               max_inflight: int | None = None) -> SweepResult:
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    from ..files import OutputError, atomic_write, check_output_dir
+
+    out = check_output_dir(Path(out_dir), "--out")
     kind, mcols, n_windows, recorded = metric_columns(design, sc)
     cols = columns_of(design, mcols)
     for i, plot in enumerate(design.plots):
@@ -149,11 +152,15 @@ def run_sweep(design: Design, sc: Scenario, out_dir, *, executor: str = "local",
     if fresh and table.path.exists():
         table.path.unlink()
     runs = design.runs()
-    meta_path.write_text(json.dumps({"fingerprint": fp, "description": describe(design),
-                                     "scenario": str(design.scenario), "sweep_file": design.source,
-                                     "n_runs": design.n_runs, "columns": cols,
-                                     "reproduce": reproduce_command(design, runs[0]) + "   # run 0"},
-                                    indent=2) + "\n", encoding="utf-8")
+    meta = json.dumps({"fingerprint": fp, "description": describe(design),
+                       "scenario": str(design.scenario), "sweep_file": design.source,
+                       "n_runs": design.n_runs, "columns": cols,
+                       "reproduce": reproduce_command(design, runs[0]) + "   # run 0"}, indent=2) + "\n"
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write(meta_path, lambda f: f.write(meta.encode("utf-8")))
+    except OSError as exc:
+        raise OutputError(f"cannot write {meta_path}: {exc.strerror}; no run was started") from None
     have = table.read()
     keep = {i for i, r in have.items() if not (retry_failed and r[cols.index("status")] != "ok")}
     todo = [r for r in runs if r.index not in keep]
@@ -323,8 +330,7 @@ def reproduce(design: Design, index: int, out_dir=None):
     from ..api import run_scenario
     from ..scenario import load_scenario
 
-    runs = design.runs()
-    if not 0 <= index < len(runs):
-        raise ScenarioError("--reproduce", "run", index, f"the sweep has runs 0 .. {len(runs) - 1}")
+    if not 0 <= index < design.n_runs:
+        raise ScenarioError("--reproduce", "run", index, f"the sweep has runs 0 .. {design.n_runs - 1}")
     base = load_scenario(design.scenario, {k: v for k, v in design.base_overrides.items() if v} or None)
-    return run_scenario(base, runs[index].overrides, out_dir=out_dir)   # as a worker applies them
+    return run_scenario(base, design.run(index).overrides, out_dir=out_dir)   # as a worker applies them

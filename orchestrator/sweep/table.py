@@ -46,7 +46,9 @@ class Table:
         """Rows already in the file, by run index; checks the header."""
         if not self.path.exists():
             return {}
-        text = self.path.read_text(encoding="utf-8")
+        from ..files import read_text
+
+        text = read_text(self.path, "sweep table")
         if not text:
             return {}
         complete = text if text.endswith("\n") else text[: text.rfind("\n") + 1]
@@ -62,7 +64,10 @@ class Table:
             if len(r) != len(self.columns):
                 raise ScenarioError(self.path, f"line {line}", ",".join(r[:3]) + ",...",
                                     f"has {len(r)} cells, the header {len(self.columns)}")
-            out[int(r[0])] = r
+            try:
+                out[int(r[0])] = r
+            except ValueError:
+                raise ScenarioError(self.path, f"line {line}", r[0], "the run index is not a whole number") from None
         return out
 
     def open(self) -> None:
@@ -80,8 +85,14 @@ class Table:
             self._flush()
 
     def append(self, row: dict) -> None:
-        self._w.writerow([cell(row.get(c)) for c in self.columns])
-        self._flush()
+        try:
+            self._w.writerow([cell(row.get(c)) for c in self.columns])
+            self._flush()
+        except OSError as exc:
+            from ..files import OutputError
+
+            raise OutputError(f"cannot append run {row.get('run')} to {self.path}: {exc.strerror}; the table "
+                              "keeps every run written before it (run the same command again to resume)") from None
 
     def _flush(self) -> None:
         self._fh.flush()
@@ -97,12 +108,19 @@ class Table:
         self.close()
         rows = self.read()
         tmp = self.path.with_name(self.path.name + ".tmp")
-        with open(tmp, "w", encoding="utf-8", newline="") as fh:
-            w = csv.writer(fh, lineterminator="\n")
-            w.writerow(self.columns)
-            for i in sorted(rows):
-                w.writerow(rows[i])
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, self.path)
+        try:
+            with open(tmp, "w", encoding="utf-8", newline="") as fh:
+                w = csv.writer(fh, lineterminator="\n")
+                w.writerow(self.columns)
+                for i in sorted(rows):
+                    w.writerow(rows[i])
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, self.path)
+        except OSError as exc:
+            from ..files import OutputError
+
+            tmp.unlink(missing_ok=True)
+            raise OutputError(f"cannot rewrite {self.path} sorted: {exc.strerror}; it keeps every run, "
+                              "in the order they finished") from None
         return rows
