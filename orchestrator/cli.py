@@ -273,6 +273,10 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("slfm: interrupted", file=sys.stderr)
         rc = 130
+    finally:
+        ssp = sys.modules.get("orchestrator.ssp")
+        if ssp is not None:
+            ssp.remove_unpacked()   # an archive the command read: gone however it ended
     if argv is None and args.command in ("run", "sweep") and not os.environ.get("SLFM_FULL_EXIT"):
         _exit_now(rc)
     return rc
@@ -289,9 +293,6 @@ def _exit_now(rc: int) -> None:
     from orchestrator.slave import Extracted
 
     Extracted.remove_all()  # os._exit skips atexit handlers
-    ssp = sys.modules.get("orchestrator.ssp")
-    if ssp is not None:
-        ssp.remove_unpacked()   # an archive `slfm run x.ssp` unpacked
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(rc)
