@@ -163,12 +163,17 @@ _count = itertools.count()
 
 
 def _read(tmp: Path, files: dict[str, bytes]):
-    from orchestrator import ssp
-
     path = tmp / f"f{next(_count)}.ssp"
     with zipfile.ZipFile(path, "w") as zf:
         for n, b in files.items():
             zf.writestr(n, b)
+    _read_archive(path)
+
+
+def _read_archive(path: Path):
+    """Read (and check) the archive at ``path``, then remove it and what it unpacked."""
+    from orchestrator import ssp
+
     try:
         sc = clean(ssp.read_ssp, path)
         if sc is not None:
@@ -234,8 +239,6 @@ def test_mutated_annotations_are_refused_cleanly_or_valid(good_ssp, tmp_path_fac
 @FUZZ
 @given(data=st.data())
 def test_mutated_archive_bytes_are_refused_cleanly(good_ssp, tmp_path_factory, data):
-    from orchestrator import ssp
-
     blob = bytearray(good_ssp.read_bytes())
     for _ in range(data.draw(st.integers(1, 8))):
         # mostly in the central directory and the .ssd (the end), where a flip changes the structure
@@ -243,10 +246,4 @@ def test_mutated_archive_bytes_are_refused_cleanly(good_ssp, tmp_path_factory, d
         blob[i] = data.draw(st.integers(0, 255))
     path = tmp_path_factory.getbasetemp() / f"b{next(_count)}.ssp"
     path.write_bytes(bytes(blob))
-    try:
-        sc = clean(ssp.read_ssp, path)
-        if sc is not None:
-            clean(wire, sc)
-    finally:
-        ssp.remove_unpacked()
-        path.unlink()
+    _read_archive(path)
