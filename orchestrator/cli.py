@@ -171,7 +171,13 @@ def _cmd_sweep(args) -> int:
         print(f"slfm: sweep interrupted; the table keeps every finished run ({out / 'table.csv'}); "
               "run the same command again to resume", file=sys.stderr)
         return 130
-    files = write_report(design, res, out)
+    try:
+        files = write_report(design, res, out)
+    except OSError as exc:
+        from orchestrator.files import OutputError
+
+        raise OutputError(f"cannot write the sweep's report in {out}: {exc.strerror}; "
+                          f"the table keeps every run ({res.table})") from None
     if not args.quiet:
         print(f"{args.sweep}: {res.n_runs} runs ({res.n_computed} computed, {res.n_from_table} already in the "
               f"table, {res.n_failed} not ok) on {res.executor}; "

@@ -431,3 +431,24 @@ def test_run_refused_keeps_an_existing_result(work, good, capsys):
     before = (out / "scenario.csv").read_bytes()
     refused(capsys, work, "run", good, "--out", out, "--param", "g1.k=oops", names=["--param g1.k"])
     assert (out / "scenario.csv").read_bytes() == before
+
+
+def test_sweep_table_that_cannot_be_written(work, good, capsys, monkeypatch):
+    """A disk that fills up during a sweep: exit 1, one line, the rows written before kept."""
+    from orchestrator.sweep.table import Table
+
+    real, calls = Table._flush, []
+
+    def flush(self):
+        calls.append(1)
+        if len(calls) == 3:             # the header, run 0, then run 1 fails
+            raise OSError(28, "No space left on device")
+        real(self)
+
+    monkeypatch.setattr(Table, "_flush", flush)
+    out = work / "sw"
+    refused(capsys, work, "sweep", good, "--grid", "g1.k=1,2,3", "--workers", "1", "--out", out, "--quiet",
+            code=1, allowed=out, names=["table.csv", "No space left", "keeps every run written before"])
+    rows = list(csv.reader(io.StringIO((out / "table.csv").read_text())))
+    assert rows[0][:2] == ["run", "seed"] and [r[0] for r in rows[1:]][:1] == ["0"]
+    assert json.loads((out / "sweep.json").read_text())["n_runs"] == 3
