@@ -333,10 +333,14 @@ def test_dry_run_of_a_huge_grid_lists_the_first(work, good, capsys, monkeypatch)
     from orchestrator.cli import main
 
     monkeypatch.setenv("SLFM_MAX_RUNS", str(10**12))
-    rc = main(["sweep", str(good), "--grid", "g1.k=linspace:0,1,1000000", "--grid", "g2.k=linspace:0,1,1000000",
-               "--dry-run", "2", "--reproduce", "999999999999"])
+    grid = ["--grid", "g1.k=linspace:0,1,1000000", "--grid", "g2.k=linspace:0,1,1000000"]
+    rc = main(["sweep", str(good), *grid, "--reproduce", "999999999999"])
     out, _ = capsys.readouterr()
     assert rc == 0 and "--param g1.k=1.0 --param g2.k=1.0" in out
+    rc = main(["sweep", str(good), *grid, "--dry-run", "2"])
+    out, _ = capsys.readouterr()
+    assert rc == 0 and out.count("  run ") == 2 and "run 1: " in out
+    assert "(1000000 values)" in out and len(out) < 2000     # the description does not list a million values
 
 
 # -- values and names (root cause 7) --------------------------------------------------

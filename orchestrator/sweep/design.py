@@ -412,8 +412,15 @@ def resolve(d: Design, sc: Scenario) -> None:
                 raise _err(f.where, f.key, f.raw, f"{f.ref} has no numeric base value to multiply") from None
 
 
+def _shown(values: list) -> str:
+    """A grid's values; a long one (a linspace of thousands) by its ends and length."""
+    if len(values) <= 12:
+        return str(values)
+    return f"[{', '.join(map(repr, values[:3]))}, ..., {', '.join(map(repr, values[-2:]))}] ({len(values)} values)"
+
+
 def describe(d: Design) -> str:
-    parts = [f"{f.column} in {f.values}" for f in d.grid]
+    parts = [f"{f.column} in {_shown(f.values)}" for f in d.grid]
     parts += [f"{f.column} ~ {f.dist}{tuple(f.args)}" for f in d.vary]
     return (f"{d.n_runs} runs of {d.scenario.name}: " + "; ".join(parts)
             + (f"; {d.samples} samples per point" if d.samples else "") + f"; sweep seed {d.seed}")
