@@ -66,13 +66,18 @@ def one_line(text: str) -> str:
     return _CONTROL.sub(lambda m: repr(m.group())[1:-1], text)
 
 
+def _clip(text: str, n: int = 200) -> str:
+    """A value as shown in a message: a crafted megabyte of it is not."""
+    return text if len(text) <= n else f"{text[:n]}... ({len(text)} characters)"
+
+
 class ScenarioError(Exception):
     """Bad input: the file, the key, the value and what is wrong, in one line."""
 
     def __init__(self, file, key: str | None, value: Any, problem: str):
         self.file, self.key, self.value, self.problem = str(file), key, value, problem
         where = self.file + (f": {key}" if key else "")
-        shown = "" if value is _NOVALUE else f" = {value!r}"
+        shown = "" if value is _NOVALUE else f" = {_clip(repr(value))}"
         super().__init__(one_line(f"{where}{shown}: {problem}"))
 
 
@@ -266,15 +271,22 @@ def load_scenario(path, overrides: dict | None = None) -> Scenario:
     return parse_scenario(read_text(path, "scenario file"), path, overrides)
 
 
+def decode_toml(text: str, path) -> dict:
+    """Every TOML file the master reads (scenario, map, sweep) is decoded here."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        # tomllib's message ends in "(at line L, column C)"
+        raise ScenarioError(path, None, _NOVALUE, f"malformed TOML: {exc}") from None
+    except RecursionError:
+        raise ScenarioError(path, None, _NOVALUE, "malformed TOML: arrays or tables nested too deeply") from None
+
+
 def parse_scenario(text: str, path, overrides: dict | None = None, *, confine=None) -> Scenario:
     """``confine``: a directory every file the scenario names must lie in (an unpacked archive)."""
     path = Path(path)
     r = _Reader(path, confine)
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        # tomllib's message ends in "(at line L, column C)"
-        raise ScenarioError(path, None, _NOVALUE, f"malformed TOML: {exc}") from None
+    doc = decode_toml(text, path)
     # [sweep] is read by `slfm sweep` (orchestrator/sweep/design.py); a run ignores it
     r.keys(doc, "", ("experiment", "components", "connections", "sources", "record", "sweep"),
            required=("experiment", "components"))
@@ -613,11 +625,7 @@ def load_map(path, comp: str) -> dict[str, MapEntry]:
 
     path = Path(path)
     text = read_text(path, "map file", where="--map", key=comp, value=str(path))
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(path, None, _NOVALUE, f"malformed TOML: {exc}") from None
-    return _map(_Reader(path), doc, "map")
+    return _map(_Reader(path), decode_toml(text, path), "map")
 
 
 def parse_cli_value(text: str):
@@ -625,7 +633,7 @@ def parse_cli_value(text: str):
     ``"x"``), otherwise the text itself (``-25 deg``)."""
     try:
         return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
+    except (tomllib.TOMLDecodeError, RecursionError):
         return text
 
 

@@ -136,6 +136,8 @@ def check_annotation(text: str | None, path, where: str) -> dict:
         doc = json.loads(text)
     except ValueError as exc:
         raise ScenarioError(path, where, "", f"malformed JSON: {exc}") from None
+    except RecursionError:
+        raise ScenarioError(path, where, "", "malformed JSON: nested too deeply") from None
 
     def bad(key, value, problem):
         return ScenarioError(path, f"{where}.{key}" if key else where, value, problem)

@@ -456,3 +456,19 @@ def test_sweep_table_that_cannot_be_written(work, good, capsys, monkeypatch):
     rows = list(csv.reader(io.StringIO((out / "table.csv").read_text())))
     assert rows[0][:2] == ["run", "seed"] and [r[0] for r in rows[1:]][:1] == ["0"]
     assert json.loads((out / "sweep.json").read_text())["n_runs"] == 3
+
+
+@pytest.mark.parametrize("which", ["scenario", "map", "sweep", "param"])
+def test_deeply_nested_toml(work, good, capsys, which):
+    deep = "x = " + "[" * 50_000 + "]" * 50_000 + "\n"
+    f = work / "deep.toml"
+    f.write_text(deep)
+    if which == "scenario":
+        refused(capsys, work, "check", f, names=["deep.toml", "nested too deeply"])
+    elif which == "map":
+        refused(capsys, work, "check", good, "--map", f"g1={f}", names=["deep.toml", "nested too deeply"])
+    elif which == "sweep":
+        refused(capsys, work, "sweep", f, "--dry-run", names=["deep.toml", "nested too deeply"])
+    else:
+        line = refused(capsys, work, "check", good, "--param", "g1.k=" + "[" * 50_000, names=["--param g1.k", "is Real"])
+        assert len(line) < 400   # the value is clipped

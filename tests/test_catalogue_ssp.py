@@ -308,3 +308,8 @@ def test_check_of_an_archive_leaves_no_temporary_files(tmp_path, good_ssp):
     p = slfm("check", good_ssp, env={"TMPDIR": str(tmp)})
     assert p.returncode == 0, p.stderr
     assert list(tmp.iterdir()) == []
+
+
+def test_annotation_nested_too_deeply(work, good_ssp, capsys):
+    bad = with_annotation(good_ssp, work / "deep.ssp", lambda d: "[" * 100_000 + "]" * 100_000)
+    check(capsys, work, bad, "malformed JSON", "nested too deeply")

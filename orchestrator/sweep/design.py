@@ -31,14 +31,13 @@ from __future__ import annotations
 import hashlib
 import itertools
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from ..limits import hint, limit
-from ..scenario import Scenario, ScenarioError, load_scenario, parse_cli_value, suggest
+from ..scenario import Scenario, ScenarioError, decode_toml, load_scenario, parse_cli_value, suggest
 
 DISTRIBUTIONS = {"uniform": ("low", "high"), "loguniform": ("low", "high"), "normal": ("mean", "std")}
 SWEEP_KEYS = ("scenario", "seed", "samples", "grid", "vary", "metrics", "plot")
@@ -288,11 +287,7 @@ def load_design(path, *, grid=None, vary=None, samples: int | None = None, seed:
     from ..files import read_text
 
     path = Path(path)
-    text = read_text(path, "sweep file")
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise _err(path, None, None, f"malformed TOML: {exc}") from None
+    doc = decode_toml(read_text(path, "sweep file"), path)
     sw = doc.get("sweep", {})
     if not isinstance(sw, dict):
         raise _err(path, "sweep", sw, "must be a table")
