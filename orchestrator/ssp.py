@@ -28,7 +28,7 @@ from lxml import etree
 
 from . import ssp_archive
 from .interface import Wiring, to_fmu, wire
-from .scenario import Scenario, ScenarioError, component_name_problem, load_scenario, parse_scenario
+from .scenario import _NOVALUE, Scenario, ScenarioError, component_name_problem, load_scenario, parse_scenario
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -306,7 +306,10 @@ def _read_unpacked(path: Path, d: Path) -> Scenario:
                 raise ScenarioError(path, f"ssd:Component {name} ParameterBinding.source", p.get("source"),
                                     "only inline ssv:ParameterSet bindings are supported")
             for par in p.findall("ssd:ParameterValues/ssv:ParameterSet/ssv:Parameters/ssv:Parameter", NS):
-                pname, val = par.get("name"), _ssv_value(par, path, f"ssd:Component {name} ssv:Parameter")
+                pname = par.get("name")
+                if not pname:
+                    raise ScenarioError(path, f"ssd:Component {name} ssv:Parameter", _NOVALUE, "has no name")
+                val = _ssv_value(par, path, f"ssd:Component {name} ssv:Parameter")
                 contract, m = rev.get(name, {}).get(pname, (pname, None))
                 if m is not None and isinstance(val, float):
                     val = val * m.get("factor", 1.0) + m.get("offset", 0.0)
@@ -389,7 +392,8 @@ def _ssv_value(par, path, where):
                 raise ScenarioError(path, key, v, "ssv:Boolean must be true, false, 1 or 0")
             return v.strip() in ("true", "1")
         return v
-    return None
+    raise ScenarioError(path, f"{where} {par.get('name')}", _NOVALUE,
+                        "has no value of a known type (ssv:Real, ssv:Integer, ssv:Boolean, ssv:String)")
 
 
 def _key(name: str) -> str:

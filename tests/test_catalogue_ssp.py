@@ -313,3 +313,16 @@ def test_check_of_an_archive_leaves_no_temporary_files(tmp_path, good_ssp):
 def test_annotation_nested_too_deeply(work, good_ssp, capsys):
     bad = with_annotation(good_ssp, work / "deep.ssp", lambda d: "[" * 100_000 + "]" * 100_000)
     check(capsys, work, bad, "malformed JSON", "nested too deeply")
+
+
+@pytest.mark.parametrize("what", ["no value", "no name"])
+def test_parameter_without_value_or_name(work, good_ssp, capsys, what):
+    root = ssd_of(good_ssp)
+    p = _parameter(root, "g1", "k")
+    if what == "no value":
+        for child in list(p):
+            p.remove(child)
+    else:
+        del p.attrib["name"]
+    check(capsys, work, with_ssd(good_ssp, work / "nov.ssp", root), "ssd:Component g1 ssv:Parameter",
+          "no value of a known type" if what == "no value" else "has no name")
