@@ -15,7 +15,7 @@ LIMITS: dict[str, tuple[str, int, str]] = {
     "steps": ("SLFM_MAX_STEPS", 10**9, "communication steps of one run"),
     "memory_mb": ("SLFM_MAX_MEMORY_MB", 4096, "memory of one run's recorded rows and source tables in MiB"),
     "substeps": ("SLFM_MAX_SUBSTEPS", 10**4, "internal substeps per communication step (h / max_substep)"),
-    "runs": ("SLFM_MAX_RUNS", 10**6, "runs of one sweep (grid points x samples)"),
+    "runs": ("SLFM_MAX_RUNS", 10**5, "runs of one sweep (grid points x samples)"),
     "workers": ("SLFM_MAX_WORKERS", 256, "worker processes of one sweep"),
     "ssp_mb": ("SLFM_MAX_SSP_MB", 2048, "unpacked size of one SSP archive in MiB"),
     "ssp_entries": ("SLFM_MAX_SSP_ENTRIES", 10**4, "files in one SSP archive"),
