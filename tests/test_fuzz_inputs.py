@@ -247,3 +247,20 @@ def test_mutated_archive_bytes_are_refused_cleanly(good_ssp, tmp_path_factory, d
     path = tmp_path_factory.getbasetemp() / f"b{next(_count)}.ssp"
     path.write_bytes(bytes(blob))
     _read_archive(path)
+
+
+# -- command-line overrides ---------------------------------------------------------------
+
+cli_text = st.one_of(st.sampled_from(ODD), st.text(max_size=10),
+                     st.builds(lambda n, u: f"{n} {u}", st.sampled_from(["1", "-2.5", "1e400", "nan"]),
+                               st.sampled_from(["deg", "ms", "N", "x", ""])))
+refs = st.sampled_from(["g1.k", "g2.k", "integ.y0", "integ.u", "g1.u", "g9.k", "g1", ".", "g1.y", "integ.seed"])
+
+
+@FUZZ
+@given(param=st.dictionaries(refs, cli_text, max_size=3), start=st.dictionaries(refs, cli_text, max_size=2),
+       scale=st.dictionaries(refs, cli_text, max_size=2), seed=st.none() | cli_text | st.integers(-2**40, 2**40))
+def test_overrides_are_refused_cleanly_or_valid(base, param, start, scale, seed):
+    from orchestrator.api import check_scenario
+
+    clean(check_scenario, base, {"param": param, "start": start, "scale": scale, "seed": seed})
