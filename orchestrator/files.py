@@ -16,7 +16,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from .limits import limit
+from .limits import hint, limit
 from .scenario import _NOVALUE, ScenarioError
 
 
@@ -24,8 +24,15 @@ class OutputError(Exception):
     """A result could not be written; the message says what was kept and where."""
 
 
-def _fail(where, key, value, problem):
-    return ScenarioError(where, key, value, problem)
+def _culprit(path: Path, where, key, value):
+    """(``fail(problem)``, the file as a problem shows it): the error names who pointed at
+    the file (a scenario and its key), or the file itself."""
+    shown = "" if where is None or where == path else f" ({path})"
+
+    def fail(problem: str) -> ScenarioError:
+        return ScenarioError(path if where is None else where, key, value, problem)
+
+    return fail, shown
 
 
 def read_bytes(path, what: str, *, where=None, key: str | None = None, value=_NOVALUE) -> bytes:
@@ -34,43 +41,39 @@ def read_bytes(path, what: str, *, where=None, key: str | None = None, value=_NO
     ``where``/``key``/``value`` say who pointed at the file (a scenario and its
     key); by default the error names the file itself."""
     path = Path(path)
-    where = path if where is None else where
-    shown = "" if where == path else f" ({path})"
+    fail, shown = _culprit(path, where, key, value)
     try:
         st = path.stat()
     except FileNotFoundError:
-        raise _fail(where, key, value, f"{what} not found{shown}") from None
+        raise fail(f"{what} not found{shown}") from None
     except OSError as exc:
-        raise _fail(where, key, value, f"cannot read the {what}{shown}: {exc.strerror}") from None
+        raise fail(f"cannot read the {what}{shown}: {exc.strerror}") from None
     if path.is_dir():
-        raise _fail(where, key, value, f"the {what} is a directory{shown}")
-    bound = limit("input_mb")
-    if st.st_size > bound * 2**20:
-        raise _fail(where, key, value, f"the {what}{shown} has {st.st_size} bytes, more than the bound of "
-                                       f"{bound} MiB (SLFM_MAX_INPUT_MB raises it)")
+        raise fail(f"the {what} is a directory{shown}")
+    bound = limit("input_mb") * 2**20
+    if st.st_size > bound:
+        raise fail(f"the {what}{shown} has {st.st_size} bytes, too many; {hint('input_mb')}")
     try:
         with open(path, "rb") as f:
-            data = f.read(bound * 2**20 + 1)
+            data = f.read(bound + 1)
     except OSError as exc:
-        raise _fail(where, key, value, f"cannot read the {what}{shown}: {exc.strerror}") from None
-    if len(data) > bound * 2**20:   # grew (or is a device) since the stat
-        raise _fail(where, key, value, f"the {what}{shown} is larger than the bound of {bound} MiB "
-                                       "(SLFM_MAX_INPUT_MB raises it)")
+        raise fail(f"cannot read the {what}{shown}: {exc.strerror}") from None
+    if len(data) > bound:   # grew since the stat, or a device
+        raise fail(f"the {what}{shown} is too large; {hint('input_mb')}")
     return data
 
 
 def decode(data: bytes, path, what: str, *, where=None, key: str | None = None, value=_NOVALUE) -> str:
-    """UTF-8 text; a bad byte is reported with its line."""
+    """UTF-8 text without NUL characters; a bad byte is reported with its line."""
+    fail, shown = _culprit(Path(path), where, key, value)
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
         line = data.count(b"\n", 0, exc.start) + 1
-        shown = "" if where is None or where == Path(path) else f" ({path})"
-        raise _fail(path if where is None else where, key, value,
-                    f"the {what}{shown} is not UTF-8 text (byte 0x{data[exc.start]:02x} on line {line})") from None
+        raise fail(f"the {what}{shown} is not UTF-8 text (byte 0x{data[exc.start]:02x} on line {line})") from None
     if "\x00" in text:
         line = text.count("\n", 0, text.index("\x00")) + 1
-        raise _fail(path if where is None else where, key, value, f"the {what} holds a NUL character (line {line})")
+        raise fail(f"the {what}{shown} holds a NUL character (line {line})")
     return text
 
 

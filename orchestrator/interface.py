@@ -317,7 +317,7 @@ def check_sizes(w: Wiring) -> None:
     need = run_memory_bytes(exp.n_steps, sc.record.decimation, len(w.record), varying)
     if need > limit("memory_mb") * 2**20:
         raise ScenarioError(sc.path, "record", f"{exp.n_steps} steps x {len(w.record)} recorded variables",
-                            f"needs about {need / 2**20:.0f} MiB; {hint('memory_mb')} MiB; record fewer variables "
+                            f"needs about {need / 2**20:.0f} MiB; {hint('memory_mb')}; record fewer variables "
                             "or raise record.decimation")
     for name, cw in w.comps.items():
         # a block that integrates in substeps of at most max_substep (plant, observer)

@@ -39,9 +39,10 @@ def limit(name: str) -> int:
 
 
 def hint(name: str) -> str:
-    """``"the bound is N (SLFM_X changes it)"``."""
+    """``"the bound is N [MiB] (SLFM_X changes it)"``."""
     env = LIMITS[name][0]
-    return f"the bound is {limit(name)} ({env} changes it)"
+    unit = " MiB" if name.endswith("_mb") else ""
+    return f"the bound is {limit(name)}{unit} ({env} changes it)"
 
 
 def run_memory_bytes(n_steps: int, decimation: int, n_columns: int, n_varying_sources: int) -> int:

@@ -68,7 +68,7 @@ def unpack(path: Path) -> Path:
                 total += info.file_size
             if total > limit("ssp_mb") * 2**20:
                 raise ScenarioError(path, "zip entries", f"{total} bytes unpacked",
-                                    f"too large; {hint('ssp_mb')} MiB")
+                                    f"too large; {hint('ssp_mb')}")
             for info in infos:
                 target = (d / info.filename).resolve()
                 if not target.is_relative_to(d.resolve()):
