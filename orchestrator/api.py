@@ -25,7 +25,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from .algorithm import simulate
-from .files import OutputError, check_output_dir
+from .files import OutputError, check_output_file
 from .interface import Wiring, wire
 from .observers import Observer, ProgressBar, StepTimer
 from .results import Result, structured, write
@@ -96,7 +96,8 @@ def run_scenario(path_or_scenario, overrides: dict | None = None, out_dir=None, 
     sc = _scenario(path_or_scenario, merged)
     wiring = wire(sc)
     if out_dir is not None:
-        check_output_dir(out_dir, "out_dir")
+        for ext in ("csv", "json"):   # the directory, and no directory where a result file goes
+            check_output_file(Path(out_dir) / f"{sc.name}.{ext}", "out_dir")
     exp = sc.experiment
     timer = StepTimer()
     obs = [timer] + list(observers or [])

@@ -188,6 +188,11 @@ def test_run_out_not_writable(work, good, capsys, monkeypatch):
     refused(capsys, work, "run", good, "--out", work / "o", names=["--out", "cannot write into"])
 
 
+def test_run_result_file_is_a_directory(work, good, capsys):
+    (work / "o" / "scenario.csv").mkdir(parents=True)
+    refused(capsys, work, "run", good, "--out", work / "o", names=["out_dir", "scenario.csv", "is a directory"])
+
+
 def test_export_out_is_a_directory(work, good, capsys):
     (work / "x.ssp").mkdir()
     refused(capsys, work, "export-ssp", good, work / "x.ssp", names=["x.ssp", "is a directory"])
