@@ -83,6 +83,8 @@ def read_fmu(path: Path, scenario_file=None, key: str | None = None) -> FmuInfo:
     rebuilt FMU is read again); callers never modify an FmuInfo."""
     where = scenario_file if scenario_file is not None else path
     path = Path(path)
+    if path.is_dir():
+        raise ScenarioError(where, key, str(path), "the FMU is a directory, not a file")
     if not path.is_file():
         raise ScenarioError(where, key, str(path), "FMU file not found")
     st = path.stat()

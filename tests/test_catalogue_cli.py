@@ -477,3 +477,16 @@ def test_deeply_nested_toml(work, good, capsys, which):
     else:
         line = refused(capsys, work, "check", good, "--param", "g1.k=" + "[" * 50_000, names=["--param g1.k", "is Real"])
         assert len(line) < 400   # the value is clipped
+
+
+@pytest.mark.parametrize("kind, names", [("missing", ["FMU file not found"]), ("directory", ["is a directory"]),
+                                         ("not a zip", ["not a readable FMU"]), ("io error", ["not a readable FMU"])])
+def test_info_of_a_bad_fmu(work, capsys, kind, names):
+    f = work / "x.fmu"
+    if kind == "directory":
+        f.mkdir()
+    elif kind == "not a zip":
+        f.write_bytes(b"PK\x03\x04 not really")
+    elif kind == "io error":
+        f = Path("/proc/self/mem")
+    refused(capsys, work, "info", f, names=[f, *names])
