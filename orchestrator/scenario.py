@@ -253,7 +253,7 @@ def grid_steps(start: float, stop: float, step: float) -> int:
     Accepted misfit: GRID_RTOL of the step count, plus the rounding of the
     endpoints themselves (a span far from t = 0 carries their rounding)."""
     n = (stop - start) / step
-    if not math.isfinite(n) or n > 2**62:
+    if not math.isfinite(n) or n > 2**62:   # round(inf) raises; no grid has that many steps
         return -1
     k = round(n)
     slack = GRID_RTOL * max(1.0, abs(n)) + 4 * sys.float_info.epsilon * max(abs(start), abs(stop)) / step
