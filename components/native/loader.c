@@ -22,6 +22,20 @@
  *     python_boot.c): libpython promoted to global symbols, the interpreter
  *     initialised with its own home and the build's site-packages, and
  *     finalised from atexit on the thread that initialised it.
+ *
+ *  4. The FMI rules pythonfmu does not check (docs/fmi-rules.md): the GUID
+ *     and the FMU type at fmi2Instantiate, NULL instances and arrays, the
+ *     size of a serialisation buffer.  The Python base checks the rest and
+ *     reports through the flag, whose bits are: FAILED (sticky: the instance
+ *     is in FMI's error state until a rollback or fmi2Reset), REFUSED (this
+ *     call broke a rule and changed nothing) and INTERRUPTED (Ctrl-C in the
+ *     block's code: the call returns fmi2Error and the interrupt is posted
+ *     back to the Python host, which then raises KeyboardInterrupt as it
+ *     would after any native call).  A fmi2Fatal from pythonfmu means it
+ *     has dropped its Python object: the instance is "lost", every later
+ *     call returns fmi2Error without reaching pythonfmu, and fmi2FreeInstance
+ *     frees only our part (freeing pythonfmu's would release those objects
+ *     a second time).
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
@@ -32,15 +46,22 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
+#include "interrupt_guard.h"
 
 int slfm_python_boot(const char *resources_dir, char *why, size_t why_len);
 void slfm_python_exit_late(void);
 
 #define MAX_CATEGORIES 16
 
+/* the bits of Instance.error; components/fmi/base.py sets them */
+#define FLAG_FAILED 1
+#define FLAG_REFUSED 2
+#define FLAG_INTERRUPTED 4
+
 typedef struct {
     fmi2Component inner;
     int error;
+    int lost; /* pythonfmu returned fmi2Fatal: never call it again for this instance */
     fmi2CallbackLogger logger;
     fmi2ComponentEnvironment env;
     char *name;
@@ -170,14 +191,20 @@ static void forward_log(fmi2ComponentEnvironment env, fmi2String name, fmi2Statu
                         fmi2String category, fmi2String message, ...)
 {
     Instance *w = env;
-    if (!w->logger) return;
     int wanted = status >= fmi2Warning;
     if (!wanted && w->debug_logging) {
         wanted = w->n_categories == 0;
         for (size_t i = 0; !wanted && i < w->n_categories; i++)
             wanted = category && strcmp(category, w->categories[i]) == 0;
     }
-    if (!wanted) return;
+    if (status == fmi2Fatal && message && strstr(message, "KeyboardInterrupt")) {
+        /* Ctrl-C before the block's code could catch it (at a method's entry) */
+        w->error |= FLAG_INTERRUPTED;
+        status = fmi2Error;
+        message = "interrupted (KeyboardInterrupt) on the way into the block's code; the instance is lost";
+        wanted = 1;
+    }
+    if (!wanted || !w->logger) return;
     /* The text goes out as the format itself: hosts such as fmpy show the
      * format and ignore the arguments.  A '%' is doubled for the hosts that
      * do format it. */
@@ -199,6 +226,62 @@ static void forward_log(fmi2ComponentEnvironment env, fmi2String name, fmi2Statu
     free(esc);
 }
 
+/* The GUID of the FMU this binary belongs to: the root element's guid
+ * attribute in <resources>/../modelDescription.xml (FMI 2.0 section 2.2.1).
+ * A quote cannot occur inside an attribute value, so the first ` guid="` in
+ * the root's start tag is the attribute. */
+static int model_guid(const char *resources, char *out, size_t n)
+{
+    char path[PATH_MAX + 32], buf[16384];
+    snprintf(path, sizeof path, "%s/../modelDescription.xml", resources);
+    FILE *f = fopen(path, "rb");
+    if (!f) return -1;
+    size_t len = fread(buf, 1, sizeof buf - 1, f);
+    fclose(f);
+    buf[len] = '\0';
+    char *root = strstr(buf, "<fmiModelDescription");
+    char *end_tag = root ? strchr(root, '>') : NULL;
+    if (!end_tag) return -1;
+    *end_tag = '\0';
+    char *g = NULL;
+    for (char *p = root; (p = strstr(p, "guid=\"")) != NULL; p++)
+        if (p > root && (p[-1] == ' ' || p[-1] == '\n' || p[-1] == '\t' || p[-1] == '\r')) {
+            g = p + 6;
+            break;
+        }
+    char *q = g ? strchr(g, '"') : NULL;
+    if (!q || (size_t)(q - g) >= n) return -1;
+    memcpy(out, g, (size_t)(q - g));
+    out[q - g] = '\0';
+    return 0;
+}
+
+static int instantiate_refused(fmi2String name, fmi2Type type, fmi2String guid, fmi2String location,
+                               const fmi2CallbackFunctions *functions, const char *resources, char *why,
+                               size_t n)
+{
+    char expected[256];
+    if (!functions)
+        snprintf(why, n, "fmi2Instantiate: no callback functions (NULL)");
+    else if (!name || !name[strspn(name, " \t\r\n")])
+        snprintf(why, n, "fmi2Instantiate: instanceName is %s; FMI 2.0 wants a non-empty name",
+                 name ? "empty" : "NULL");
+    else if (type != fmi2CoSimulation)
+        snprintf(why, n, "fmi2Instantiate: fmuType %d: this FMU is co-simulation only (fmi2CoSimulation = %d)",
+                 (int)type, (int)fmi2CoSimulation);
+    else if (!location || !*location)
+        snprintf(why, n, "fmi2Instantiate: fmuResourceLocation is %s; this FMU needs its resources",
+                 location ? "empty" : "NULL");
+    else if (model_guid(resources, expected, sizeof expected) != 0)
+        snprintf(why, n, "fmi2Instantiate: cannot read the GUID from %s/../modelDescription.xml "
+                 "(fmuResourceLocation %s)", resources, location);
+    else if (!guid || strcmp(guid, expected) != 0)
+        snprintf(why, n, "fmi2Instantiate: GUID %s is not this FMU's GUID %s", guid ? guid : "(NULL)", expected);
+    else
+        return 0;
+    return 1;
+}
+
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
 
@@ -211,6 +294,11 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     fmi2ComponentEnvironment env = functions ? functions->componentEnvironment : NULL;
     char resources[PATH_MAX];
     resources_path(fmuResourceLocation, resources, sizeof resources);
+    if (instantiate_refused(instanceName, fmuType, fmuGUID, fmuResourceLocation, functions, resources, why,
+                            sizeof why)) {
+        log_error(logger, env, instanceName, why);
+        return NULL;
+    }
     /* one lock for boot and instantiate: hosts may instantiate from several threads */
     pthread_mutex_lock(&lock);
     if (slfm_python_boot(resources, why, sizeof why) != 0 || load_inner(why, sizeof why) != 0) {
@@ -231,12 +319,16 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     w->inner_callbacks.logger = forward_log;
     w->inner_callbacks.componentEnvironment = w;
     pending = w;
+    slfm_guard guard;
+    slfm_guard_enter(&guard);
     w->inner = p_Instantiate(instanceName, fmuType, fmuGUID, resources, &w->inner_callbacks, visible,
                              fmi2True);
+    slfm_guard_leave(&guard);
     pending = NULL;
     slfm_python_exit_late();
     pthread_mutex_unlock(&lock);
     if (!w->inner) {
+        if (w->error & FLAG_INTERRUPTED) slfm_post_interrupt();
         free(w->name);
         free(w);
         return NULL;
@@ -245,18 +337,77 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
 }
 
 #define W ((Instance *)c)
-#define CHECKED(call)                                                           \
+
+/* Before a call: NULL instance, lost instance, and (sticky calls) FMI's error state. */
+static int refuse_before(fmi2Component c, const char *call, int sticky)
+{
+    if (!c) {
+        fprintf(stderr, "FMU: %s called with a NULL instance\n", call);
+        return 1;
+    }
+    if (W->lost) {
+        char msg[256];
+        snprintf(msg, sizeof msg, "%s: the instance was lost after a fatal error; only fmi2FreeInstance is possible",
+                 call);
+        log_error(W->logger, W->env, W->name, msg);
+        return 1;
+    }
+    return sticky && (W->error & FLAG_FAILED);
+}
+
+/* After a call: what the Python side flagged turns into fmi2Error. */
+static fmi2Status finish(fmi2Component c, fmi2Status s, int sticky)
+{
+    if (s == fmi2Fatal) W->lost = 1;
+    int e = W->error;
+    W->error &= FLAG_FAILED;
+    if (e & FLAG_INTERRUPTED) slfm_post_interrupt();
+    if ((e & (FLAG_REFUSED | FLAG_INTERRUPTED)) || (sticky && (e & FLAG_FAILED)) || s == fmi2Fatal)
+        return fmi2Error;
+    return s;
+}
+
+static int null_array(fmi2Component c, const char *call, size_t n, const void *a, const void *b)
+{
+    if (n == 0 || (a && b)) return 0;
+    char msg[256];
+    snprintf(msg, sizeof msg, "%s: %zu values but a NULL array", call, n);
+    log_error(W->logger, W->env, W->name, msg);
+    return 1;
+}
+
+/* every call into pythonfmu runs under the interrupt guard (interrupt_guard.c) */
+#define GUARDED(var, call)                                                      \
     do {                                                                        \
-        if (W->error) return fmi2Error;                                         \
-        fmi2Status s_ = (call);                                                 \
-        if (W->error) return fmi2Error;                                         \
-        return s_;                                                              \
+        slfm_guard g_;                                                          \
+        slfm_guard_enter(&g_);                                                  \
+        var = (call);                                                           \
+        slfm_guard_leave(&g_);                                                  \
+    } while (0)
+/* sticky: refused in FMI's error state; fmi2Get*, fmi2Terminate and the like are not */
+#define FORWARD(sticky, call)                                                   \
+    do {                                                                        \
+        if (refuse_before(c, __func__, sticky)) return fmi2Error;               \
+        fmi2Status s_;                                                          \
+        GUARDED(s_, call);                                                      \
+        return finish(c, s_, sticky);                                           \
+    } while (0)
+#define CHECKED(call) FORWARD(1, call)
+#define UNCHECKED(call) FORWARD(0, call)
+#define ARRAYS(n, a, b)                                                         \
+    do {                                                                        \
+        if (c && null_array(c, __func__, n, a, b)) return fmi2Error;            \
     } while (0)
 
 void fmi2FreeInstance(fmi2Component c)
 {
     if (!c) return;
-    p_FreeInstance(W->inner);
+    if (!W->lost) {
+        slfm_guard g;
+        slfm_guard_enter(&g);
+        p_FreeInstance(W->inner);
+        slfm_guard_leave(&g);
+    }
     pthread_mutex_lock(&lock);
     slfm_python_exit_late(); /* after the last call: nothing is imported later */
     pthread_mutex_unlock(&lock);
@@ -267,6 +418,8 @@ void fmi2FreeInstance(fmi2Component c)
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cats[])
 {
+    if (refuse_before(c, __func__, 0)) return fmi2Error;
+    ARRAYS(on ? n : 0, cats, cats);
     clear_categories(W);
     W->debug_logging = on;
     for (size_t i = 0; on && cats && i < n && i < MAX_CATEGORIES; i++)
@@ -283,111 +436,213 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) { CHECKED(p_EnterInitializationMode(W->inner)); }
 fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
-    if (W->error) return fmi2Error;
-    fmi2Status s = p_ExitInitializationMode(W->inner); /* builds the model: imports */
+    if (refuse_before(c, __func__, 1)) return fmi2Error;
+    fmi2Status s;
+    GUARDED(s, p_ExitInitializationMode(W->inner)); /* builds the model: imports */
     pthread_mutex_lock(&lock);
     slfm_python_exit_late();
     pthread_mutex_unlock(&lock);
-    return W->error ? fmi2Error : s;
+    return finish(c, s, 1);
 }
-fmi2Status fmi2Terminate(fmi2Component c) { return p_Terminate(W->inner); }
+fmi2Status fmi2Terminate(fmi2Component c) { UNCHECKED(p_Terminate(W->inner)); }
 
 fmi2Status fmi2Reset(fmi2Component c)
 {
+    if (refuse_before(c, __func__, 0)) return fmi2Error;
     pthread_mutex_lock(&lock);
     pending = W; /* pythonfmu builds a new Python object, which claims the flag again */
     W->error = 0;
-    fmi2Status s = p_Reset(W->inner);
+    fmi2Status s;
+    GUARDED(s, p_Reset(W->inner));
     pending = NULL;
     pthread_mutex_unlock(&lock);
-    return W->error ? fmi2Error : s;
+    return finish(c, s, 1);
 }
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[])
 {
-    return p_GetReal(W->inner, vr, n, v);
+    ARRAYS(n, vr, v);
+    UNCHECKED(p_GetReal(W->inner, vr, n, v));
 }
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[])
 {
-    return p_GetInteger(W->inner, vr, n, v);
+    ARRAYS(n, vr, v);
+    UNCHECKED(p_GetInteger(W->inner, vr, n, v));
 }
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[])
 {
-    return p_GetBoolean(W->inner, vr, n, v);
+    ARRAYS(n, vr, v);
+    UNCHECKED(p_GetBoolean(W->inner, vr, n, v));
 }
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[])
 {
-    return p_GetString(W->inner, vr, n, v);
+    ARRAYS(n, vr, v);
+    UNCHECKED(p_GetString(W->inner, vr, n, v));
 }
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[])
 {
+    ARRAYS(n, vr, v);
     CHECKED(p_SetReal(W->inner, vr, n, v));
 }
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[])
 {
+    ARRAYS(n, vr, v);
     CHECKED(p_SetInteger(W->inner, vr, n, v));
 }
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[])
 {
+    ARRAYS(n, vr, v);
     CHECKED(p_SetBoolean(W->inner, vr, n, v));
 }
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[])
 {
+    ARRAYS(n, vr, v);
+    for (size_t i = 0; v && i < n; i++)
+        if (!v[i]) return null_array(c, __func__, 1, NULL, NULL), fmi2Error;
     CHECKED(p_SetString(W->inner, vr, n, v));
 }
-fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) { return p_GetFMUstate(W->inner, s); }
-fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) { return p_SetFMUstate(W->inner, s); }
-fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) { return p_FreeFMUstate(W->inner, s); }
+
+/* A state refused on the Python side is None there: freed here, never handed out. */
+static fmi2Status state_out(fmi2Component c, fmi2Status s, fmi2FMUstate *state)
+{
+    fmi2Status r = finish(c, s, 0);
+    if (r > fmi2Warning && *state) {
+        if (!W->lost) GUARDED(s, p_FreeFMUstate(W->inner, state));
+        *state = NULL;
+    }
+    return r;
+}
+
+static int null_state(fmi2Component c, const char *call, const void *p)
+{
+    if (p) return 0;
+    char msg[256];
+    snprintf(msg, sizeof msg, "%s: the FMU state is NULL", call);
+    log_error(W->logger, W->env, W->name, msg);
+    return 1;
+}
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s)
+{
+    if (refuse_before(c, __func__, 0) || null_state(c, __func__, s)) return fmi2Error;
+    *s = NULL;
+    fmi2Status r;
+    GUARDED(r, p_GetFMUstate(W->inner, s));
+    return state_out(c, r, s);
+}
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s)
+{
+    if (refuse_before(c, __func__, 0) || null_state(c, __func__, s)) return fmi2Error;
+    fmi2Status r;
+    GUARDED(r, p_SetFMUstate(W->inner, s));
+    return finish(c, r, 0);
+}
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s)
+{
+    if (refuse_before(c, __func__, 0) || null_state(c, __func__, s)) return fmi2Error;
+    if (!*s) return fmi2OK;
+    fmi2Status r;
+    GUARDED(r, p_FreeFMUstate(W->inner, s));
+    return finish(c, r, 0);
+}
+
+/* pythonfmu converts states on the class, not the instance: ``pending`` names
+ * the instance for the Python side while it does (base._caller_refuses) */
+static fmi2Status state_bytes_size(fmi2Component c, fmi2FMUstate s, size_t *n)
+{
+    pthread_mutex_lock(&lock);
+    pending = W;
+    fmi2Status r;
+    GUARDED(r, p_SerializedFMUstateSize(W->inner, s, n));
+    pending = NULL;
+    pthread_mutex_unlock(&lock);
+    return r;
+}
+
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *n)
 {
-    return p_SerializedFMUstateSize(W->inner, s, n);
+    if (refuse_before(c, __func__, 0) || null_state(c, __func__, s) || null_state(c, __func__, n))
+        return fmi2Error;
+    return finish(c, state_bytes_size(c, s, n), 0);
 }
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n)
 {
-    return p_SerializeFMUstate(W->inner, s, b, n);
+    if (refuse_before(c, __func__, 0) || null_state(c, __func__, s)) return fmi2Error;
+    ARRAYS(n, b, b);
+    size_t need = 0;
+    fmi2Status r = finish(c, state_bytes_size(c, s, &need), 0);
+    if (r > fmi2Warning) return r;
+    if (n != need) {
+        /* pythonfmu would copy n bytes from a buffer of need */
+        char msg[256];
+        snprintf(msg, sizeof msg, "fmi2SerializeFMUstate: a buffer of %zu bytes for a state of %zu "
+                 "(fmi2SerializedFMUstateSize)", n, need);
+        log_error(W->logger, W->env, W->name, msg);
+        return fmi2Error;
+    }
+    pthread_mutex_lock(&lock);
+    pending = W;
+    GUARDED(r, p_SerializeFMUstate(W->inner, s, b, n));
+    pending = NULL;
+    pthread_mutex_unlock(&lock);
+    return finish(c, r, 0);
 }
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s)
 {
-    return p_DeSerializeFMUstate(W->inner, b, n, s);
+    if (refuse_before(c, __func__, 0) || null_state(c, __func__, s)) return fmi2Error;
+    ARRAYS(n, b, b);
+    *s = NULL;
+    pthread_mutex_lock(&lock);
+    pending = W;
+    fmi2Status r;
+    GUARDED(r, p_DeSerializeFMUstate(W->inner, b ? b : "", n, s));
+    pending = NULL;
+    pthread_mutex_unlock(&lock);
+    return state_out(c, r, s);
 }
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu,
                                         const fmi2ValueReference z[], size_t nz, const fmi2Real dv[],
                                         fmi2Real dz[])
 {
-    return p_GetDirectionalDerivative(W->inner, u, nu, z, nz, dv, dz);
+    UNCHECKED(p_GetDirectionalDerivative(W->inner, u, nu, z, nz, dv, dz));
 }
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                                        const fmi2Integer order[], const fmi2Real v[])
 {
-    return p_SetRealInputDerivatives(W->inner, vr, n, order, v);
+    CHECKED(p_SetRealInputDerivatives(W->inner, vr, n, order, v));
 }
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                                         const fmi2Integer order[], fmi2Real v[])
 {
-    return p_GetRealOutputDerivatives(W->inner, vr, n, order, v);
+    UNCHECKED(p_GetRealOutputDerivatives(W->inner, vr, n, order, v));
 }
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior)
 {
     CHECKED(p_DoStep(W->inner, t, h, noSetPrior));
 }
-fmi2Status fmi2CancelStep(fmi2Component c) { return p_CancelStep(W->inner); }
+fmi2Status fmi2CancelStep(fmi2Component c) { UNCHECKED(p_CancelStep(W->inner)); }
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind k, fmi2Status *v)
 {
-    return p_GetStatus(W->inner, k, v);
+    ARRAYS(1, v, v);
+    UNCHECKED(p_GetStatus(W->inner, k, v));
 }
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v)
 {
-    return p_GetRealStatus(W->inner, k, v);
+    ARRAYS(1, v, v);
+    UNCHECKED(p_GetRealStatus(W->inner, k, v));
 }
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind k, fmi2Integer *v)
 {
-    return p_GetIntegerStatus(W->inner, k, v);
+    ARRAYS(1, v, v);
+    UNCHECKED(p_GetIntegerStatus(W->inner, k, v));
 }
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v)
 {
-    return p_GetBooleanStatus(W->inner, k, v);
+    ARRAYS(1, v, v);
+    UNCHECKED(p_GetBooleanStatus(W->inner, k, v));
 }
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k, fmi2String *v)
 {
-    return p_GetStringStatus(W->inner, k, v);
+    ARRAYS(1, v, v);
+    UNCHECKED(p_GetStringStatus(W->inner, k, v));
 }

@@ -483,16 +483,22 @@ class ObserverModel:
 
     # -- FMU state ------------------------------------------------------------------
     def get_state(self) -> dict:
-        ekf = {k: np.copy(getattr(self.ekf, k)) for k in _EKF_STATE}
+        ekf = {k: _copy(getattr(self.ekf, k)) for k in _EKF_STATE}
         return {"ekf": ekf, "contact": self.contact, "y_e_hat": self.y_e_hat, "K_e_hat": self.K_e_hat,
                 "y_on": self.y_on, "rls_theta": self.rls_theta, "rls_P": self.rls_P,
                 "t_below": self.t_below}
 
     def set_state(self, st: dict) -> None:
         for k in _EKF_STATE:
-            setattr(self.ekf, k, np.copy(st["ekf"][k]))
+            setattr(self.ekf, k, _copy(st["ekf"][k]))
         self.contact = bool(st["contact"])
         self.y_e_hat, self.K_e_hat, self.y_on = float(st["y_e_hat"]), float(st["K_e_hat"]), float(st["y_on"])
         self.t_below = float(st["t_below"])
         self.rls_theta = tuple(float(a) for a in st["rls_theta"])
         self.rls_P = tuple(float(a) for a in st["rls_P"])
+
+
+def _copy(a):
+    # before the first update filterpy keeps None, or an array of None (z), in
+    # some of these: a placeholder the update overwrites, kept as None
+    return None if a is None or np.asarray(a).dtype == object else np.copy(a)

@@ -23,19 +23,11 @@ class Trajectory(SlfmSlave):
         out("move_duration", "s", "duration of one transition"),
     ]
 
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self.time0 = 0.0
-
-    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        # the outputs at fmi2ExitInitializationMode belong to the start time
-        self.time0 = float(start_time)
-
     def setup(self) -> None:
         self.model = TrajectoryModel(self.y_low, self.y_high, self.v_max, self.a_max,
                                      self.t_first, self.half_period)
         self.move_duration = self.model.move_duration
-        self._publish(self.time0)
+        self._publish(self.experiment_start)  # the outputs at initialisation belong to the start time
 
     def step(self, t: float, h: float) -> None:
         self._publish(t + h)
