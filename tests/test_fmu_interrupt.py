@@ -1,0 +1,74 @@
+"""Ctrl-C during a run of the Python FMUs (issue 12, root cause 6).
+
+A real SIGINT to the process group of ``slfm run`` (as a terminal sends it)
+while the five Python FMUs step: exit status 130, the one line
+"slfm: interrupted", and the rows computed so far in the result files,
+every time.  Before the fix, the interrupt met the FMUs' Python code and came
+back as "fmi2DoStep returned fmi2Fatal ... KeyboardInterrupt" and exit 1.
+The signal goes at a random moment in the stepping: the progress bar
+appears once the run has stepped for two seconds (observers.ProgressBar),
+and the test waits for it, then up to another half second.
+"""
+from __future__ import annotations
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from conftest import ROOT, fmu_file
+
+TRIALS = 5
+
+
+@pytest.fixture(scope="module")
+def long_soft(tmp_path_factory) -> Path:
+    """paper_soft over 60 s (the stepping outlasts the signal on any machine), FMU paths absolute."""
+    fmu_file("FlexibleLinkPlant")
+    text = (ROOT / "scenarios" / "paper_soft.toml").read_text()
+    assert "stop = 14.0" in text and '"../fmus/' in text
+    text = text.replace("stop = 14.0", "stop = 60.0").replace('"../fmus/', f'"{ROOT / "fmus"}/')
+    path = tmp_path_factory.mktemp("interrupt") / "long_soft.toml"
+    path.write_text(text)
+    return path
+
+
+def _interrupted_run(scenario: Path, out: Path, extra_delay: float):
+    args = [sys.executable, "-m", "orchestrator.cli", "run", str(scenario), "--out", str(out)]
+    # a background job starts with SIGINT ignored, and Python keeps it so: restore it
+    p = subprocess.Popen(args, cwd=ROOT, stderr=subprocess.PIPE,
+                         preexec_fn=lambda: (os.setsid(), signal.signal(signal.SIGINT, signal.SIG_DFL)))
+    try:
+        first = p.stderr.read(1)  # the progress bar: two seconds into the stepping
+        assert first, "the run ended before its progress bar appeared"
+        time.sleep(extra_delay)
+        os.killpg(p.pid, signal.SIGINT)
+        rest = p.communicate(timeout=120)[1]
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    return p.returncode, (first + rest).decode("utf-8", "replace")
+
+
+def test_ctrl_c_exits_130_with_the_rows_so_far_every_time(long_soft, tmp_path):
+    rng = random.Random(12)
+    for trial in range(TRIALS):
+        out = tmp_path / f"trial{trial}"
+        rc, err = _interrupted_run(long_soft, out, rng.uniform(0.0, 0.5))
+        lines = [ln.strip() for ln in err.replace("\r", "\n").splitlines() if ln.strip()]
+        assert rc == 130, f"trial {trial}: exit {rc}: {err[-600:]}"
+        assert lines[-1] == "slfm: interrupted", f"trial {trial}: {lines[-3:]}"
+        assert "Traceback" not in err and "fmi2" not in err, err[-600:]
+        meta = json.loads((out / "long_soft.json").read_text())
+        assert meta["status"] == "failed" and meta["error"].startswith("interrupted at t = "), meta["error"]
+        n_steps = meta["experiment"]["steps_done"]
+        assert 1000 <= n_steps < meta["experiment"]["n_steps"], n_steps
+        rows = (out / "long_soft.csv").read_text().count("\n") - 1
+        assert rows == meta["rows"] == n_steps + 1, (rows, meta["rows"], n_steps)
+        assert not any(meta["fmu_log"].values()), meta["fmu_log"]  # the FMUs saw no interrupt
