@@ -224,7 +224,7 @@ CASES = [
      ("EnterInitializationMode",), "init"),
     ("setup_experiment_in_step_mode", "step", lambda i, x: i.dll.fmi2SetupExperiment(i.c, 0, 0.0, 0.0, 0, 0.0),
      ("SetupExperiment",), _STEP_OK),
-    ("get_real_before_enter_init", "instantiated", lambda i, x: i.get("Real", x.out_vr), ("GetReal",), "init"),
+    ("terminate_before_init", "instantiated", lambda i, x: i.dll.fmi2Terminate(i.c), ("Terminate",), "init"),
     # variability and causality
     ("set_fixed_parameter_in_step_mode", "step", lambda i, x: i.set("Real", x.par_vr, 0.5), lambda x: (x.par,),
      _STEP_OK),

@@ -150,9 +150,8 @@ class SlfmSlave(Fmi2Slave):
 
     def _enter(self, mode: str) -> None:
         self._fmi_mode = mode
-        # the hot get/set paths look names up in these; an empty dict refuses everything
+        # the hot set path looks names up in this; an empty dict refuses everything
         self._set_real = self._settable[mode]["Real"]
-        self._get_real = {} if mode == INSTANTIATED else self._by_vr["Real"]
 
     # -- variables -----------------------------------------------------------------
     @staticmethod
@@ -301,7 +300,7 @@ class SlfmSlave(Fmi2Slave):
     # which says why and changes nothing.
     def get_real(self, vrs):
         try:
-            names = self._get_real
+            names = self._by_vr["Real"]
             return [float(getattr(self, names[vr])) for vr in vrs]
         except KeyboardInterrupt:
             self._interrupted("fmi2GetReal")
@@ -340,7 +339,7 @@ class SlfmSlave(Fmi2Slave):
 
     def _get_other(self, typ: str, conv, vrs, zero):
         try:
-            names = {} if self._fmi_mode == INSTANTIATED else self._by_vr[typ]
+            names = self._by_vr[typ]
             return [conv(getattr(self, names[vr])) for vr in vrs]
         except KeyboardInterrupt:
             self._interrupted(f"fmi2Get{typ}")
@@ -367,11 +366,10 @@ class SlfmSlave(Fmi2Slave):
         return msg
 
     def _refuse_get(self, typ: str, vrs) -> None:
-        where = f"fmi2Get{typ}"
-        if self._fmi_mode == INSTANTIATED:
-            return self._out_of_mode(where, "from fmi2EnterInitializationMode on")
+        # fmi2Get* is answered in every mode, also before initialisation (the start
+        # values, which is how pythonfmu writes them into the modelDescription)
         bad = next((vr for vr in vrs if vr not in self._by_vr[typ]), None)
-        self._refuse(where, self._unknown(typ, bad) if bad is not None else "a value cannot be read")
+        self._refuse(f"fmi2Get{typ}", self._unknown(typ, bad) if bad is not None else "a value cannot be read")
 
     def _refuse_set(self, typ: str, vrs) -> None:
         where = f"fmi2Set{typ}"

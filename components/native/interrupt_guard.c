@@ -12,7 +12,9 @@
  *  - before the call, an interrupt the interpreter has noted but not yet
  *    raised (SIGINT arrived in the host's own bytecode just before the call)
  *    is taken out with PyErr_CheckSignals and posted again afterwards with
- *    PyErr_SetInterrupt;
+ *    PyErr_SetInterrupt (PyErr_CheckSignals runs every pending Python signal
+ *    handler; an exception other than KeyboardInterrupt from one of them
+ *    cannot be carried across the call and is printed as unraisable);
  *  - during the call SIGINT goes to a handler of ours that only notes it, and
  *    afterwards the host's own handler gets it (raise), Python's or not.
  *
@@ -40,6 +42,7 @@ static struct {
     py_void_int *gil_release;
     py_int_obj *exception_matches;
     py_void_void *clear, *set_interrupt;
+    void (*write_unraisable)(void *);
     void **keyboard_interrupt;
 } py;
 
@@ -62,9 +65,10 @@ static void resolve(void)
     py.clear = (py_void_void *)dlsym(RTLD_DEFAULT, "PyErr_Clear");
     py.set_interrupt = (py_void_void *)dlsym(RTLD_DEFAULT, "PyErr_SetInterrupt");
     py.keyboard_interrupt = (void **)dlsym(RTLD_DEFAULT, "PyExc_KeyboardInterrupt");
+    *(void **)&py.write_unraisable = dlsym(RTLD_DEFAULT, "PyErr_WriteUnraisable");
     /* before the interpreter is there (a C host's first fmi2Instantiate), try again next time */
     py.resolved = py.is_initialized && py.check_signals && py.gil_ensure && py.gil_release &&
-                  py.exception_matches && py.clear && py.set_interrupt && py.keyboard_interrupt;
+                  py.exception_matches && py.clear && py.set_interrupt && py.keyboard_interrupt && py.write_unraisable;
 }
 
 void slfm_post_interrupt(void)
@@ -83,7 +87,9 @@ void slfm_guard_enter(slfm_guard *g)
         int gil = py.gil_ensure();
         if (py.check_signals() < 0) {
             g->python_interrupt = py.exception_matches(*py.keyboard_interrupt);
-            py.clear();
+            /* another handler's exception cannot cross the call: printed, not lost silently */
+            if (g->python_interrupt) py.clear();
+            else py.write_unraisable(NULL);
         }
         py.gil_release(gil);
     }
