@@ -84,14 +84,16 @@ void slfm_guard_enter(slfm_guard *g)
     g->active = 1;
     resolve();
     if (py.resolved && py.is_initialized()) {
-        int gil = py.gil_ensure();
+        /* held through the call (pythonfmu's own PyGILState_Ensure nests): one
+         * acquisition per call, as without the guard */
+        g->gil = py.gil_ensure();
+        g->holds_gil = 1;
         if (py.check_signals() < 0) {
             g->python_interrupt = py.exception_matches(*py.keyboard_interrupt);
             /* another handler's exception cannot cross the call: printed, not lost silently */
             if (g->python_interrupt) py.clear();
             else py.write_unraisable(NULL);
         }
-        py.gil_release(gil);
     }
     struct sigaction sa;
     memset(&sa, 0, sizeof sa);
@@ -114,6 +116,7 @@ int slfm_guard_leave(slfm_guard *g)
             raise(SIGINT); /* to the host's handler, now back in place */
         }
     }
+    if (g->holds_gil) py.gil_release(g->gil);
     if (g->python_interrupt) slfm_post_interrupt();
     return got;
 }

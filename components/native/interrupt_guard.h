@@ -8,6 +8,7 @@ typedef struct {
     int active;           /* on the main thread */
     int installed;        /* our SIGINT handler is in place */
     int python_interrupt; /* Python had an interrupt pending at entry */
+    int holds_gil, gil;   /* the GIL, taken at entry (PyGILState_STATE) */
     struct sigaction old;
 } slfm_guard;
 
