@@ -84,6 +84,7 @@ def direct_us(n: int, steps: int) -> float:
     blocks = [Gain(instance_name=f"d{i}", resources=None) for i in range(n)]
     for b in blocks:
         b.k = 1.0
+        b.enter_initialization_mode()  # the base enforces FMI's call sequence
         b.exit_initialization_mode()
     h = 1e-3
     t0 = time.perf_counter()
