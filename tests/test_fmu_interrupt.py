@@ -22,6 +22,11 @@ from pathlib import Path
 
 import pytest
 from conftest import ROOT, fmu_file
+from orch_helpers import write_scenario
+
+from orchestrator.cli import main
+
+pytest_plugins = ("orch_support",)  # the test_fmus fixture
 
 TRIALS = 5
 
@@ -72,3 +77,36 @@ def test_ctrl_c_exits_130_with_the_rows_so_far_every_time(long_soft, tmp_path):
         rows = (out / "long_soft.csv").read_text().count("\n") - 1
         assert rows == meta["rows"] == n_steps + 1, (rows, meta["rows"], n_steps)
         assert not any(meta["fmu_log"].values()), meta["fmu_log"]  # the FMUs saw no interrupt
+
+
+IN_BLOCK = """
+[experiment]
+stop = 0.01
+step = 0.001
+
+[components.integ]
+fmu = "@Integrator@"
+
+[components.f]
+fmu = "@FaultInjector@"
+parameters = { t_fail = 0.005, mode = 5 }
+
+[sources]
+"integ.u" = 1.0
+
+[[connections]]
+from = "integ.y"
+to = "f.u"
+"""
+
+
+def test_a_keyboard_interrupt_inside_a_block_reaches_the_master_as_ctrl_c(tmp_path, test_fmus, capsys):
+    """A KeyboardInterrupt that does reach a block's code (FaultInjector mode 5 raises one
+    at 5 ms): the FMU reports it, the loader hands it to the master, which stops as on Ctrl-C."""
+    out = tmp_path / "o"
+    rc = main(["run", str(write_scenario(tmp_path, test_fmus, IN_BLOCK)), "--out", str(out), "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 130 and err == "slfm: interrupted\n", (rc, err)
+    meta = json.loads((out / "scenario.json").read_text())
+    assert meta["status"] == "failed" and meta["error"].startswith("interrupted at t = "), meta["error"]
+    assert any("interrupted (KeyboardInterrupt)" in m for m in meta["fmu_log"]["f"]), meta["fmu_log"]

@@ -94,13 +94,14 @@ class FaultInjector(SlfmSlave):
     """``y = u`` until ``t_fail``; from the first step ending at or after
     ``t_fail`` on it fails as ``mode`` says: 1 fmi2Error, 2 y = NaN, 3 y = +inf,
     4 the host process dies (``os._exit``: a foreign FMU that crashes its host,
-    for the sweep's lost-worker handling; our own FMUs never do this)."""
+    for the sweep's lost-worker handling; our own FMUs never do this), 5 a
+    KeyboardInterrupt in the block's code (a Ctrl-C that reaches it)."""
 
     model_description = "Pass-through that fails at a given time (orchestrator test block)"
     variables = [
         param("t_fail", 1.0, "s", "time of the fault"),
-        param("mode", 1, None, "0 none, 1 fmi2Error, 2 NaN output, 3 infinite output, 4 kill the host process",
-              type=int),
+        param("mode", 1, None, "0 none, 1 fmi2Error, 2 NaN output, 3 infinite output, 4 kill the host process, "
+              "5 KeyboardInterrupt", type=int),
         inp("u", 0.0, "1", "input"),
         Var("flag", "input", 0, None, "an Integer input (for type checks)", type=int),
         out("y", "1", "u, until the fault"),
@@ -115,6 +116,8 @@ class FaultInjector(SlfmSlave):
                 raise BlockError(f"injected fault at t = {t + h:.6g} s")
             if self.mode == 4:
                 os._exit(70)
+            if self.mode == 5:
+                raise KeyboardInterrupt
             self.y = math.nan if self.mode == 2 else math.inf
             return
         self.y = self.u
