@@ -355,17 +355,19 @@ static int refuse_before(fmi2Component c, const char *call, int sticky)
     return sticky && (W->error & FLAG_FAILED);
 }
 
-/* After a call: what the Python side flagged turns into fmi2Error. */
-static fmi2Status finish(fmi2Component c, fmi2Status s, int sticky)
+/* After a call: what the Python side flagged turns into fmi2Error (FAILED: for a
+ * sticky call always, for the others if this call failed the instance). */
+static fmi2Status finish(fmi2Component c, fmi2Status s, int sticky, int was_failed)
 {
     if (s == fmi2Fatal) W->lost = 1;
     int e = W->error;
     W->error &= FLAG_FAILED;
     if (e & FLAG_INTERRUPTED) slfm_post_interrupt();
-    if ((e & (FLAG_REFUSED | FLAG_INTERRUPTED)) || (sticky && (e & FLAG_FAILED)) || s == fmi2Fatal)
-        return fmi2Error;
+    int failed = (e & FLAG_FAILED) && (sticky || !was_failed);
+    if ((e & (FLAG_REFUSED | FLAG_INTERRUPTED)) || failed || s == fmi2Fatal) return fmi2Error;
     return s;
 }
+#define FAILED_NOW (W->error & FLAG_FAILED)
 
 static int null_array(fmi2Component c, const char *call, size_t n, const void *a, const void *b)
 {
@@ -388,9 +390,10 @@ static int null_array(fmi2Component c, const char *call, size_t n, const void *a
 #define FORWARD(sticky, call)                                                   \
     do {                                                                        \
         if (refuse_before(c, __func__, sticky)) return fmi2Error;               \
+        int was_ = FAILED_NOW;                                                  \
         fmi2Status s_;                                                          \
         GUARDED(s_, call);                                                      \
-        return finish(c, s_, sticky);                                           \
+        return finish(c, s_, sticky, was_);                                     \
     } while (0)
 #define CHECKED(call) FORWARD(1, call)
 #define UNCHECKED(call) FORWARD(0, call)
@@ -442,7 +445,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
     pthread_mutex_lock(&lock);
     slfm_python_exit_late();
     pthread_mutex_unlock(&lock);
-    return finish(c, s, 1);
+    return finish(c, s, 1, 1);
 }
 fmi2Status fmi2Terminate(fmi2Component c) { UNCHECKED(p_Terminate(W->inner)); }
 
@@ -456,7 +459,7 @@ fmi2Status fmi2Reset(fmi2Component c)
     GUARDED(s, p_Reset(W->inner));
     pending = NULL;
     pthread_mutex_unlock(&lock);
-    return finish(c, s, 1);
+    return finish(c, s, 1, 1);
 }
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[])
@@ -503,9 +506,9 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 }
 
 /* A state refused on the Python side is None there: freed here, never handed out. */
-static fmi2Status state_out(fmi2Component c, fmi2Status s, fmi2FMUstate *state)
+static fmi2Status state_out(fmi2Component c, fmi2Status s, fmi2FMUstate *state, int was_failed)
 {
-    fmi2Status r = finish(c, s, 0);
+    fmi2Status r = finish(c, s, 0, was_failed);
     if (r > fmi2Warning && *state) {
         if (!W->lost) GUARDED(s, p_FreeFMUstate(W->inner, state));
         *state = NULL;
@@ -526,24 +529,27 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s)
 {
     if (refuse_before(c, __func__, 0) || null_state(c, __func__, s)) return fmi2Error;
     *s = NULL;
+    int was = FAILED_NOW;
     fmi2Status r;
     GUARDED(r, p_GetFMUstate(W->inner, s));
-    return state_out(c, r, s);
+    return state_out(c, r, s, was);
 }
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s)
 {
     if (refuse_before(c, __func__, 0) || null_state(c, __func__, s)) return fmi2Error;
+    int was = FAILED_NOW;
     fmi2Status r;
     GUARDED(r, p_SetFMUstate(W->inner, s));
-    return finish(c, r, 0);
+    return finish(c, r, 0, was);
 }
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s)
 {
     if (refuse_before(c, __func__, 0) || null_state(c, __func__, s)) return fmi2Error;
     if (!*s) return fmi2OK;
+    int was = FAILED_NOW;
     fmi2Status r;
     GUARDED(r, p_FreeFMUstate(W->inner, s));
-    return finish(c, r, 0);
+    return finish(c, r, 0, was);
 }
 
 /* pythonfmu converts states on the class, not the instance: ``pending`` names
@@ -563,14 +569,16 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *n
 {
     if (refuse_before(c, __func__, 0) || null_state(c, __func__, s) || null_state(c, __func__, n))
         return fmi2Error;
-    return finish(c, state_bytes_size(c, s, n), 0);
+    int was = FAILED_NOW;
+    return finish(c, state_bytes_size(c, s, n), 0, was);
 }
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n)
 {
     if (refuse_before(c, __func__, 0) || null_state(c, __func__, s)) return fmi2Error;
     ARRAYS(n, b, b);
     size_t need = 0;
-    fmi2Status r = finish(c, state_bytes_size(c, s, &need), 0);
+    int was = FAILED_NOW;
+    fmi2Status r = finish(c, state_bytes_size(c, s, &need), 0, was);
     if (r > fmi2Warning) return r;
     if (n != need) {
         /* pythonfmu would copy n bytes from a buffer of need */
@@ -585,20 +593,21 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte b[], 
     GUARDED(r, p_SerializeFMUstate(W->inner, s, b, n));
     pending = NULL;
     pthread_mutex_unlock(&lock);
-    return finish(c, r, 0);
+    return finish(c, r, 0, was);
 }
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s)
 {
     if (refuse_before(c, __func__, 0) || null_state(c, __func__, s)) return fmi2Error;
     ARRAYS(n, b, b);
     *s = NULL;
+    int was = FAILED_NOW;
     pthread_mutex_lock(&lock);
     pending = W;
     fmi2Status r;
     GUARDED(r, p_DeSerializeFMUstate(W->inner, b ? b : "", n, s));
     pending = NULL;
     pthread_mutex_unlock(&lock);
-    return state_out(c, r, s);
+    return state_out(c, r, s, was);
 }
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu,
                                         const fmi2ValueReference z[], size_t nz, const fmi2Real dv[],
