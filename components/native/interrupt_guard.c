@@ -82,6 +82,15 @@ void slfm_guard_enter(slfm_guard *g)
     memset(g, 0, sizeof *g);
     if (syscall(SYS_gettid) != getpid()) return; /* not the main thread */
     g->active = 1;
+    /* our handler first: from here on SIGINT only gets noted, so once the check
+     * below has taken out what Python noted before, nothing is left to raise */
+    struct sigaction sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = note;
+    sa.sa_flags = SA_RESTART;
+    sigemptyset(&sa.sa_mask);
+    noted = 0;
+    g->installed = sigaction(SIGINT, &sa, &g->old) == 0;
     resolve();
     if (py.resolved && py.is_initialized()) {
         /* held through the call (pythonfmu's own PyGILState_Ensure nests): one
@@ -95,13 +104,6 @@ void slfm_guard_enter(slfm_guard *g)
             else py.write_unraisable(NULL);
         }
     }
-    struct sigaction sa;
-    memset(&sa, 0, sizeof sa);
-    sa.sa_handler = note;
-    sa.sa_flags = SA_RESTART;
-    sigemptyset(&sa.sa_mask);
-    noted = 0;
-    g->installed = sigaction(SIGINT, &sa, &g->old) == 0;
 }
 
 int slfm_guard_leave(slfm_guard *g)
