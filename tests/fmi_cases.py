@@ -169,6 +169,31 @@ def _other_fmu(i, x):
     return i.deserialize(wrap(WRONG_GUID, payload if payload is not None else b'{"vars":{}}'))
 
 
+def _edited(mutate):
+    """Our own state bytes with the payload edited by ``mutate`` and the envelope
+    (checksum included) made valid again: plain data, but not this FMU's state."""
+    def action(i, x):
+        payload = _envelope_payload(i.state_bytes())
+        if payload is None:  # another format: our envelope is foreign to it anyway
+            return i.deserialize(wrap(x.md.guid, b'{"vars":{}}'))
+        tree = json.loads(payload)
+        mutate(tree)
+        return i.deserialize(wrap(x.md.guid, json.dumps(tree).encode()))
+    return action
+
+
+def _drop_a_variable(tree):
+    tree["vars"].pop(next(iter(tree["vars"])))
+
+
+def _retype_a_variable(tree):
+    tree["vars"][next(iter(tree["vars"]))] = "a string"
+
+
+def _add_to_the_block_state(tree):
+    tree["extra"]["injected"] = [1, 2, 3]
+
+
 def _small_buffer(i, x):
     st = c_void_p()
     i.ok(i.dll.fmi2GetFMUstate(i.c, byref(st)), "get state")
@@ -181,7 +206,7 @@ def _small_buffer(i, x):
 
 
 _BAD_H = ("h =", "step size", "communicationStepSize", "stepSize")
-_STATE = ("DeSerializeFMUstate", "serialized", "serialised", "state")
+_STATE = ("DeSerializeFMUstate", "SetFMUstate", "serialized", "serialised", "state")
 _VR = (str(UNKNOWN_VR),)
 _STEP_OK = "step"
 
@@ -243,6 +268,9 @@ CASES = [
      _STEP_OK),
     ("deserialize_wrapped_pickle", "step",
      lambda i, x: i.deserialize(wrap(x.md.guid, crafted_pickle(x.marker_dir / "wrapped"))), _STATE, _STEP_OK),
+    ("deserialize_missing_variable", "step", _edited(_drop_a_variable), _STATE, _STEP_OK),
+    ("deserialize_mistyped_variable", "step", _edited(_retype_a_variable), _STATE, _STEP_OK),
+    ("deserialize_other_block_state", "step", _edited(_add_to_the_block_state), _STATE, _STEP_OK),
     ("serialize_into_a_small_buffer", "step", _small_buffer, ("SerializeFMUstate", "buffer", "size"), _STEP_OK),
     ("set_fmu_state_null", "step", lambda i, x: i.dll.fmi2SetFMUstate(i.c, None), ("NULL", "null", "state"),
      _STEP_OK),

@@ -439,8 +439,11 @@ class SlfmSlave(Fmi2Slave):
         if state["mode"] not in _SETTABLE or not isinstance(state["failed"], bool):
             return f"mode {state['mode']!r} or failed {state['failed']!r} is not valid"
         values = state["vars"]
-        if not isinstance(values, dict) or set(values) != set(self._spec):
-            return "its variables are not this FMU's variables"
+        if not isinstance(values, dict):
+            return "its variables are not a table of names"
+        if set(values) != set(self._spec):
+            missing, unknown = sorted(set(self._spec) - set(values)), sorted(set(values) - set(self._spec))
+            return f"not this FMU's variables (missing {missing[:4]}, unknown {unknown[:4]})"
         for name, value in values.items():
             typ = self._spec[name].type
             ok = (isinstance(value, (bool, np.bool_)) if typ is bool else
