@@ -52,7 +52,10 @@ def _interrupted_run(scenario: Path, out: Path, extra_delay: float):
         first = p.stderr.read(1)  # the progress bar: two seconds into the stepping
         assert first, "the run ended before its progress bar appeared"
         time.sleep(extra_delay)
-        os.killpg(p.pid, signal.SIGINT)
+        try:
+            os.killpg(p.pid, signal.SIGINT)
+        except ProcessLookupError:  # it ended by itself: the assertions say how
+            pass
         rest = p.communicate(timeout=120)[1]
     finally:
         if p.poll() is None:
