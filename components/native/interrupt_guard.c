@@ -24,6 +24,7 @@
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
+#include <pthread.h>
 #include <signal.h>
 #include <string.h>
 #include <sys/syscall.h>
@@ -47,6 +48,14 @@ static struct {
 } py;
 
 static volatile sig_atomic_t noted;
+
+/* whether this thread is the process's main thread: asked once per thread (a
+ * system call), and again in a forked child, whose only thread is its main one */
+static __thread int main_thread = -1;
+
+static void forget_thread(void) { main_thread = -1; }
+
+static void register_fork_handler(void) { pthread_atfork(NULL, NULL, forget_thread); }
 
 static void note(int sig)
 {
@@ -80,7 +89,12 @@ void slfm_post_interrupt(void)
 void slfm_guard_enter(slfm_guard *g)
 {
     memset(g, 0, sizeof *g);
-    if (syscall(SYS_gettid) != getpid()) return; /* not the main thread */
+    if (main_thread < 0) {
+        static pthread_once_t once = PTHREAD_ONCE_INIT;
+        pthread_once(&once, register_fork_handler);
+        main_thread = syscall(SYS_gettid) == getpid();
+    }
+    if (!main_thread) return;
     g->active = 1;
     /* our handler first: from here on SIGINT only gets noted, so once the check
      * below has taken out what Python noted before, nothing is left to raise */
