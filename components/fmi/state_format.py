@@ -25,6 +25,7 @@ import base64
 import hashlib
 import json
 import math
+import re
 import struct
 
 import numpy as np
@@ -36,6 +37,7 @@ _LEN = struct.Struct("<Q")
 _DIGEST = 32
 _ARRAY_KINDS = "biufc"  # bool, signed, unsigned, float, complex: never object, string or void
 _MAX_DIMS = 32
+_DTYPE = re.compile(r"[<>|][biufc][0-9]{1,2}")
 
 
 class StateFormatError(ValueError):
@@ -139,9 +141,10 @@ def _array(body: dict, path: str):
     if set(body) != {"dtype", "shape", "data"}:
         raise StateFormatError(f"{path}: an array needs exactly dtype, shape and data")
     dtype, shape, data = body["dtype"], body["shape"], body["data"]
+    # only the plain form numpy writes ("<f8", "|b1"): nothing else reaches its parser
     try:
-        dt = np.dtype(dtype) if isinstance(dtype, str) else None
-    except TypeError:
+        dt = np.dtype(dtype) if isinstance(dtype, str) and _DTYPE.fullmatch(dtype) else None
+    except TypeError:  # a size numpy does not have ("<f99")
         dt = None
     if dt is None or dt.kind not in _ARRAY_KINDS or dt.str != dtype:
         raise StateFormatError(f"{path}: dtype {dtype!r} is not a numeric numpy dtype")
