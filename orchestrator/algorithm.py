@@ -224,9 +224,14 @@ def _compile(bus: Bus, slaves: dict[str, Slave], wiring: Wiring, rec: Recorder):
         env[f"c{i}"] = s.c
         g: list[str] = [_move(d, src, p.in_maps.get(d)) for d, src in p.moves]
         body: list[str] = []
+        def call(kind, what, *args, i=i, s=s):
+            # the call's text is the slave's: FMI 2.0 and 3.0 differ in signatures
+            text, bound = s.kernel_call(kind, i, *args)
+            env.update(bound)
+            return f"if (st := {text}) > 1: raise Fail({i}, {s.fmi_name(what)!r}, k, r, st)"
         if p.in_n:
-            env.update({f"sr{i}": s.setReal, f"ivr{i}": p.in_vr, f"iv{i}": p.in_view})
-            body.append(f"if (st := sr{i}(c{i}, ivr{i}, {p.in_n}, iv{i})) > 1: raise Fail({i}, 'fmi2SetReal', k, r, st)")
+            env.update({f"sr{i}": s.kernel_function("SetReal"), f"ivr{i}": p.in_vr, f"iv{i}": p.in_view})
+            body.append(call("array", "SetReal", f"sr{i}", f"c{i}", f"ivr{i}", str(p.in_n), f"iv{i}"))
         for attr, fn, what in (("int_in", s.setInteger, "SetInteger"), ("bool_in", s.setBoolean, "SetBoolean")):
             spec = getattr(p, attr)
             if spec:
@@ -234,13 +239,14 @@ def _compile(bus: Bus, slaves: dict[str, Slave], wiring: Wiring, rec: Recorder):
                 env.update({f"{attr}_f{i}": fn, f"{attr}_vr{i}": vr, f"{attr}_b{i}": buf})
                 conv = "int(O[{s}])" if attr == "int_in" else "int(O[{s}] != 0.0)"
                 g += [f"{attr}_b{i}[{j}] = " + conv.format(s=sl) for j, sl in pairs]
+                # FMI 3.0: the 2.0-shaped adapters (Booleans are converted, Integers rare)
                 body.append(f"if (st := {attr}_f{i}(c{i}, {attr}_vr{i}, {len(pairs)}, {attr}_b{i})) > 1: "
-                            f"raise Fail({i}, 'fmi2{what}', k, r, st)")
+                            f"raise Fail({i}, {s.fmi_name(what)!r}, k, r, st)")
         env[f"ds{i}"] = s.doStep
-        body.append(f"if (st := ds{i}(c{i}, t, h, 1)) > 1: raise Fail({i}, 'fmi2DoStep', k, r, st)")
+        body.append(call("step", "DoStep", f"ds{i}", f"c{i}"))
         if p.out_n:
-            env.update({f"gr{i}": s.getReal, f"ovr{i}": p.out_vr, f"ov{i}": p.out_view})
-            body.append(f"if (st := gr{i}(c{i}, ovr{i}, {p.out_n}, ov{i})) > 1: raise Fail({i}, 'fmi2GetReal', k, r, st)")
+            env.update({f"gr{i}": s.kernel_function("GetReal"), f"ovr{i}": p.out_vr, f"ov{i}": p.out_view})
+            body.append(call("array", "GetReal", f"gr{i}", f"c{i}", f"ovr{i}", str(p.out_n), f"ov{i}"))
             body += [f"O[{sl}] = O[{sl}] * {a!r}" + (f" + {b!r}" if b else "") for sl, a, b in p.out_maps]
         for attr, fn, what in (("int_out", s.getInteger, "GetInteger"), ("bool_out", s.getBoolean, "GetBoolean")):
             spec = getattr(p, attr)
@@ -248,7 +254,7 @@ def _compile(bus: Bus, slaves: dict[str, Slave], wiring: Wiring, rec: Recorder):
                 vr, buf, slots = spec
                 env.update({f"{attr}_f{i}": fn, f"{attr}_vr{i}": vr, f"{attr}_b{i}": buf})
                 body.append(f"if (st := {attr}_f{i}(c{i}, {attr}_vr{i}, {len(slots)}, {attr}_b{i})) > 1: "
-                            f"raise Fail({i}, 'fmi2{what}', k, r, st)")
+                            f"raise Fail({i}, {s.fmi_name(what)!r}, k, r, st)")
                 body += [f"O[{sl}] = {attr}_b{i}[{j}]" for j, sl in enumerate(slots)]
         gathers.append(g)
         calls.append(body)
@@ -325,6 +331,6 @@ def _explain(f: _Fail, bus: Bus, slaves: dict[str, Slave], wiring: Wiring, rec: 
     detail = s.last_message()
     from .slave import STATUS
 
-    label = "fmi2" + (STATUS[f.status].capitalize() if 0 <= f.status < len(STATUS) else f"status {f.status}")
+    label = s.api + (STATUS[f.status].capitalize() if 0 <= f.status < len(STATUS) else f"status {f.status}")
     return (f"FMU {p.name} ({wiring.comps[p.name].info.path.name}): {f.call} returned {label} "
             f"in the step from t = {t_k!r} s to {t_k1!r} s" + (f": {detail}" if detail else ""))

@@ -59,6 +59,7 @@ class FmuInfo:
     description: str
     vars: dict[str, VarInfo]
     md: Any = None
+    fmi_version: str = "2.0"
 
     def outputs(self) -> list[str]:
         return [v.name for v in self.vars.values() if v.causality == "output"]
@@ -82,7 +83,7 @@ def read_fmu(path: Path, scenario_file=None, key: str | None = None) -> FmuInfo:
         _READ[cache_key] = _read_fmu(path, where, key)
     info = _READ[cache_key]
     return info if info.path == path else FmuInfo(path, info.guid, info.model_name, info.model_identifier,
-                                                  info.description, info.vars, info.md)
+                                                  info.description, info.vars, info.md, info.fmi_version)
 
 
 def _read_fmu(path: Path, where, key) -> FmuInfo:
@@ -91,25 +92,35 @@ def _read_fmu(path: Path, where, key) -> FmuInfo:
         md = read_model_description(str(path), validate=False)
     except (zipfile.BadZipFile, KeyError, OSError, Exception) as exc:  # noqa: BLE001 - any unreadable FMU is bad input
         raise ScenarioError(where, key, str(path), f"not a readable FMU: {exc}") from None
-    if md.fmiVersion != "2.0" or md.coSimulation is None:
-        raise ScenarioError(where, key, str(path), f"not an FMI 2.0 co-simulation FMU (fmiVersion {md.fmiVersion})")
-    _check_binary(path, md.coSimulation.modelIdentifier, where, key)
+    if md.fmiVersion not in ("2.0", "3.0") or md.coSimulation is None:
+        raise ScenarioError(where, key, str(path),
+                            f"not an FMI 2.0 or 3.0 co-simulation FMU (fmiVersion {md.fmiVersion})")
+    _check_binary(path, md.coSimulation.modelIdentifier, where, key, md.fmiVersion)
     vars_ = {}
     for v in md.modelVariables:
+        if v.causality == "independent":
+            continue  # FMI 3.0's time: the master's own clock, never wired
         unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None)
-        typ = "Integer" if v.type == "Enumeration" else v.type
+        typ = "Integer" if v.type == "Enumeration" else FMI3_TYPES.get(v.type, v.type)
         vars_[v.name] = VarInfo(v.name, v.valueReference, typ, v.causality, v.variability, unit or None,
                                 v.start, v.description or "")
-    return FmuInfo(path, md.guid, md.modelName, md.coSimulation.modelIdentifier, md.description or "", vars_, md)
+    return FmuInfo(path, md.guid, md.modelName, md.coSimulation.modelIdentifier, md.description or "", vars_, md,
+                   md.fmiVersion)
 
 
-def _check_binary(path: Path, model_identifier: str, where, key) -> None:
+# FMI 3.0 types the master moves, under their FMI 2.0 names; any other type
+# keeps its FMI 3.0 name, which no check accepts (an FMI 3.0 Float32 cannot be wired)
+FMI3_TYPES = {"Float64": "Real", "Int32": "Integer"}
+
+
+def _check_binary(path: Path, model_identifier: str, where, key, fmi_version: str = "2.0") -> None:
     """The FMU must carry a binary this master can load (a vendor FMU may be Windows-only)."""
-    from fmpy import platform, sharedLibraryExtension
+    from fmpy import platform, platform_tuple, sharedLibraryExtension
 
     with zipfile.ZipFile(path) as zf:
         names = zf.namelist()
-    want = f"binaries/{platform}/{model_identifier}{sharedLibraryExtension}"
+    plat = platform_tuple if fmi_version.startswith("3.") else platform  # FMI 3.0: x86_64-linux, not linux64
+    want = f"binaries/{plat}/{model_identifier}{sharedLibraryExtension}"
     if want not in names:
         have = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2})
         raise ScenarioError(where, key, str(path), f"has no {want} (binaries for: {', '.join(have) or 'none'})")
@@ -197,7 +208,8 @@ def apply_map(sc: Scenario, comp: str, info: FmuInfo) -> FmuInfo:
             vars_[m.name] = m
         elif name not in mapped:
             vars_[name] = v
-    return FmuInfo(info.path, info.guid, info.model_name, info.model_identifier, info.description, vars_, info.md)
+    return FmuInfo(info.path, info.guid, info.model_name, info.model_identifier, info.description, vars_, info.md,
+                   info.fmi_version)
 
 
 def _names_used(sc: Scenario, comp: str) -> list[str]:
@@ -393,7 +405,9 @@ def describe(info: FmuInfo) -> str:
     for v in sorted(info.vars.values(), key=lambda v: (order.get(v.causality, 9), v.vr)):
         rows.append((v.name, v.causality, v.type, v.unit or "", "" if v.start is None else str(v.start), v.description))
     widths = [max(len(r[i]) for r in rows) for i in range(5)]
-    lines = [f"{info.path}: {info.model_name} (FMI 2.0 co-simulation, GUID {info.guid})"]
+    kinds = "co-simulation" + (" and model exchange" if getattr(info.md, "modelExchange", None) is not None else "")
+    token = "instantiation token" if info.fmi_version.startswith("3.") else "GUID"
+    lines = [f"{info.path}: {info.model_name} (FMI {info.fmi_version} {kinds}, {token} {info.guid})"]
     if info.description:
         lines.append(info.description)
     for i, r in enumerate(rows):

@@ -31,10 +31,10 @@ STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 
 
 class FmuCallError(RuntimeError):
-    def __init__(self, comp: str, call: str, status: int, detail: str = ""):
+    def __init__(self, comp: str, call: str, status: int, detail: str = "", api: str = "fmi2"):
         self.comp, self.call, self.status = comp, call, status
         label = STATUS[status] if 0 <= status < len(STATUS) else f"status {status}"
-        super().__init__(f"FMU {comp}: {call} returned fmi2{label.capitalize()}" + (f": {detail}" if detail else ""))
+        super().__init__(f"FMU {comp}: {call} returned {api}{label.capitalize()}" + (f": {detail}" if detail else ""))
 
 
 class Extracted:
@@ -91,7 +91,27 @@ _LOGGER = fmi2CallbackLoggerTYPE(_route)
 
 
 class Slave:
-    """A co-simulation instance named after its component."""
+    """A co-simulation instance named after its component (FMI 2.0; FMI 3.0: slave3.Slave3)."""
+
+    api = "fmi2"  # the prefix of the FMI functions this instance calls
+
+    @staticmethod
+    def fmi_name(call: str) -> str:
+        """``call`` without prefix (``SetReal``) as this FMI version names it."""
+        return "fmi2" + call
+
+    def kernel_call(self, kind: str, i: int, *args: str) -> tuple[str, dict]:
+        """The per-step kernel's text for one call (``kind`` "step": args f, c;
+        otherwise an array call: f, c, vr, n, buf) and the names it binds."""
+        if kind == "step":
+            f, c = args
+            return f"{f}({c}, t, h, 1)", {}
+        f, c, vr, n, buf = args
+        return f"{f}({c}, {vr}, {n}, {buf})", {}
+
+    def kernel_function(self, call: str):
+        """The ctypes function the kernel calls for ``call`` ("SetReal", "GetReal")."""
+        return {"SetReal": self.setReal, "GetReal": self.getReal}[call]
 
     def __init__(self, name: str, info: FmuInfo, unzip_dir: str):
         self.name, self.info = name, info
@@ -234,11 +254,19 @@ class Slave:
             del _LIVE[self.name]
 
 
+def slave_class(info: FmuInfo) -> type[Slave]:
+    if info.fmi_version.startswith("3."):
+        from .slave3 import Slave3
+
+        return Slave3
+    return Slave
+
+
 class FreshSlaves:
     """One new instance per component and run, freed after it (``run_scenario``'s default)."""
 
     def acquire(self, name: str, info: FmuInfo, unzip_dir: str) -> Slave:
-        s = Slave(name, info, unzip_dir)
+        s = slave_class(info)(name, info, unzip_dir)
         try:
             s.instantiate()
         except BaseException:

@@ -231,8 +231,9 @@ def build_all(dest_dir: Path, models: list[str] | None = None,
         loader = compile_loader(Path(td) / "loader.so")
         built = [build_fmu(m, Path(dest_dir), loader, digest, catalog) for m in models]
     if catalog is None:
-        built += [build_native(block, Path(dest_dir) / "native") for block in native_blocks()
-                  if native_model_name(block) in models]
+        for version, sub in NATIVE_DIRS.items():
+            built += [build_native(block, Path(dest_dir) / sub, version) for block in native_blocks()
+                      if native_model_name(block) in models]
     return built
 
 
@@ -251,6 +252,10 @@ def build_all(dest_dir: Path, models: list[str] | None = None,
 # config.h (components/native/<block>/config.py: defines()).  See docs/native.md.
 
 NATIVE_LAYER_DIR = NATIVE_DIR / "fmi2"
+# the FMI 3.0 entry points, an adapter over the FMI 2.0 layer (docs/native.md)
+NATIVE_LAYER3_DIR = NATIVE_DIR / "fmi3"
+# where build_all puts each FMI version's native FMUs, under the FMU directory
+NATIVE_DIRS = {"2.0": "native", "3.0": "native3"}
 NATIVE_COMMON_DIR = NATIVE_DIR / "common"
 # -ffp-contract=off: no fused multiply-adds, so that the C blocks round as numpy does
 NATIVE_CFLAGS = ["-O2", "-std=c99", "-fvisibility=hidden", "-ffp-contract=off"]
@@ -273,12 +278,14 @@ def native_model_name(block: str) -> str:
     raise BuildError(f"native block {block!r}: no Python facade components/{block}/fmu.py in the catalog")
 
 
-def native_source_files(block: str) -> list[Path]:
-    """The hand-written C sources of one native FMU: layer, common numerics, the block's own."""
+def native_source_files(block: str, fmi_version: str = "2.0") -> list[Path]:
+    """The hand-written C sources of one native FMU: layer (for FMI 3.0 also its
+    adapter), common numerics, the block's own."""
     block_dir = NATIVE_DIR / block
     if not ((block_dir / "model.c").is_file() and (block_dir / "fmu.c").is_file()):
         raise BuildError(f"native block {block!r}: {block_dir} needs a model.c and an fmu.c")
-    files = [f for d in (NATIVE_LAYER_DIR, NATIVE_COMMON_DIR, block_dir) for f in sorted(d.glob("*.[ch]"))]
+    layers = (NATIVE_LAYER_DIR,) + ((NATIVE_LAYER3_DIR,) if fmi_version == "3.0" else ())
+    files = [f for d in (*layers, NATIVE_COMMON_DIR, block_dir) for f in sorted(d.glob("*.[ch]"))]
     seen: dict[str, Path] = {}
     for f in files:  # sources/ is flat: one name, one file
         if f.name in seen:
@@ -364,6 +371,7 @@ def _cc() -> str:
 
 # the FMI 2.0 headers shipped in sources/, so that sources/*.c compiles from the FMU alone
 _FMI2_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+_FMI3_HEADERS = ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")
 # the C standard the sources keep to (checked by tests/test_native_sources.py)
 NATIVE_LANGUAGE = "C99"
 
@@ -390,13 +398,16 @@ def native_build_description(model: str, c_files: list[str]) -> bytes:
     return parseString(tostring(root, "UTF-8")).toprettyxml(encoding="UTF-8")
 
 
-def build_native(block: str, dest_dir: Path) -> Path:
+def build_native(block: str, dest_dir: Path, fmi_version: str = "2.0") -> Path:
     """Compile components/native/<block> into ``dest_dir/<Model>.fmu``, a standard
     source FMU too: ``sources/`` holds every file the binary was built from, and
-    ``cc -shared -fPIC sources/*.c -lm`` rebuilds it with no flags."""
+    ``cc -shared -fPIC sources/*.c -lm`` rebuilds it with no flags.
+    ``fmi_version`` "3.0": the FMI 3.0 FMU of the same model (md3.py)."""
+    if fmi_version not in NATIVE_DIRS:
+        raise BuildError(f"native block {block!r}: FMI version {fmi_version!r}; known: {', '.join(NATIVE_DIRS)}")
     cc = _cc()
     model, xml, specs = _native_xml(block)
-    sources = native_source_files(block)
+    sources = native_source_files(block, fmi_version)
     config = native_config_header(block)
     c_files = sorted(f.name for f in sources if f.suffix == ".c")
     _declare_sources(xml, c_files)
@@ -406,9 +417,14 @@ def build_native(block: str, dest_dir: Path) -> Path:
         h.update(f.read_bytes())
     h.update(tostring(xml, "UTF-8"))
     h.update(config.encode())
-    guid = str(uuid.uuid5(uuid.NAMESPACE_URL, f"slfm:native:{model}:{h.hexdigest()}"))
+    tag = "native" if fmi_version == "2.0" else "native3"  # an FMI 3.0 twin has its own token
+    guid = str(uuid.uuid5(uuid.NAMESPACE_URL, f"slfm:{tag}:{model}:{h.hexdigest()}"))
     xml.set("guid", "{" + guid + "}")
     header = native_vars_header(model, xml, specs, guid)
+    if fmi_version == "3.0":
+        from .md3 import to_fmi3
+
+        xml = to_fmi3(xml, "{" + guid + "}")
     dest_dir = Path(dest_dir)
     dest_dir.mkdir(parents=True, exist_ok=True)
     target = dest_dir / f"{model}.fmu"
@@ -417,7 +433,7 @@ def build_native(block: str, dest_dir: Path) -> Path:
         src.mkdir()
         for f in sources:
             shutil.copyfile(f, src / f.name)
-        for name in _FMI2_HEADERS:
+        for name in _FMI2_HEADERS + (_FMI3_HEADERS if fmi_version == "3.0" else ()):
             shutil.copyfile(_fmi_headers() / name, src / name)
         (src / "vars.h").write_text(header)
         (src / "config.h").write_text(config)
@@ -431,12 +447,13 @@ def build_native(block: str, dest_dir: Path) -> Path:
         tmp = target.with_name(f".{model}.{os.getpid()}.tmp")
         with zipfile.ZipFile(tmp, "w") as zf:
             _add(zf, "modelDescription.xml", parseString(tostring(xml, "UTF-8")).toprettyxml(encoding="UTF-8"))
-            _add(zf, f"binaries/linux64/{model}.so", so.read_bytes())
+            platform = "linux64" if fmi_version == "2.0" else "x86_64-linux"  # FMI 3.0 names it by tuple
+            _add(zf, f"binaries/{platform}/{model}.so", so.read_bytes())
             for f in sorted(src.iterdir()):
                 _add(zf, f"sources/{f.name}", f.read_bytes())
         tmp.replace(target)
     return target
 
 
-def build_all_native(dest_dir: Path) -> list[Path]:
-    return [build_native(block, Path(dest_dir)) for block in native_blocks()]
+def build_all_native(dest_dir: Path, fmi_version: str = "2.0") -> list[Path]:
+    return [build_native(block, Path(dest_dir), fmi_version) for block in native_blocks()]
