@@ -61,4 +61,4 @@ bench-sweep: fmus
 	$(BIN)/python benchmarks/sweep_throughput.py
 
 clean:
-	rm -rf fmus/*.fmu fmus/native fmus/.built results build *.egg-info
+	rm -rf fmus/*.fmu fmus/native fmus/native3 fmus/.built results build *.egg-info

@@ -94,6 +94,7 @@ class Slave:
     """A co-simulation instance named after its component (FMI 2.0; FMI 3.0: slave3.Slave3)."""
 
     api = "fmi2"  # the prefix of the FMI functions this instance calls
+    FMU = FMU2Slave
 
     @staticmethod
     def fmi_name(call: str) -> str:
@@ -109,6 +110,10 @@ class Slave:
         f, c, vr, n, buf = args
         return f"{f}({c}, {vr}, {n}, {buf})", {}
 
+    def _lifecycle(self, call: str):
+        """Terminate, Reset, FreeInstance: one name in both FMI versions but for the prefix."""
+        return getattr(self.fmu.dll, self.api + call)
+
     def kernel_function(self, call: str):
         """The ctypes function the kernel calls for ``call`` ("SetReal", "GetReal")."""
         return {"SetReal": self.setReal, "GetReal": self.getReal}[call]
@@ -117,15 +122,17 @@ class Slave:
         self.name, self.info = name, info
         self.log: deque[str] = deque(maxlen=50)
         self.state = "loaded"
-        self.fmu = FMU2Slave(guid=info.guid, unzipDirectory=unzip_dir, modelIdentifier=info.model_identifier,
-                             instanceName=name)
-        dll = self.fmu.dll
+        self.fmu = self.FMU(guid=info.guid, unzipDirectory=unzip_dir, modelIdentifier=info.model_identifier,
+                            instanceName=name)
+        self.c = None
+        self._bind(self.fmu.dll)
+
+    def _bind(self, dll) -> None:
         # the argtypes-bound ctypes functions fmpy prepared; status returned, never raised
         self.setReal, self.getReal = dll.fmi2SetReal, dll.fmi2GetReal
         self.setInteger, self.getInteger = dll.fmi2SetInteger, dll.fmi2GetInteger
         self.setBoolean, self.getBoolean = dll.fmi2SetBoolean, dll.fmi2GetBoolean
         self.doStep = dll.fmi2DoStep
-        self.c = None
 
     def instantiate(self) -> None:
         from fmpy import calloc, free
@@ -213,17 +220,17 @@ class Slave:
         fmi2Terminate (if initialised), then fmi2Reset (``how="reset"``) or
         fmi2FreeInstance + fmi2Instantiate (``"reinstantiate"``).  False when
         the FMU refuses (the caller then closes it)."""
-        dll = self.fmu.dll
+        fn = self._lifecycle
         try:
             if self.state in ("init", "running", "failed"):
-                if dll.fmi2Terminate(self.c) > 1:
+                if fn("Terminate")(self.c) > 1:
                     return False
             if how == "reset":
                 # also from "instantiated": a run refused while setting parameters leaves them set
-                if dll.fmi2Reset(self.c) > 1:
+                if fn("Reset")(self.c) > 1:
                     return False
             else:
-                dll.fmi2FreeInstance(self.c)
+                fn("FreeInstance")(self.c)
                 self.state = "loaded"
                 self.instantiate()
         except Exception:  # noqa: BLE001 - whatever went wrong, this instance is not reused
@@ -236,12 +243,12 @@ class Slave:
         """Terminate (if initialised) and free; never raises, safe to call twice."""
         if self.state in ("init", "running", "failed"):
             try:
-                self.fmu.dll.fmi2Terminate(self.c)
+                self._lifecycle("Terminate")(self.c)
             except Exception:  # noqa: BLE001 - an FMU in error state may refuse; free it anyway
                 pass
         if self.state != "loaded" and self.state != "freed":
             try:
-                self.fmu.dll.fmi2FreeInstance(self.c)
+                self._lifecycle("FreeInstance")(self.c)
             except Exception:  # noqa: BLE001
                 pass
         if self.state != "freed":

@@ -14,7 +14,6 @@ import ctypes
 
 from fmpy.fmi3 import FMU3Slave
 
-from .interface import FmuInfo
 from .slave import STATUS, FmuCallError, Slave
 
 # FMI 2.0 call names of the master's messages, as FMI 3.0 names them
@@ -25,16 +24,9 @@ FMI3_NAMES = {"SetReal": "SetFloat64", "GetReal": "GetFloat64", "SetInteger": "S
 
 class Slave3(Slave):
     api = "fmi3"
+    FMU = FMU3Slave
 
-    def __init__(self, name: str, info: FmuInfo, unzip_dir: str):
-        from collections import deque
-
-        self.name, self.info = name, info
-        self.log: deque[str] = deque(maxlen=50)
-        self.state = "loaded"
-        self.fmu = FMU3Slave(guid=info.guid, unzipDirectory=unzip_dir, modelIdentifier=info.model_identifier,
-                             instanceName=name)
-        dll = self.fmu.dll
+    def _bind(self, dll) -> None:
         self._f64_set, self._f64_get = dll.fmi3SetFloat64, dll.fmi3GetFloat64
         self._i32_set, self._i32_get = dll.fmi3SetInt32, dll.fmi3GetInt32
         self._b_set, self._b_get = dll.fmi3SetBoolean, dll.fmi3GetBoolean
@@ -47,7 +39,6 @@ class Slave3(Slave):
         self.setBoolean, self.getBoolean = self._set_bool, self._get_bool
         # fmi3DoStep's results, which a co-simulation without event mode ignores
         self._flags = (ctypes.c_bool(), ctypes.c_bool(), ctypes.c_bool(), ctypes.c_double())
-        self.c = None
 
     # the master's Boolean buffers hold C ints (connections.py); FMI 3.0 Booleans are bytes
     def _set_bool(self, c, vr, n, v):
@@ -128,40 +119,3 @@ class Slave3(Slave):
             self.call("fmi3GetString", self.fmu.dll.fmi3GetString, (ctypes.c_uint * n)(*vrs), n, buf, n)
             return [b.decode() if b else "" for b in buf]
         return super().get_values(typ, vrs)
-
-    def recycle(self, how: str = "reset") -> bool:
-        dll = self.fmu.dll
-        try:
-            if self.state in ("init", "running", "failed"):
-                if dll.fmi3Terminate(self.c) > 1:
-                    return False
-            if how == "reset":
-                if dll.fmi3Reset(self.c) > 1:
-                    return False
-            else:
-                dll.fmi3FreeInstance(self.c)
-                self.state = "loaded"
-                self.instantiate()
-        except Exception:  # noqa: BLE001 - whatever went wrong, this instance is not reused
-            return False
-        self.state = "instantiated"
-        self.log.clear()
-        return True
-
-    def close(self) -> None:
-        if self.state in ("init", "running", "failed"):
-            try:
-                self.fmu.dll.fmi3Terminate(self.c)
-            except Exception:  # noqa: BLE001
-                pass
-        if self.state not in ("loaded", "freed"):
-            try:
-                self.fmu.dll.fmi3FreeInstance(self.c)
-            except Exception:  # noqa: BLE001
-                pass
-        if self.state != "freed":
-            try:
-                self.fmu.freeLibrary()
-            except Exception:  # noqa: BLE001
-                pass
-        self.state = "freed"

@@ -53,6 +53,7 @@ static const char *const RENAME[][2] = {
     {"fmi2SetupExperiment", "fmi3EnterInitializationMode"},
     {"fmi2Instantiate", "fmi3InstantiateCoSimulation"},
     {"GUID", "instantiation token"},
+    {"FMI 2.0", "FMI 3.0"},
     {"fmi2", "fmi3"},
 };
 

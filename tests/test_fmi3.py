@@ -1,0 +1,225 @@
+"""FMI 3.0: the native blocks' FMI 3.0 twins and the master running them.
+
+Each native block is also built as an FMI 3.0 co-simulation FMU
+(fmus/native3/, components/native/fmi3 over the FMI 2.0 layer).  Its
+results must be the FMI 2.0 twin's bit for bit, under fmpy and under our
+master, with the same rules and the same messages (FMI 3.0 names).
+"""
+from __future__ import annotations
+
+import ctypes
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import FMU_DIR, ROOT, fmu_file
+from fmpy import extract, read_model_description, simulate_fmu
+from fmpy.fmi3 import FMU3Slave
+from fmpy.validation import validate_fmu
+
+from components.fmi.build import native_blocks, native_model_name
+from orchestrator.api import load_scenario, run_scenario
+
+MODELS = [native_model_name(b) for b in native_blocks()]
+PAPER_SOFT = ROOT / "scenarios" / "paper_soft.toml"
+PULSE = ROOT / "scenarios" / "plant_pulse.toml"
+
+
+@pytest.fixture(scope="session")
+def built() -> dict[str, tuple]:
+    """(FMI 2.0, FMI 3.0) native FMU of every native block."""
+    fmu_file("FlexibleLinkPlant")  # builds everything when stale
+    return {m: (FMU_DIR / "native" / f"{m}.fmu", FMU_DIR / "native3" / f"{m}.fmu") for m in MODELS}
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_fmi3_twin_validates_and_declares_the_same_variables(built, model):
+    f2, f3 = built[model]
+    assert validate_fmu(str(f3)) == []
+    md2, md3 = read_model_description(str(f2)), read_model_description(str(f3))
+    assert md3.fmiVersion == "3.0" and md3.coSimulation is not None
+    assert md3.guid != md2.guid  # one instantiation token per FMU
+    kinds = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
+    v2 = {v.name: (v.valueReference, kinds[v.type], v.causality, v.variability, v.unit, v.start)
+          for v in md2.modelVariables}
+    v3 = {v.name: (v.valueReference, v.type, v.causality, v.variability, v.unit, v.start)
+          for v in md3.modelVariables if v.causality != "independent"}
+    assert v3 == v2
+    (time,) = [v for v in md3.modelVariables if v.causality == "independent"]
+    assert time.name == "time" and time.valueReference == max(v[0] for v in v2.values()) + 1
+
+
+def test_fmpy_simulates_the_fmi3_plant_as_the_fmi2_one(built):
+    f2, f3 = built["FlexibleLinkPlant"]
+    kw = dict(stop_time=0.5, output_interval=1e-3, start_values={"u": 2.0, "env_K_e": 5.0, "env_y_e": 0.02},
+              output=["theta", "alpha", "f_e", "theta_meas"])
+    r2, r3 = simulate_fmu(str(f2), **kw), simulate_fmu(str(f3), **kw)
+    assert len(r3) == 501
+    for name in kw["output"]:
+        assert np.array_equal(r2[name], r3[name]), name
+    assert np.any(r3["f_e"] != 0.0)  # the wall was reached: contact is compared too
+
+
+class Messages:
+    def __init__(self):
+        self.lines = []
+
+    def __call__(self, env, status, category, message):
+        self.lines.append((status, message.decode()))
+
+
+def fmu3(path, name="p"):
+    md = read_model_description(str(path))
+    log = Messages()
+    s = FMU3Slave(guid=md.guid, unzipDirectory=extract(str(path)), modelIdentifier=md.coSimulation.modelIdentifier,
+                  instanceName=name)
+    s.instantiate(logMessage=log)
+    return s, log, {v.name: v.valueReference for v in md.modelVariables}
+
+
+def test_fmi3_rules_and_messages(built):
+    s, log, vr = fmu3(built["FlexibleLinkPlant"][1])
+    dll, c = s.dll, s.component
+    vrs = (ctypes.c_uint * 1)(vr["l"])
+    # an element count that does not match: refused, named
+    assert dll.fmi3SetFloat64(c, vrs, 1, (ctypes.c_double * 2)(0.5, 0.5), 2) == 3
+    assert "2 values for 1 value references" in log.lines[-1][1]
+    s.enterInitializationMode(startTime=0.0)
+    # the layer's rules come through with FMI 3.0 names: time is not settable
+    assert dll.fmi3SetFloat64(c, (ctypes.c_uint * 1)(vr["time"]), 1, (ctypes.c_double * 1)(1.0), 1) == 3
+    assert "time is the independent variable" in log.lines[-1][1]
+    s.exitInitializationMode()
+    assert s.getFloat64([vr["time"]]) == [0.0]
+    # a fixed parameter after initialisation: the FMI 2.0 layer's rule, FMI 3.0's words
+    assert dll.fmi3SetFloat64(c, vrs, 1, (ctypes.c_double * 1)(0.5), 1) == 3
+    msg = log.lines[-1][1]
+    assert "variable l is a fixed parameter" in msg and "fmi3SetFloat64" in msg and "fmi3Reset" in msg
+    assert "fmi2" not in msg
+    s.reset()
+    s.enterInitializationMode(startTime=0.0)
+    s.exitInitializationMode()
+    eh, term, early, last = ctypes.c_bool(True), ctypes.c_bool(True), ctypes.c_bool(True), ctypes.c_double()
+    assert dll.fmi3DoStep(c, 0.0, 1e-3, True, ctypes.byref(eh), ctypes.byref(term), ctypes.byref(early),
+                          ctypes.byref(last)) == 0
+    assert (eh.value, term.value, early.value, last.value) == (False, False, False, 1e-3)
+    assert s.getFloat64([vr["time"]]) == [1e-3]
+    # h = 0: refused by the layer, named as FMI 3.0 calls it
+    assert dll.fmi3DoStep(c, 1e-3, 0.0, True, ctypes.byref(eh), ctypes.byref(term), ctypes.byref(early),
+                          ctypes.byref(last)) == 3
+    assert "in fmi3DoStep" in log.lines[-1][1] and "must be finite and > 0" in log.lines[-1][1]
+    s.terminate()
+    s.freeInstance()
+
+
+def test_fmi3_state_round_trip_and_foreign_bytes(built):
+    s, log, vr = fmu3(built["FlexibleLinkPlant"][1])
+    s.enterInitializationMode(startTime=0.0)
+    s.exitInitializationMode()
+    s.setFloat64([vr["u"]], [3.0])
+    for k in range(50):
+        s.doStep(k * 1e-3, 1e-3)
+    state = s.getFMUState()
+    blob = s.serializeFMUState(state)
+    after = []
+    for k in range(50, 100):
+        s.doStep(k * 1e-3, 1e-3)
+    after.append(s.getFloat64([vr["theta"], vr["alpha"]]))
+    restored = s.deserializeFMUState(blob)
+    s.setFMUState(restored)
+    for k in range(50, 100):
+        s.doStep(k * 1e-3, 1e-3)
+    assert s.getFloat64([vr["theta"], vr["alpha"]]) == after[0]
+    bad = bytearray(blob)
+    bad[-20] ^= 1
+    st = ctypes.c_void_p()
+    assert s.dll.fmi3DeserializeFMUState(s.component, (ctypes.c_uint8 * len(bad))(*bad), len(bad),
+                                         ctypes.byref(st)) == 3
+    assert "fmi3DeserializeFMUState" in log.lines[-1][1]
+    s.freeFMUState(state)
+    s.freeFMUState(restored)
+    s.terminate()
+    s.freeInstance()
+
+
+def _short(path, stop):
+    sc = load_scenario(path)
+    sc.experiment.stop = stop
+    sc.experiment.n_steps = round((stop - sc.experiment.start) / sc.experiment.step)
+    return sc
+
+
+@pytest.fixture(scope="session")
+def paper_soft_runs(built, tmp_path_factory):
+    """paper_soft to 8 s (the first wall contact included) with each version of the native blocks."""
+    sc = _short(PAPER_SOFT, 8.0)
+    comps = {"plant": "FlexibleLinkPlant", "traj": "Trajectory", "imp": "Impedance", "ttarc": "TTARC",
+             "obs": "ForceObserver"}
+    native = {c: m for c, m in comps.items() if m in built}
+    out = {}
+    for version, k in (("2.0", 0), ("3.0", 1)):
+        d = tmp_path_factory.mktemp(f"fmi{version[0]}")
+        out[version] = (run_scenario(sc, fmu={c: str(built[m][k]) for c, m in native.items()}, out_dir=d), d)
+    return out
+
+
+def test_paper_soft_on_fmi3_native_blocks_is_bit_identical(paper_soft_runs):
+    r2, d2 = paper_soft_runs["2.0"]
+    r3, d3 = paper_soft_runs["3.0"]
+    assert r2.status == r3.status == "ok"
+    assert (d2 / "paper_soft.csv").read_bytes() == (d3 / "paper_soft.csv").read_bytes()
+    assert np.any(r3.data["plant.f_e"] != 0.0)
+    # a mixed set: the FMI 3.0 plant among FMI 2.0 Python blocks
+    versions = {name: c["fmu"] for name, c in r3.meta["components"].items()}
+    assert "native3" in versions["plant"] and "native" not in versions["ttarc"]
+
+
+def test_master_errors_name_fmi3_calls(built, tmp_path):
+    r = run_scenario(_short(PULSE, 0.01), fmu={"plant": str(built["FlexibleLinkPlant"][1])},
+                     param={"plant.l": 0.0})
+    assert r.status == "failed"
+    assert r.error.startswith("FMU plant: fmi3ExitInitializationMode returned fmi3Error: FlexibleLinkPlant "
+                              "'plant' at fmi3ExitInitializationMode: parameter l = 0.0 must be > 0")
+    # the same check and words as the FMI 2.0 twin's
+    r2 = run_scenario(_short(PULSE, 0.01), fmu={"plant": str(built["FlexibleLinkPlant"][0])},
+                      param={"plant.l": 0.0})
+    assert r2.error.replace("fmi2", "fmi3") == r.error
+    # a step refused at run time: the step is named, values kept up to it
+    sc = _short(PULSE, 0.01)
+    (k_e,) = [src for src in sc.sources if src.target == ("plant", "env_K_e")]
+    k_e.value = -1.0
+    r = run_scenario(sc, fmu={"plant": str(built["FlexibleLinkPlant"][1])})
+    assert r.status == "failed" and "fmi3DoStep returned fmi3Error in the step from t = 0.0 s" in r.error
+    assert "env_K_e = -1.0 must be >= 0" in r.error
+    assert len(r.data) == 1  # the initial row, kept
+
+
+def test_wiring_checks_apply_to_fmi3(built):
+    with pytest.raises(Exception) as e:
+        run_scenario(_short(PULSE, 0.01), fmu={"plant": str(built["FlexibleLinkPlant"][1])},
+                     param={"plant.nosuch": 1.0})
+    assert "nosuch" in str(e.value)
+
+
+def test_slfm_info_on_fmi3(built):
+    r = subprocess.run([sys.executable, "-m", "orchestrator.cli", "info", str(built["FlexibleLinkPlant"][1])],
+                       capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    first = r.stdout.splitlines()[0]
+    assert "(FMI 3.0 co-simulation, instantiation token {" in first
+    assert "\nenv_K_e " in r.stdout and "N/m" in r.stdout and "\ntime " not in r.stdout
+
+
+def test_fmi3_instances_are_reused_between_runs(built):
+    from orchestrator.slave import ReusedSlaves
+
+    pool = ReusedSlaves("reset")
+    sc = _short(PULSE, 0.5)
+    fmu = {"plant": str(built["FlexibleLinkPlant"][1])}
+    try:
+        a = run_scenario(sc, fmu=fmu, slaves_from=pool)
+        b = run_scenario(sc, fmu=fmu, slaves_from=pool)
+    finally:
+        pool.close()
+    assert (pool.created, pool.reused) == (1, 1)
+    assert a.status == b.status == "ok" and np.array_equal(a.data, b.data)
