@@ -206,7 +206,7 @@ def test_slfm_info_on_fmi3(built):
                        capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stderr
     first = r.stdout.splitlines()[0]
-    assert "(FMI 3.0 co-simulation, instantiation token {" in first
+    assert "(FMI 3.0 co-simulation and model exchange, instantiation token {" in first
     assert "\nenv_K_e " in r.stdout and "N/m" in r.stdout and "\ntime " not in r.stdout
 
 

@@ -136,7 +136,11 @@ def test_wrong_guid_is_logged(model, unzipped):
     assert c is None
     ((st, cat, msg),) = seen
     assert st == 3 and cat == b"logStatusError" and b"{not-this-one}" in msg and md.guid.encode() in msg
-    assert lib.fmi2Instantiate(b"me", 0, md.guid.encode(), b"", ctypes.byref(cb), 0, 1) is None  # Model Exchange
+    me = lib.fmi2Instantiate(b"me", 0, md.guid.encode(), b"", ctypes.byref(cb), 0, 1)  # Model Exchange
+    if md.modelExchange is None:
+        assert me is None
+    else:  # the blocks that declare it (tests/test_model_exchange.py)
+        lib.fmi2FreeInstance(ctypes.c_void_p(me))
     assert lib.fmi2Instantiate(b"null", 1, None, None, None, 0, 0) is None  # NULL GUID, no callbacks: no crash
 
 

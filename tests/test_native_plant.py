@@ -86,8 +86,11 @@ def test_same_variables_as_the_python_plant(python_fmu, native_fmu):
     def key(v):
         return (v.name, v.type, v.causality, v.variability, v.initial, v.start, v.unit, v.description)
 
-    assert [key(v) for v in na.modelVariables] == [key(v) for v in py.modelVariables]
-    assert [u.name for u in na.unitDefinitions] == [u.name for u in py.unitDefinitions]
+    # beyond the Python plant's, only the Model Exchange interface's locals (tests/test_model_exchange.py)
+    n = len(py.modelVariables)
+    assert [key(v) for v in na.modelVariables[:n]] == [key(v) for v in py.modelVariables]
+    assert {v.causality for v in na.modelVariables[n:]} == {"local"} and na.modelExchange is not None
+    assert {u.name for u in py.unitDefinitions} <= {u.name for u in na.unitDefinitions}
 
 
 # -- agreement with the Python plant -------------------------------------------------------

@@ -32,7 +32,7 @@ from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variabil
 from pythonfmu.variables import Boolean, Integer, Real
 
 from ..params import PHYSICAL
-from .units import UNITS, check_unit
+from .units import check_unit, unit_definition
 
 _TYPES = {float: Real, int: Integer, bool: Boolean}
 
@@ -260,12 +260,7 @@ class SlfmSlave(Fmi2Slave):
                 typ.attrib.pop("start", None)
         units = Element("UnitDefinitions")
         for name in sorted(used):
-            exps, factor = UNITS[name]
-            u = SubElement(units, "Unit", name=name)
-            attrs = {k: str(e) for k, e in exps.items() if e}
-            if factor != 1.0:
-                attrs["factor"] = repr(factor)
-            SubElement(u, "BaseUnit", attrs)
+            units.append(unit_definition(name))
         cosim_index = list(root).index(root.find("CoSimulation"))
         root.insert(cosim_index + 1, units)
         start, stop, step = self.default_experiment_values

@@ -2,6 +2,8 @@
 modelDescription's ``UnitDefinitions`` (FMI 2.0 section 2.2.2)."""
 from __future__ import annotations
 
+from xml.etree.ElementTree import Element, SubElement
+
 # name: (exponents {kg, m, s, A, rad}, factor)
 UNITS: dict[str, tuple[dict[str, int], float]] = {
     "1": ({}, 1.0),
@@ -47,3 +49,15 @@ UNITS: dict[str, tuple[dict[str, int], float]] = {
 def check_unit(unit: str, where: str) -> None:
     if unit not in UNITS:
         raise ValueError(f"{where}: unit {unit!r} is not in components/fmi/units.py")
+
+
+def unit_definition(name: str) -> Element:
+    """The <Unit> element of the modelDescription's UnitDefinitions for ``name``."""
+    check_unit(name, "UnitDefinitions")
+    exps, factor = UNITS[name]
+    u = Element("Unit", name=name)
+    attrs = {k: str(e) for k, e in exps.items() if e}
+    if factor != 1.0:
+        attrs["factor"] = repr(factor)
+    SubElement(u, "BaseUnit", attrs)
+    return u

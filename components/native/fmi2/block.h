@@ -25,6 +25,8 @@
 
 #include <stddef.h>
 
+#include "config.h" /* BLOCK_ME, BLOCK_NX, BLOCK_NZ for a block with Model Exchange */
+
 typedef enum { BLOCK_OK = 0, BLOCK_WARNING = 1, BLOCK_ERROR = 2 } BlockStatus;
 
 /* An instance's variable values, indexed by value reference: Reals in r,
@@ -61,5 +63,22 @@ void block_free(void *model);
  * passed the format's checks but come from the host: a block must not index
  * arrays with numbers from its state without bounding them. */
 void *block_state(void *model, size_t *size);
+
+/* Model Exchange (optional; components/native/<block>/config.py declares it,
+ * and the build defines BLOCK_ME, BLOCK_NX states and BLOCK_NZ event
+ * indicators in config.h).  The layer owns the ME call sequence and checks;
+ * the block maps the FMI state vector onto its model and evaluates it. */
+#ifdef BLOCK_ME
+/* the model's continuous states into x, or x into the model (x is finite) */
+void block_me_get_states(const void *model, double x[]);
+void block_me_set_states(void *model, const double x[]);
+/* At time t, with the inputs in v (finite): the derivatives into dx, the
+ * event indicators into z (each may be NULL), the outputs into v.  A bad
+ * input: BLOCK_ERROR with why, as block_step words it. */
+BlockStatus block_me_eval(void *model, BlockValues v, double t, double dx[], double z[], char *why, size_t why_len);
+/* After block_setup for a Model Exchange instance: what differs from
+ * co-simulation (BLOCK_WARNING with why), the outputs into v. */
+BlockStatus block_me_setup(void *model, BlockValues v, double t0, char *why, size_t why_len);
+#endif
 
 #endif

@@ -39,6 +39,8 @@ typedef struct {
     fmi2CallbackLogger logger;
     fmi2ComponentEnvironment env;
     int mode;
+    int me;      /* a Model Exchange instance (BLOCK_ME): modes as co-simulation's, no fmi2DoStep */
+    double time; /* Model Exchange: fmi2SetTime's */
     Vars v;
     void *model; /* BLOCK_MODEL_SIZE bytes, zeroed or set up by block_setup */
     double start_time, last_time;
@@ -158,7 +160,12 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     Instance probe = {.name = (char *)(instanceName ? instanceName : ""),
                       .logger = functions ? functions->logger : NULL,
                       .env = functions ? functions->componentEnvironment : NULL};
-    if (fmuType != fmi2CoSimulation) {
+#ifdef BLOCK_ME
+    int me_ok = fmuType == fmi2ModelExchange;
+#else
+    int me_ok = 0;
+#endif
+    if (fmuType != fmi2CoSimulation && !me_ok) {
         log_message(&probe, fmi2Error, "%s '%s': only co-simulation is supported", MODEL_IDENTIFIER, probe.name);
         return NULL;
     }
@@ -182,6 +189,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     in->logger = probe.logger;
     in->env = probe.env;
     in->model = model;
+    in->me = me_ok;
     defaults(in);
     return in;
 }
@@ -238,6 +246,13 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
     }
     in->v.have_model = 1;
     in->mode = M_STEP;
+#ifdef BLOCK_ME
+    if (in->me && bs == BLOCK_OK) {
+        in->time = in->start_time;
+        bs = block_me_setup(in->model, values(in), in->time, why, sizeof why);
+        if (bs == BLOCK_ERROR) drop_model(in);
+    }
+#endif
     return from_block(in, bs, "at fmi2ExitInitializationMode", why);
 }
 
@@ -265,6 +280,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
     if (!in->v.have_model && in->mode != M_TERMINATED)
         return report(in, fmi2Error, "in the call sequence", "fmi2DoStep before fmi2ExitInitializationMode");
     if (refused(in, "fmi2DoStep", M_STEP)) return fmi2Error;
+    if (in->me) return report(in, fmi2Error, "in fmi2DoStep", "this instance was instantiated for Model Exchange");
     char where[64], why[512] = "", rep[64], rep2[64];
     if (!isfinite(t) || !(h > 0) || !isfinite(h)) {
         repr_double(t, rep, sizeof rep);
@@ -335,6 +351,9 @@ static int bad_vr(Instance *in, fmi2ValueReference vr, char type, const char *ca
         }                                                                                                         \
     } while (0)
 
+/* Model Exchange: the outputs follow the states, time and inputs last set (a no-op otherwise) */
+static fmi2Status me_refresh(Instance *in);
+
 /* fmi2Get<Type>/fmi2Set<Type>: one body each, over the store the type lives
  * in (Reals in r, Integers and Booleans in i); a bad value reference in a set
  * latches the error, as in the Python FMUs. */
@@ -342,6 +361,7 @@ static int bad_vr(Instance *in, fmi2ValueReference vr, char type, const char *ca
     fmi2Status fmi2Get##Name(fmi2Component c, const fmi2ValueReference vr[], size_t n, T v[])                     \
     {                                                                                                             \
         NEED_ARRAYS(c, vr, v, n, "fmi2Get" #Name);                                                                \
+        if (me_refresh(IN) != fmi2OK) return fmi2Error;                                                           \
         for (size_t k = 0; k < n; k++) {                                                                          \
             if (bad_vr(IN, vr[k], code, "fmi2Get" #Name)) return fmi2Error;                                       \
             v[k] = convert(IN->v.store[vr[k]]);                                                                   \
@@ -542,3 +562,144 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind k, fmi2Integer *v) { return fmi2Discard; }
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v) { return fmi2Discard; }
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k, fmi2String *v) { return fmi2Discard; }
+
+/* ---- Model Exchange (a block that declares it: BLOCK_ME in config.h) ----
+ * The instance's modes are co-simulation's: fmi2ExitInitializationMode leads
+ * to the step mode, which here stands for event and continuous-time mode
+ * alike (the blocks have no discrete states: an event needs no iteration).
+ * States and inputs are checked finite before the block sees them. */
+#ifdef BLOCK_ME
+static fmi2Status me_eval(Instance *in, double dx[], double z[], const char *call)
+{
+    char where[64], why[512] = "", rep[64];
+    snprintf(where, sizeof where, "in %s at t = %.6g s", call, in->time);
+    for (int k = 0; k < NV; k++)
+        if (VAR_CAUS[k] == 'i' && VAR_TYPE[k] == 'R' && !isfinite(in->v.r[k])) {
+            repr_double(in->v.r[k], rep, sizeof rep);
+            snprintf(why, sizeof why, "input %s = %s is not finite", VAR_NAME[k], rep);
+            return report(in, fmi2Error, where, why);
+        }
+    BlockStatus bs = block_me_eval(in->model, values(in), in->time, dx, z, why, sizeof why);
+    return from_block(in, bs, where, why);
+}
+
+static fmi2Status me_refresh(Instance *in)
+{
+    if (!in->me || !in->v.have_model || in->v.failed || in->mode != M_STEP) return fmi2OK;
+    return me_eval(in, NULL, NULL, "fmi2GetReal") > fmi2Warning ? fmi2Error : fmi2OK;
+}
+
+/* the instance is stepping (event or continuous-time mode) and n is what the FMU declares */
+static int me_refused(Instance *in, const char *call, size_t n, size_t want, const void *array)
+{
+    if (!in->me) {
+        char why[128];
+        snprintf(why, sizeof why, "%s: this instance was instantiated for co-simulation", call);
+        report(in, fmi2Error, "in the call sequence", why);
+        return 1;
+    }
+    if (refused(in, call, M_STEP)) return 1;
+    if (n != want || (n > 0 && !array)) {
+        char why[160];
+        snprintf(why, sizeof why, "%zu values given, the FMU has %zu%s", n, want, n > 0 && !array ? " (NULL array)" : "");
+        char where[64];
+        snprintf(where, sizeof where, "in %s", call);
+        report(in, fmi2Error, where, why);
+        return 1;
+    }
+    return 0;
+}
+
+fmi2Status fmi2SetTime(fmi2Component c, fmi2Real t)
+{
+    NEED_INSTANCE(c);
+    if (me_refused(IN, "fmi2SetTime", 0, 0, NULL)) return fmi2Error;
+    if (!isfinite(t)) return report(IN, fmi2Error, "in fmi2SetTime", "time is not finite");
+    IN->time = t;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx)
+{
+    NEED_INSTANCE(c);
+    if (me_refused(IN, "fmi2SetContinuousStates", nx, BLOCK_NX, x)) return fmi2Error;
+    for (size_t k = 0; k < nx; k++)
+        if (!isfinite(x[k])) {
+            char why[128], rep[64];
+            repr_double(x[k], rep, sizeof rep);
+            snprintf(why, sizeof why, "state x_%zu = %s is not finite", k + 1, rep);
+            return report(IN, fmi2Error, "in fmi2SetContinuousStates", why);
+        }
+    block_me_set_states(IN->model, x);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx)
+{
+    NEED_INSTANCE(c);
+    if (me_refused(IN, "fmi2GetContinuousStates", nx, BLOCK_NX, x)) return fmi2Error;
+    block_me_get_states(IN->model, x);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real dx[], size_t nx)
+{
+    NEED_INSTANCE(c);
+    if (me_refused(IN, "fmi2GetDerivatives", nx, BLOCK_NX, dx)) return fmi2Error;
+    return me_eval(IN, dx, NULL, "fmi2GetDerivatives");
+}
+
+fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real z[], size_t nz)
+{
+    NEED_INSTANCE(c);
+    if (me_refused(IN, "fmi2GetEventIndicators", nz, BLOCK_NZ, z)) return fmi2Error;
+    return me_eval(IN, NULL, z, "fmi2GetEventIndicators");
+}
+
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x[], size_t nx)
+{
+    NEED_INSTANCE(c);
+    if (me_refused(IN, "fmi2GetNominalsOfContinuousStates", nx, BLOCK_NX, x)) return fmi2Error;
+    for (size_t k = 0; k < nx; k++) x[k] = 1.0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterEventMode(fmi2Component c)
+{
+    NEED_INSTANCE(c);
+    return me_refused(IN, "fmi2EnterEventMode", 0, 0, NULL) ? fmi2Error : fmi2OK;
+}
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info)
+{
+    NEED_INSTANCE(c);
+    if (me_refused(IN, "fmi2NewDiscreteStates", 0, 0, NULL)) return fmi2Error;
+    if (!info) return report(IN, fmi2Error, "in fmi2NewDiscreteStates", "NULL event info");
+    /* no discrete states, no time events: an event changes nothing but the solver's restart */
+    info->newDiscreteStatesNeeded = fmi2False;
+    info->terminateSimulation = fmi2False;
+    info->nominalsOfContinuousStatesChanged = fmi2False;
+    info->valuesOfContinuousStatesChanged = fmi2False;
+    info->nextEventTimeDefined = fmi2False;
+    info->nextEventTime = 0.0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c)
+{
+    NEED_INSTANCE(c);
+    return me_refused(IN, "fmi2EnterContinuousTimeMode", 0, 0, NULL) ? fmi2Error : fmi2OK;
+}
+
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetPrior, fmi2Boolean *enterEventMode,
+                                       fmi2Boolean *terminate)
+{
+    NEED_INSTANCE(c);
+    if (me_refused(IN, "fmi2CompletedIntegratorStep", 0, 0, NULL)) return fmi2Error;
+    if (enterEventMode) *enterEventMode = fmi2False;
+    if (terminate) *terminate = fmi2False;
+    return fmi2OK;
+}
+#else
+static fmi2Status me_refresh(Instance *in) { return fmi2OK; }
+#endif

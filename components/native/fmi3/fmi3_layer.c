@@ -19,6 +19,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "config.h" /* BLOCK_ME: the block has Model Exchange */
 #include "fmi2Functions.h"
 #include "fmi3Functions.h"
 #define VARS_TABLES
@@ -51,7 +52,9 @@ static const char *const RENAME[][2] = {
     {"fmi2GetFMUstate", "fmi3GetFMUState"},
     {"fmi2SetFMUstate", "fmi3SetFMUState"},
     {"fmi2SetupExperiment", "fmi3EnterInitializationMode"},
-    {"fmi2Instantiate", "fmi3InstantiateCoSimulation"},
+    {"fmi2GetDerivatives", "fmi3GetContinuousStateDerivatives"},
+    {"fmi2NewDiscreteStates", "fmi3UpdateDiscreteStates"},
+    {"fmi2Instantiate", "fmi3Instantiate"},
     {"GUID", "instantiation token"},
     {"FMI 2.0", "FMI 3.0"},
     {"fmi2", "fmi3"},
@@ -456,7 +459,6 @@ fmi3Status fmi3SetShiftFraction(fmi3Instance instance, const fmi3ValueReference 
     NOT_PROVIDED("fmi3SetShiftFraction");
 }
 fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance) { NOT_PROVIDED("fmi3EvaluateDiscreteStates"); }
-fmi3Status fmi3EnterEventMode(fmi3Instance instance) { NOT_PROVIDED("fmi3EnterEventMode"); }
 fmi3Status fmi3EnterStepMode(fmi3Instance instance) { NOT_PROVIDED("fmi3EnterStepMode"); }
 fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                                     const fmi3Int32 orders[], fmi3Float64 v[], size_t nv)
@@ -467,6 +469,81 @@ fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference 
 {
     NOT_PROVIDED("fmi3ActivateModelPartition");
 }
+/* ---- Model Exchange, for a block that has it (BLOCK_ME): the FMI 2.0 layer's ---- */
+#ifdef BLOCK_ME
+fmi3Status fmi3EnterEventMode(fmi3Instance instance)
+{
+    NEED(instance);
+    return (fmi3Status)fmi2EnterEventMode(W->c);
+}
+fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *needUpdate, fmi3Boolean *terminate,
+                                    fmi3Boolean *nominalsChanged, fmi3Boolean *valuesChanged,
+                                    fmi3Boolean *nextDefined, fmi3Float64 *next)
+{
+    NEED(instance);
+    fmi2EventInfo info;
+    fmi2Status st = fmi2NewDiscreteStates(W->c, &info);
+    if (st > fmi2Warning) return (fmi3Status)st;
+    if (needUpdate) *needUpdate = info.newDiscreteStatesNeeded != 0;
+    if (terminate) *terminate = info.terminateSimulation != 0;
+    if (nominalsChanged) *nominalsChanged = info.nominalsOfContinuousStatesChanged != 0;
+    if (valuesChanged) *valuesChanged = info.valuesOfContinuousStatesChanged != 0;
+    if (nextDefined) *nextDefined = info.nextEventTimeDefined != 0;
+    if (next) *next = info.nextEventTime;
+    return (fmi3Status)st;
+}
+fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance)
+{
+    NEED(instance);
+    return (fmi3Status)fmi2EnterContinuousTimeMode(W->c);
+}
+fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance, fmi3Boolean noSetPrior, fmi3Boolean *enterEvent,
+                                       fmi3Boolean *terminate)
+{
+    NEED(instance);
+    fmi2Boolean e = fmi2False, t = fmi2False;
+    fmi2Status st = fmi2CompletedIntegratorStep(W->c, noSetPrior, &e, &t);
+    if (enterEvent) *enterEvent = e != 0;
+    if (terminate) *terminate = t != 0;
+    return (fmi3Status)st;
+}
+fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time)
+{
+    NEED(instance);
+    fmi2Status st = fmi2SetTime(W->c, time);
+    if (st <= fmi2Warning) W->time = time;
+    return (fmi3Status)st;
+}
+/* the state-vector calls: the same arguments in both versions */
+#define FORWARD_VECTOR(name3, name2, T)                                                                           \
+    fmi3Status name3(fmi3Instance instance, T x[], size_t n)                                                      \
+    {                                                                                                             \
+        NEED(instance);                                                                                           \
+        return (fmi3Status)name2(W->c, x, n);                                                                     \
+    }
+FORWARD_VECTOR(fmi3SetContinuousStates, fmi2SetContinuousStates, const fmi3Float64)
+FORWARD_VECTOR(fmi3GetContinuousStateDerivatives, fmi2GetDerivatives, fmi3Float64)
+FORWARD_VECTOR(fmi3GetEventIndicators, fmi2GetEventIndicators, fmi3Float64)
+FORWARD_VECTOR(fmi3GetContinuousStates, fmi2GetContinuousStates, fmi3Float64)
+FORWARD_VECTOR(fmi3GetNominalsOfContinuousStates, fmi2GetNominalsOfContinuousStates, fmi3Float64)
+
+static fmi3Status count(fmi3Instance instance, const char *call, size_t *n, size_t value)
+{
+    NEED(instance);
+    if (!n) return refuse(W, call, "NULL argument");
+    *n = value;
+    return fmi3OK;
+}
+fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *n)
+{
+    return count(instance, "fmi3GetNumberOfEventIndicators", n, BLOCK_NZ);
+}
+fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *n)
+{
+    return count(instance, "fmi3GetNumberOfContinuousStates", n, BLOCK_NX);
+}
+#else
+fmi3Status fmi3EnterEventMode(fmi3Instance instance) { NOT_PROVIDED("fmi3EnterEventMode"); }
 fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *needUpdate, fmi3Boolean *terminate,
                                     fmi3Boolean *nominalsChanged, fmi3Boolean *valuesChanged,
                                     fmi3Boolean *nextDefined, fmi3Float64 *next)
@@ -508,3 +585,4 @@ fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *n)
 {
     NOT_PROVIDED("fmi3GetNumberOfContinuousStates");
 }
+#endif

@@ -260,17 +260,20 @@ double pm_energy(const PmModel *m)
     return kin + 0.5 * pot;
 }
 
-static void measure(PmModel *m)
+/* noisy: draw the sensor noise (once per communication step); without, the quantisation only */
+static void measure_with(PmModel *m, int noisy)
 {
     double th = pm_theta(m);
-    if (m->prm.theta_noise > 0) th += m->prm.theta_noise * rng_standard_normal(m->s.rng);
+    if (noisy && m->prm.theta_noise > 0) th += m->prm.theta_noise * rng_standard_normal(m->s.rng);
     if (m->prm.theta_resolution > 0)
         th = m->prm.theta_resolution * nearbyint(th / m->prm.theta_resolution); /* Python round(): half to even */
     double al = pm_alpha(m);
-    if (m->prm.alpha_noise > 0) al += m->prm.alpha_noise * rng_standard_normal(m->s.rng);
+    if (noisy && m->prm.alpha_noise > 0) al += m->prm.alpha_noise * rng_standard_normal(m->s.rng);
     m->s.theta_meas = th;
     m->s.alpha_meas = al;
 }
+
+static void measure(PmModel *m) { measure_with(m, 1); }
 
 /* Physical.check, Sensors.check and PlantModel.__init__, in their order and words */
 static int check(const PmParams *prm, char *why, size_t n)
@@ -334,7 +337,7 @@ void pm_free(PmModel *m)
     m->n_cached = 0;
 }
 
-int pm_step(PmModel *m, double h, double u, double K_e, double y_e, char *why, size_t why_len)
+int pm_inputs(PmModel *m, double u, double K_e, double y_e, char *why, size_t why_len)
 {
     char r[64];
     if (K_e < 0) {
@@ -346,6 +349,12 @@ int pm_step(PmModel *m, double h, double u, double K_e, double y_e, char *why, s
     m->s.u_applied = u > umax ? umax : (u < -umax ? -umax : u);
     m->s.K_e = K_e;
     m->s.y_e = y_e;
+    return 0;
+}
+
+int pm_step(PmModel *m, double h, double u, double K_e, double y_e, char *why, size_t why_len)
+{
+    if (pm_inputs(m, u, K_e, y_e, why, why_len) != 0) return -1;
     double ratio = ceil(h / m->prm.max_substep - 1e-9);
     int n_sub = ratio > 1 ? (int)ratio : 1;
     for (int k = 0; k < n_sub; k++)
@@ -356,3 +365,44 @@ int pm_step(PmModel *m, double h, double u, double K_e, double y_e, char *why, s
     measure(m);
     return 0;
 }
+
+/* ---- the continuous model, for Model Exchange (docs/interop.md) ----
+ * x' = A x + b u + d_fric g_f + d_contact f_e, with the friction slope whose
+ * damping g adds back (any slope gives the same right-hand side: A holds
+ * slope * A_f * lambda_v of damping and g returns it), the inputs of the last
+ * pm_inputs, and the state in m->s.x. */
+void pm_derivatives(const PmModel *m, double *dx)
+{
+    const PmLinear *lin = &m->lins[PM_N_SLOPES - 1];
+    const double *x = m->s.x;
+    int n = m->n, dim = m->dim;
+    double z = 0.0;
+    for (int j = 0; j < dim; j++) z += lin->L[1][j] * x[j];
+    double fric, fe;
+    g(m, x[0], z, x[n], lin->friction_damping, &fric, &fe);
+    for (int i = 0; i < dim; i++) {
+        double acc = 0.0;
+        for (int j = 0; j < dim; j++) acc += lin->A[i][j] * x[j];
+        dx[i] = acc + lin->b[i] * m->s.u_applied + lin->d_fric[i] * fric + lin->d_contact[i] * fe;
+    }
+}
+
+/* where the right-hand side changes its law, as functions that cross 0 there
+ * and are away from 0 at rest (a solver cannot locate a root of a function
+ * that stays at 0):
+ *  z[0], contact: the penetration env_dir (y - y_e), whose sign switches the
+ *        wall's spring on and off (contact_force has a kink at 0); 1 while
+ *        env_K_e = 0 (no wall);
+ *  z[1], friction: (lambda_v dtheta)^2 - 1, where the tanh friction law passes
+ *        between its steep, viscous-like part (|lambda_v dtheta| < 1) and its
+ *        saturated, Coulomb part; the co-simulation integrator switches its
+ *        friction linearisation in the same region (slope_index). */
+void pm_indicators(const PmModel *m, double z[PM_NZ])
+{
+    double pen = m->prm.env_dir * (pm_theta(m) + pm_alpha(m) - m->s.y_e);
+    z[0] = m->s.K_e == 0.0 ? 1.0 : pen;
+    double a = m->prm.p.lambda_v * pm_dtheta(m);
+    z[1] = a * a - 1.0;
+}
+
+void pm_measure_clean(PmModel *m) { measure_with(m, 0); }

@@ -73,6 +73,17 @@ int pm_init(PmModel *m, const PmParams *prm, char *why, size_t why_len);
 void pm_free(PmModel *m);
 int pm_step(PmModel *m, double h, double u, double K_e, double y_e, char *why, size_t why_len);
 
+/* clamp and keep the inputs as pm_step does (0, or -1 with why[] for a bad env_K_e) */
+int pm_inputs(PmModel *m, double u, double K_e, double y_e, char *why, size_t why_len);
+
+/* Model Exchange: the right-hand side at m->s.x (dim entries), the event
+ * indicators, and the sensor outputs without noise (noise is drawn per
+ * communication step, which Model Exchange has not) */
+#define PM_NZ 2
+void pm_derivatives(const PmModel *m, double *dx);
+void pm_indicators(const PmModel *m, double z[PM_NZ]);
+void pm_measure_clean(PmModel *m);
+
 double pm_theta(const PmModel *m);
 double pm_dtheta(const PmModel *m);
 double pm_alpha(const PmModel *m);
