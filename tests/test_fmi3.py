@@ -10,6 +10,7 @@ from __future__ import annotations
 import ctypes
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -43,7 +44,8 @@ def test_fmi3_twin_validates_and_declares_the_same_variables(built, model):
     kinds = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
     v2 = {v.name: (v.valueReference, kinds[v.type], v.causality, v.variability, v.unit, v.start)
           for v in md2.modelVariables}
-    v3 = {v.name: (v.valueReference, v.type, v.causality, v.variability, v.unit, v.start)
+    v3 = {v.name: (v.valueReference, v.type, v.causality, v.variability,
+                   v.declaredType.unit if v.declaredType is not None else None, v.start)
           for v in md3.modelVariables if v.causality != "independent"}
     assert v3 == v2
     (time,) = [v for v in md3.modelVariables if v.causality == "independent"]
@@ -149,29 +151,35 @@ def _short(path, stop):
     return sc
 
 
+COMPS = {"plant": "FlexibleLinkPlant", "traj": "Trajectory", "imp": "Impedance", "ttarc": "TTARC",
+         "obs": "ForceObserver"}
+# which FMU each component gets: 2/3 its native FMI 2.0/3.0 twin, "py" the Python FMU
+SETS = {"native2": dict.fromkeys(COMPS, 2), "native3": dict.fromkeys(COMPS, 3),
+        "mixed_ref": {"plant": 2, "obs": 2, "ttarc": 2, "traj": "py", "imp": "py"},
+        "mixed": {"plant": 3, "obs": 3, "ttarc": 2, "traj": "py", "imp": "py"}}
+
+
 @pytest.fixture(scope="session")
 def paper_soft_runs(built, tmp_path_factory):
-    """paper_soft to 8 s (the first wall contact included) with each version of the native blocks."""
+    """paper_soft to 8 s (the first wall contact included) with each set of FMUs."""
     sc = _short(PAPER_SOFT, 8.0)
-    comps = {"plant": "FlexibleLinkPlant", "traj": "Trajectory", "imp": "Impedance", "ttarc": "TTARC",
-             "obs": "ForceObserver"}
-    native = {c: m for c, m in comps.items() if m in built}
     out = {}
-    for version, k in (("2.0", 0), ("3.0", 1)):
-        d = tmp_path_factory.mktemp(f"fmi{version[0]}")
-        out[version] = (run_scenario(sc, fmu={c: str(built[m][k]) for c, m in native.items()}, out_dir=d), d)
+    for label, choice in SETS.items():
+        fmu = {c: str(built[COMPS[c]][choice[c] - 2]) for c in COMPS if choice[c] != "py" and COMPS[c] in built}
+        d = tmp_path_factory.mktemp(label)
+        out[label] = (run_scenario(sc, fmu=fmu, out_dir=d), d / "paper_soft.csv")
     return out
 
 
-def test_paper_soft_on_fmi3_native_blocks_is_bit_identical(paper_soft_runs):
-    r2, d2 = paper_soft_runs["2.0"]
-    r3, d3 = paper_soft_runs["3.0"]
-    assert r2.status == r3.status == "ok"
-    assert (d2 / "paper_soft.csv").read_bytes() == (d3 / "paper_soft.csv").read_bytes()
-    assert np.any(r3.data["plant.f_e"] != 0.0)
-    # a mixed set: the FMI 3.0 plant among FMI 2.0 Python blocks
-    versions = {name: c["fmu"] for name, c in r3.meta["components"].items()}
-    assert "native3" in versions["plant"] and "native" not in versions["ttarc"]
+@pytest.mark.parametrize("a, b", [("native2", "native3"), ("mixed_ref", "mixed")])
+def test_paper_soft_on_fmi3_native_blocks_is_bit_identical(paper_soft_runs, a, b):
+    (ra, ca), (rb, cb) = paper_soft_runs[a], paper_soft_runs[b]
+    assert ra.status == rb.status == "ok"
+    assert ca.read_bytes() == cb.read_bytes()
+    assert np.any(rb.data["plant.f_e"] != 0.0)
+    used = {name: Path(c["fmu"]).parent.name for name, c in rb.meta["components"].items()}
+    want = {c: {2: "native", 3: "native3", "py": "fmus"}[v] for c, v in SETS[b].items()}
+    assert used == want
 
 
 def test_master_errors_name_fmi3_calls(built, tmp_path):
@@ -223,3 +231,54 @@ def test_fmi3_instances_are_reused_between_runs(built):
         pool.close()
     assert (pool.created, pool.reused) == (1, 1)
     assert a.status == b.status == "ok" and np.array_equal(a.data, b.data)
+
+
+def _fmi_sim():
+    import shutil
+
+    return shutil.which("fmi-sim") or next((str(p) for p in [Path.home() / ".cargo" / "bin" / "fmi-sim"]
+                                            if p.is_file()), None)
+
+
+def _base_units(path) -> set[str]:
+    import zipfile
+
+    with zipfile.ZipFile(path) as zf:
+        xml = zf.read("modelDescription.xml").decode()
+    return {a for a in ("A", "K", "mol", "cd") if f' {a}="' in xml}
+
+
+@pytest.mark.parametrize("model", MODELS)
+@pytest.mark.parametrize("version", [0, 1])
+def test_fmi_sim_runs_the_native_fmus(built, model, version, tmp_path):
+    """fmi-sim (a Rust FMI host, when installed) steps each native FMU of both versions."""
+    exe = _fmi_sim()
+    if exe is None:
+        pytest.skip("fmi-sim is not installed")
+    path = built[model][version]
+    if version == 1 and "A" in _base_units(path):
+        # fmi-sim 0.7's FMI 3.0 reader refuses BaseUnit's A attribute (FMI 3.0 schema: kg m s A K mol cd rad)
+        pytest.xfail("fmi-sim 0.7 cannot read an FMI 3.0 unit in amperes (V, N.m/V)")
+    out = tmp_path / "out.csv"
+    r = subprocess.run([exe, "--model", str(path), "-o", str(out), "co-simulation", "-f", "0.5", "--step", "0.001",
+                        "-n", "0"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-500:]
+    rows = out.read_text().splitlines()
+    assert rows[0].startswith("time,") and len(rows) == 502
+
+
+def test_fmi_sim_integrates_the_plant_through_model_exchange(built, tmp_path):
+    exe = _fmi_sim()
+    if exe is None:
+        pytest.skip("fmi-sim is not installed")
+    out = tmp_path / "me.csv"
+    # fmi-sim's Model Exchange is forward Euler: a step far below the link's fastest mode
+    r = subprocess.run([exe, "--model", str(built["FlexibleLinkPlant"][0]), "-o", str(out), "model-exchange",
+                        "-f", "0.3", "--output-interval", "2e-6", "--init-values", "u=2.0",
+                        "--init-values", "alpha_noise=0"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-500:]
+    last = out.read_text().splitlines()[-1].split(",")
+    cs = simulate_fmu(str(built["FlexibleLinkPlant"][0]), stop_time=0.3, output_interval=1e-3,
+                      start_values={"u": 2.0, "alpha_noise": 0.0}, output=["theta"])
+    assert float(last[0]) == pytest.approx(0.3)
+    assert abs(float(last[1]) - cs["theta"][-1]) < 1e-5  # 1.2e-6 rad: Euler's error at 2 us, not the model's

@@ -4,11 +4,14 @@ The FMI 3.0 FMU of a native block (components/native/fmi3) has the same
 variables as its FMI 2.0 twin, with the same value references, so one
 vars.h serves both; FMI 3.0 names the types by width (Real is Float64,
 Integer Int32) and needs one independent variable, ``time``, which gets the
-first free value reference.  See docs/interop.md.
+first free value reference.  A Float64's unit is given through a type named
+after the unit (``declaredType="rad"``), as the Reference-FMUs do.  See docs/interop.md.
 """
 from __future__ import annotations
 
 from xml.etree.ElementTree import Element, SubElement
+
+from .units import unit_definition
 
 TYPE3 = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
 # FMI 2.0 attributes of a variable's type element that FMI 3.0 keeps on the variable
@@ -56,6 +59,13 @@ def to_fmi3(md2: Element, token: str, *, cosimulation: bool = True, model_exchan
         el = md2.find(section)
         if el is not None:
             root.append(_copy(el))
+        if section == "UnitDefinitions":  # time is in s, which a block may not use
+            units = root.find("UnitDefinitions")
+            if units is None:
+                units = SubElement(root, "UnitDefinitions")
+            if "s" not in {u.get("name") for u in units}:
+                units.append(unit_definition("s"))
+                units[:] = sorted(units, key=lambda u: u.get("name"))
     mv = SubElement(root, "ModelVariables")
     vr_of_index: dict[int, str] = {}
     names = set()
@@ -70,6 +80,10 @@ def to_fmi3(md2: Element, token: str, *, cosimulation: bool = True, model_exchan
         for a in _TYPE_ATTRS:
             if typ.get(a) is not None:
                 v.set(a, typ.get(a))
+        if v.get("unit") is not None:  # through a type, as the Reference-FMUs do (some hosts read no other way)
+            if v.get("declaredType") is not None:
+                raise ModelDescriptionError(f"variable {sv.get('name')}: both a unit and a declared type")
+            v.set("declaredType", v.attrib.pop("unit"))
         if v.get("derivative") is not None:  # FMI 2.0: an index; FMI 3.0: a value reference
             v.set("derivative", _variables(md2)[int(v.get("derivative")) - 1].get("valueReference"))
         vr_of_index[index] = sv.get("valueReference")
@@ -77,7 +91,8 @@ def to_fmi3(md2: Element, token: str, *, cosimulation: bool = True, model_exchan
     if TIME_NAME in names:
         raise ModelDescriptionError(f"a variable is named {TIME_NAME!r}, the name of FMI 3.0's independent variable")
     SubElement(mv, "Float64", name=TIME_NAME, valueReference=str(time_reference(md2)), causality="independent",
-               variability="continuous", description="simulation time", unit="s")
+               variability="continuous", description="simulation time", declaredType="s")
+    _type_definitions(root, mv)
     ms = SubElement(root, "ModelStructure")
     ms2 = md2.find("ModelStructure")
     for section, tag in (("Outputs", "Output"), ("Derivatives", "ContinuousStateDerivative"),
@@ -99,3 +114,15 @@ def _copy(el: Element) -> Element:
     for child in el:
         out.append(_copy(child))
     return out
+
+
+def _type_definitions(root: Element, mv: Element) -> None:
+    """One Float64Type per unit the variables use, named by the unit, before LogCategories."""
+    units = sorted({v.get("declaredType") for v in mv if v.tag == "Float64" and v.get("declaredType")})
+    if not units:
+        return
+    td = Element("TypeDefinitions")
+    for u in units:
+        SubElement(td, "Float64Type", name=u, unit=u)
+    after = root.find("UnitDefinitions")
+    root.insert(list(root).index(after) + 1 if after is not None else list(root).index(mv), td)
