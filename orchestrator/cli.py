@@ -115,6 +115,24 @@ def _cmd_export_ssp(args) -> int:
     return 0
 
 
+def _cmd_export_fmu(args) -> int:
+    from orchestrator.api import load_scenario
+    from orchestrator.export_fmu import export_fmu, timing_changes
+    from orchestrator.interface import wire
+
+    src = Path(args.scenario)
+    sc = load_scenario(src, _native(args, src, _overrides(args)) or None)
+    members = [c.strip() for c in args.components.split(",") if c.strip()]
+    fmu, scenario, plan = export_fmu(sc, members, Path(args.out), model_name=Path(args.out).stem)
+    if not args.quiet:
+        print(f"{args.scenario}: {', '.join(members)} -> {fmu} ({len(plan.inputs)} inputs, {len(plan.outputs)} "
+              f"outputs, {len(plan.parameters)} parameters, {len(plan.inside)} connections inside); "
+              f"the rest with it: {scenario}")
+        for line in timing_changes(wire(sc), plan):
+            print(f"  timing: {line}")
+    return 0
+
+
 def _cmd_study(args) -> int:
     from orchestrator.analysis.study import main as study
 
@@ -257,6 +275,15 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--scale", action="append", metavar="COMP.VAR=FACTOR", help="scale a source in every run")
     sw.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")
     sw.set_defaults(func=_cmd_sweep, seed=None)
+    ef = sub.add_parser("export-fmu", help="write some components of a scenario as one FMI 2.0 co-simulation FMU")
+    ef.add_argument("scenario", help="scenario TOML file")
+    ef.add_argument("--components", required=True, metavar="A,B,...", help="the components to put in the FMU")
+    ef.add_argument("-o", "--out", required=True, help="the .fmu to write (and beside it the scenario of the rest)")
+    ef.add_argument("--fmu", action="append", metavar="COMP=PATH", help="replace a component's FMU")
+    ef.add_argument("--native", action="store_true", help="use the native (C) twin of every component whose FMU has one")
+    ef.add_argument("--param", action="append", metavar="COMP.VAR=VALUE", help="set a parameter")
+    ef.add_argument("--quiet", action="store_true", help="no summary line")
+    ef.set_defaults(func=_cmd_export_fmu, map=None, start=None, scale=None, seed=None)
     i = sub.add_parser("info", help="list an FMU's variables: causality, type, unit, start, description")
     i.add_argument("fmu")
     i.set_defaults(func=_cmd_info)

@@ -1,0 +1,273 @@
+"""``slfm export-fmu``: a group of a scenario's components as one FMI 2.0 co-simulation FMU.
+
+The FMU is fmpy's container FMU (fmpy.container_fmu; why this one:
+docs/interop.md): a generic binary that loads the member FMUs from its
+resources/ and moves values between them.  Its variables, each named
+``<component>.<variable>`` with the member's unit:
+
+- inputs: the members' inputs that the rest of the scenario drives (a
+  connection from outside, or a source);
+- outputs: the members' outputs that the rest reads or that the scenario records;
+- parameters: the members' parameters the scenario sets, with the scenario's
+  values as start values (so the FMU alone behaves as in the scenario).
+
+The connections among the members live inside.  Timing: on each fmi2DoStep
+the container first copies every inside connection, then steps every member
+from the same t: inside, every connection has a one-step delay (Jacobi), and
+the group is stepped as one block at the container's place in the master's
+order.  :func:`timing_changes` lists which connections of the scenario this
+changes.  Beside the FMU the export writes the scenario of the rest plus the
+container (``<out>.toml``), so that the two can be run and compared.
+"""
+from __future__ import annotations
+
+import hashlib
+import tempfile
+import uuid
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import attrs
+
+from .interface import Wiring, to_fmu, wire
+from .scenario import Scenario, ScenarioError
+
+
+@dataclass
+class Plan:
+    members: list[str]
+    inputs: list[tuple[str, str]]                 # (member, input) driven from outside
+    outputs: list[tuple[str, str]]                # (member, output) read outside or recorded
+    parameters: list[tuple[str, str, object]]     # (member, parameter, FMU value)
+    inside: list[tuple[tuple[str, str], tuple[str, str]]]  # connections among members
+
+
+def plan(sc: Scenario, wiring: Wiring, members: list[str]) -> Plan:
+    """What the container holds and exposes; ScenarioError for a group it cannot hold."""
+    known = list(sc.components)
+    for m in members:
+        if m not in sc.components:
+            raise ScenarioError(sc.path, "--components", m, f"no component {m!r} in the scenario (it has: "
+                                f"{', '.join(known)})")
+    if len(set(members)) != len(members) or not members:
+        raise ScenarioError(sc.path, "--components", ",".join(members), "name each component once")
+    if set(members) == set(known):
+        raise ScenarioError(sc.path, "--components", ",".join(members),
+                            "leaves nothing outside: export a part of the scenario")
+    for m in members:
+        if sc.components[m].map:
+            raise ScenarioError(sc.path, f"components.{m}.map", m,
+                                "a mapped component cannot go into the container (it has no place for the map)")
+        info = wiring.comps[m].info
+        if info.fmi_version != "2.0":
+            raise ScenarioError(sc.path, f"components.{m}.fmu", str(info.path),
+                                "fmpy's FMI 2.0 container holds FMI 2.0 FMUs only")
+    group = set(members)
+    inputs, outputs, inside = [], [], []
+    for c in sc.connections:
+        for dst in c.dst:
+            if c.src[0] in group and dst[0] in group:
+                inside.append((c.src, dst))
+            elif dst[0] in group:
+                inputs.append(dst)
+            elif c.src[0] in group and c.src not in outputs:
+                outputs.append(c.src)
+    for s in sc.sources:
+        if s.target[0] in group:
+            inputs.append(s.target)
+    for comp, v in wiring.record:
+        if comp in group and v.causality == "output" and (comp, v.name) not in outputs:
+            outputs.append((comp, v.name))
+    params = [(m, v.name, to_fmu(v, val)) for m in members for v, val, _ in wiring.comps[m].parameters]
+    return Plan(list(members), _unique(inputs), outputs, params, inside)
+
+
+def _unique(items):
+    return list(dict.fromkeys(items))
+
+
+def timing_changes(wiring: Wiring, p: Plan) -> list[str]:
+    """The scenario's connections whose delay the container changes, one sentence each."""
+    jacobi = wiring.scenario.experiment.ordering == "jacobi"
+    delayed = set(wiring.delayed)
+    out = []
+    for src, dst in p.inside:
+        if not jacobi and (src[0], dst[0]) not in delayed:
+            out.append(f"{src[0]}.{src[1]} -> {dst[0]}.{dst[1]}: immediate in the scenario's order, "
+                       "one step late inside the container")
+    order = wiring.order
+    at = [order.index(m) for m in p.members]
+    if not jacobi and max(at) - min(at) + 1 != len(at):
+        between = [c for c in order[min(at):max(at) + 1] if c not in p.members]
+        out.append(f"the scenario's order puts {', '.join(between)} between the members "
+                   f"({' -> '.join(order)}); the container steps them as one block")
+    return out
+
+
+def _variable(name, vr, causality, inner, start=None, variability=None):
+    from fmpy.model_description import ModelVariable
+
+    v = ModelVariable(name=name, valueReference=vr, type=inner.type, causality=causality,
+                      variability=variability or inner.variability, description=inner.description)
+    v.unit = inner.unit or (inner.declaredType.unit if inner.declaredType is not None else None)
+    if causality == "output":
+        v.initial = "calculated"
+    elif start is not None:
+        # as the modelDescription writes it (fmpy's container reads start values as text)
+        v.start = ("true" if start else "false") if isinstance(start, bool) else repr(start)
+        if causality == "parameter":
+            v.initial = "exact"
+    else:
+        v.start = inner.start
+    return v
+
+
+def export_fmu(sc: Scenario, members: list[str], out: Path, model_name: str = "Controller") -> tuple[Path, Path, Plan]:
+    """Write the container FMU ``out`` and the scenario ``out.with_suffix('.toml')``
+    that runs it in place of the members."""
+    from fmpy import read_model_description
+    from fmpy.container_fmu import Configuration
+    from fmpy.container_fmu.cli import create_container_fmu
+    from fmpy.container_fmu.config import Component
+    from fmpy.model_description import CoSimulation, DefaultExperiment, ModelDescription, ModelVariable, Unknown
+
+    wiring = wire(sc)
+    p = plan(sc, wiring, members)
+    mds = {m: read_model_description(str(wiring.comps[m].info.path)) for m in members}
+    comps = {m: Component(name=m, filename=Path(wiring.comps[m].info.path), modelDescription=mds[m])
+             for m in members}
+    inner = {m: {v.name: v for v in mds[m].modelVariables} for m in members}
+    digest = hashlib.sha256()
+    for m in members:
+        digest.update(m.encode())
+        digest.update(Path(wiring.comps[m].info.path).read_bytes())
+    md = ModelDescription(fmiVersion="2.0", modelName=model_name, description=(
+        f"{', '.join(members)} of scenario {sc.name}, one FMU (fmpy container; docs/interop.md)"),
+        generationTool="slfm export-fmu", variableNamingConvention="structured")
+    md.guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"slfm:export:{digest.hexdigest()}")) + "}"
+    md.instantiationToken = md.guid
+    exp = sc.experiment
+    md.coSimulation = CoSimulation(modelIdentifier="container_fmu")
+    md.coSimulation.canHandleVariableCommunicationStepSize = False
+    md.coSimulation.fixedInternalStepSize = exp.step
+    md.defaultExperiment = DefaultExperiment(startTime=exp.start, stopTime=exp.stop, stepSize=exp.step)
+    units = {}
+    for m in members:
+        for u in mds[m].unitDefinitions:
+            units.setdefault(u.name, u)
+    md.unitDefinitions = [units[k] for k in sorted(units)]
+    time = ModelVariable(name="time", valueReference=0, type="Real", causality="independent",
+                         variability="continuous", description="simulation time")
+    variables, mappings = [time], {}
+    for m, name, val in p.parameters:
+        v = _variable(f"{m}.{name}", len(variables), "parameter", inner[m][name], start=val)
+        variables.append(v)
+        mappings[v] = [(comps[m], inner[m][name])]
+    for m, name in p.inputs:
+        v = _variable(f"{m}.{name}", len(variables), "input", inner[m][name])
+        variables.append(v)
+        mappings[v] = [(comps[m], inner[m][name])]
+    for m, name in p.outputs:
+        v = _variable(f"{m}.{name}", len(variables), "output", inner[m][name])
+        variables.append(v)
+        mappings[v] = [(comps[m], inner[m][name])]
+    md.modelVariables = variables
+    md.outputs = [Unknown(index=i + 1, variable=v) for i, v in enumerate(variables) if v.causality == "output"]
+    md.initialUnknowns = list(md.outputs)
+    from fmpy.container_fmu.config import Connection
+
+    def typed(v):  # fmpy 0.3.32 writes a connection's type as read; the container wants FMI 3.0's names
+        return attrs.evolve(v, type={"Real": "Float64", "Integer": "Int32"}.get(v.type, v.type))
+
+    conns = [Connection(startElement=comps[s[0]], startConnectors=[typed(inner[s[0]][s[1]])],
+                        endElement=comps[d[0]], endConnectors=[typed(inner[d[0]][d[1]])]) for s, d in p.inside]
+    config = Configuration(parallelDoStep=False, modelDescription=md, components=[comps[m] for m in members],
+                           connections=conns, variableMappings=mappings)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="slfm_export_") as td:
+        tmp = Path(td) / "fmu.fmu"
+        (Path(td) / "tree").mkdir()  # fmpy empties it first
+        create_container_fmu(config, Path(td) / "tree", tmp)
+        _reproducible(tmp, out)
+    scenario_file = out.with_suffix(".toml")
+    scenario_file.write_text(rest_scenario(sc, p, out, model_name.lower()))
+    return out, scenario_file, p
+
+
+def _reproducible(src: Path, dst: Path) -> None:
+    """The same members give the same bytes: fixed dates and order in the zip."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst.with_suffix(".tmp"), "w") as zout:
+        for name in sorted(zin.namelist()):
+            if name.endswith("/"):
+                continue
+            info = zipfile.ZipInfo(name, date_time=(2020, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            zout.writestr(info, zin.read(name))
+    dst.with_suffix(".tmp").replace(dst)
+
+
+def _toml_value(x) -> str:
+    if isinstance(x, bool):
+        return "true" if x else "false"
+    if isinstance(x, str):
+        return '"' + x.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(x, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in x) + "]"
+    return repr(float(x)) if isinstance(x, float) else repr(x)
+
+
+def rest_scenario(sc: Scenario, p: Plan, fmu: Path, name: str) -> str:
+    """The scenario with the members replaced by the container ``name`` (values in SI, as read)."""
+    group = set(p.members)
+
+    def ref(comp, var):
+        return f"{name}.{comp}.{var}" if comp in group else f"{comp}.{var}"
+
+    exp = sc.experiment
+    order = []
+    for c in (exp.order or list(sc.components)):
+        c = name if c in group else c
+        if c not in order:
+            order.append(c)
+    lines = [f"# {sc.name} with {', '.join(p.members)} as one FMU ({fmu.name}), written by slfm export-fmu",
+             "[experiment]", f"start = {exp.start!r}", f"stop = {exp.stop!r}", f"step = {exp.step!r}",
+             f"ordering = {_toml_value(exp.ordering)}", f"order = {_toml_value(order)}"]
+    if exp.seed is not None:
+        lines.append(f"seed = {exp.seed!r}")
+    lines += ["", f"[components.{name}]", f"fmu = {_toml_value(str(fmu.resolve()))}"]
+    for cname, c in sc.components.items():
+        if cname in group:
+            continue
+        lines += ["", f"[components.{cname}]", f"fmu = {_toml_value(str(Path(c.fmu).resolve()))}"]
+        if c.parameters:
+            lines.append(f"[components.{cname}.parameters]")
+            lines += [f"{k} = {_toml_value(v.value if hasattr(v, 'value') else v)}" for k, v in c.parameters.items()]
+        if c.start:
+            lines.append(f"[components.{cname}.start]")
+            lines += [f"{k} = {_toml_value(v.value if hasattr(v, 'value') else v)}" for k, v in c.start.items()]
+    for c in sc.connections:
+        dsts = [ref(*d) for d in c.dst if not (c.src[0] in group and d[0] in group)]
+        if dsts:
+            lines += ["", "[[connections]]", f"from = {_toml_value(ref(*c.src))}",
+                      f"to = {_toml_value(dsts if len(dsts) > 1 else dsts[0])}"]
+    lines += ["", "[sources]"]
+    for s in sc.sources:
+        lines.append(f'"{ref(*s.target)}" = ' + _source(s))
+    lines += ["", "[record]", f"variables = {_toml_value([ref(c, v) for c, v in sc.record.patterns])}",
+              f"decimation = {sc.record.decimation}", ""]
+    return "\n".join(lines)
+
+
+def _source(s) -> str:
+    if s.type == "constant":
+        return _toml_value(s.value)
+    if s.type == "table":
+        return (f'{{ type = "table", times = {_toml_value(list(s.times))}, values = {_toml_value(list(s.values))}, '
+                f'interpolation = "{s.interpolation}" }}')
+    if s.type == "step":
+        return f'{{ type = "step", time = {s.time!r}, before = {s.before!r}, after = {s.after!r} }}'
+    raise ScenarioError(s.key, s.key, s.type, "export-fmu cannot rewrite a source of this type")
+

@@ -1,0 +1,123 @@
+"""slfm export-fmu: a group of components as one FMI 2.0 co-simulation FMU (fmpy's container).
+
+Inside the container every connection is delayed by one step (it copies
+them after each step) and nothing is copied at initialisation.  So the
+container plus the rest reproduces the five-FMU run bit for bit under
+Jacobi ordering when no inside connection carries, at t0, a value other than
+its destination's start value; the controller group {traj, imp, ttarc, obs}
+differs from the first step on, because obs's outputs at t0 are not the start
+values of ttarc's inputs (docs/interop.md).
+"""
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import FMU_DIR, ROOT, fmu_file
+from fmpy.validation import validate_fmu
+
+from orchestrator.api import load_scenario, run_scenario
+from orchestrator.export_fmu import export_fmu, plan, timing_changes
+from orchestrator.interface import wire
+from orchestrator.scenario import ScenarioError
+
+MODELS = {"plant": "FlexibleLinkPlant", "traj": "Trajectory", "imp": "Impedance", "ttarc": "TTARC",
+          "obs": "ForceObserver"}
+STOP = 8.0  # the first wall contact (5.5 s to 7.4 s) included
+
+
+def _scenario(ordering="gauss-seidel", order=None):
+    fmu_file("FlexibleLinkPlant")
+    sc = load_scenario(ROOT / "scenarios" / "paper_soft.toml",
+                       {"fmu": {c: str(FMU_DIR / "native" / f"{m}.fmu") for c, m in MODELS.items()}})
+    sc.experiment.stop, sc.experiment.n_steps = STOP, round(STOP / sc.experiment.step)
+    sc.experiment.ordering = ordering
+    if order is not None:
+        sc.experiment.order = order
+    return sc
+
+
+def _columns(full, exported, members):
+    """(name, five-FMU column, container-run column) for every recorded variable."""
+    out = []
+    for name in full.data.dtype.names:
+        other = f"controller.{name}" if name.split(".")[0] in members else name
+        out.append((name, full.data[name], exported.data[other]))
+    return out
+
+
+@pytest.fixture(scope="session")
+def runs(tmp_path_factory):
+    """Under Jacobi ordering, in an order whose initialisation matches the container's (no member
+    initialised after one it reads inside): the five-FMU run and the container runs."""
+    sc = _scenario("jacobi", ["plant", "ttarc", "imp", "traj", "obs"])
+    full = run_scenario(sc)
+    out = {"full": full}
+    for label, members in (("three", ["traj", "imp", "ttarc"]), ("four", ["traj", "imp", "ttarc", "obs"])):
+        d = tmp_path_factory.mktemp(label)
+        fmu, scenario, p = export_fmu(sc, members, d / "Controller.fmu")
+        out[label] = (run_scenario(scenario), fmu, p, members)
+    return out
+
+
+def test_container_of_traj_imp_ttarc_reproduces_the_five_fmu_run_bit_for_bit(runs):
+    r, fmu, p, members = runs["three"]
+    assert runs["full"].status == r.status == "ok"
+    assert validate_fmu(str(fmu)) == []
+    for name, a, b in _columns(runs["full"], r, members):
+        assert np.array_equal(a, b), name
+    assert np.any(r.data["plant.f_e"] != 0)
+
+
+def test_container_of_the_controller_differs_from_the_first_step_and_says_why(runs):
+    r, fmu, p, members = runs["four"]
+    full = runs["full"]
+    assert r.status == "ok" and validate_fmu(str(fmu)) == []
+    first = min(int(np.argmax(a != b)) for name, a, b in _columns(full, r, members) if not np.array_equal(a, b))
+    assert first == 1  # identical at t0, apart from the first step on
+    # the first step: inside, ttarc read its inputs' start values (0), not obs's outputs at t0
+    assert r.data["controller.ttarc.e_r"][1] == 0.0 != full.data["ttarc.e_r"][1]
+    assert full.data["obs.y_hat"][0] != 0.0
+    print(f"\ncontroller container vs five FMUs (Jacobi, to {STOP} s): max |theta| difference "
+          f"{np.abs(r.data['plant.theta'] - full.data['plant.theta']).max():.3g} rad")
+
+
+def test_the_containers_interface_keeps_names_and_units(runs):
+    r, fmu, p, members = runs["four"]
+    assert p.inputs == [("obs", "u"), ("obs", "theta_meas"), ("obs", "alpha_meas")]
+    assert ("ttarc", "u") in p.outputs and ("obs", "f_e_hat") in p.outputs
+    info = subprocess.run([sys.executable, "-m", "orchestrator.cli", "info", str(fmu)], capture_output=True,
+                          text=True, cwd=ROOT)
+    assert info.returncode == 0, info.stderr
+    rows = {line.split()[0]: line.split() for line in info.stdout.splitlines()[3:]}
+    assert rows["obs.theta_meas"][1:4] == ["input", "Real", "rad"]
+    assert rows["ttarc.u"][1:4] == ["output", "Real", "V"]
+    assert rows["ttarc.Gamma"][1:5] == ["parameter", "Real", "1", "0.5"]  # the scenario's value
+
+
+def test_timing_changes_under_the_papers_order():
+    sc = _scenario()
+    w = wire(sc)
+    lines = timing_changes(w, plan(sc, w, ["traj", "imp", "ttarc", "obs"]))
+    assert "traj.y_d -> imp.y_d: immediate in the scenario's order, one step late inside the container" in lines
+    assert any("puts plant between the members" in line for line in lines)
+
+
+def test_export_fmu_cli(tmp_path):
+    cmd = [sys.executable, "-m", "orchestrator.cli", "export-fmu", str(ROOT / "scenarios" / "paper_soft.toml"),
+           "--native", "--components", "traj,imp,ttarc,obs", "-o", str(tmp_path / "Controller.fmu")]
+    r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    assert "3 inputs" in r.stdout and "timing: the scenario's order puts plant between" in r.stdout
+    assert (tmp_path / "Controller.toml").is_file()
+    bad = subprocess.run(cmd[:-4] + ["--components", "traj,nosuch", "-o", str(tmp_path / "x.fmu")],
+                         capture_output=True, text=True, cwd=ROOT)
+    assert bad.returncode == 2 and "no component 'nosuch'" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_a_group_of_everything_is_refused():
+    sc = _scenario()
+    with pytest.raises(ScenarioError, match="leaves nothing outside"):
+        export_fmu(sc, list(MODELS), ROOT / "build" / "never.fmu")
