@@ -16,12 +16,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import ROOT, fmu_file
+from conftest import fmu_file
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 from fmu_driver import FmuDriver, init_refused_log
-from native_support import native_fmu
+from native_support import native_fmu, recorded_inputs
 
 from components.fmi.build import NATIVE_DIR, native_config_header, native_source_files
 from components.observer import model as py_model
@@ -57,17 +57,9 @@ def c_fmu() -> Path:
 
 @pytest.fixture(scope="session")
 def recorded() -> dict[str, dict[str, np.ndarray]]:
-    """The observer's inputs in a Python run of each paper window, row k at t_k
-    (the master steps the plant before the observer, so step k -> k+1 gets row k+1)."""
-    from orchestrator.api import run_scenario
-
-    out = {}
-    for name in ("paper_soft", "paper_stiff"):
-        res = run_scenario(ROOT / "scenarios" / f"{name}.toml")
-        assert res.status == "ok", res.error
-        out[name] = {"u": res.data["plant.u_applied"], "theta_meas": res.data["plant.theta_meas"],
-                     "alpha_meas": res.data["plant.alpha_meas"]}
-    return out
+    """The inputs the observer was given in the all-Python run of each paper window:
+    row 0 before initialisation, row k + 1 for the step from t_k to t_k+1."""
+    return {name: recorded_inputs(name, "obs").inputs for name in ("paper_soft", "paper_stiff")}
 
 
 def observe(path: Path, rec: dict[str, np.ndarray], stride: int = 1, **params) -> np.ndarray:
