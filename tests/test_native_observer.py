@@ -370,6 +370,18 @@ def test_fmu_state_restores_bit_identically(c_fmu, recorded):
         other.close()
 
 
+def test_a_step_of_too_many_substeps_is_refused(c_fmu):
+    d = FmuDriver(c_fmu, "long")
+    try:
+        d.set(max_substep=1e-9)
+        d.initialize()
+        with pytest.raises(FMICallException):
+            d.step(0.01)
+        assert "step size h = 0.01 s needs more than 1000000 substeps of max_substep = 1e-09 s" in d.log_text()
+    finally:
+        d.close()
+
+
 def test_step_errors_keep_the_python_behaviour(c_fmu):
     d = FmuDriver(c_fmu, "nan")
     try:

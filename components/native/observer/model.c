@@ -555,6 +555,14 @@ int ob_step(ObModel *m, double h, double u, double theta_meas, double alpha_meas
         snprintf(why, why_len, "step size h = %s must be > 0", r);
         return -1;
     }
+    if (ceil(h / m->prm.max_substep - 1e-9) > OB_MAX_SUBSTEPS) { /* Python would loop for hours */
+        char r2[64];
+        repr_double(h, r, sizeof r);
+        repr_double(m->prm.max_substep, r2, sizeof r2);
+        snprintf(why, why_len, "step size h = %s s needs more than %d substeps of max_substep = %s s", r,
+                 OB_MAX_SUBSTEPS, r2);
+        return -1;
+    }
     const ObPlan *pl = plan_for(m, h);
     if (!pl) { /* where Python's expm_taylor fails on an infinite norm */
         snprintf(why, why_len, "cannot convert float infinity to integer");

@@ -15,6 +15,7 @@
 
 #define OB_DIM 5   /* v = [theta', theta, alpha', alpha, f_e] */
 #define OB_PLANS 2 /* step sizes whose plans are kept (a master alternating two sizes) */
+#define OB_MAX_SUBSTEPS 1000000 /* of max_substep in one step; more is refused */
 
 /* the arguments of ObserverModel.__init__ */
 typedef struct {
