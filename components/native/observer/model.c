@@ -579,5 +579,3 @@ ObState *ob_state(ObModel *m) { return &m->s; }
 size_t ob_model_size(void) { return sizeof(ObModel); }
 
 double ob_f_e_std(const ObModel *m) { return sqrt(fmax(0.0, m->s.P[4][4])); }
-double ob_y_hat(const ObModel *m) { return m->s.x[1] + m->s.x[3]; }
-double ob_dy_hat(const ObModel *m) { return m->s.x[0] + m->s.x[2]; }

@@ -75,8 +75,6 @@ ObState *ob_state(ObModel *m);
 size_t ob_model_size(void);
 
 double ob_f_e_std(const ObModel *m);
-double ob_y_hat(const ObModel *m);
-double ob_dy_hat(const ObModel *m);
 
 /* building blocks, exposed for tests */
 /* the discrete map over h from v and its Jacobian F (row-major 5 x 5) */
