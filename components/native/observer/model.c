@@ -54,8 +54,8 @@
 #include <stdio.h>
 #include <string.h>
 
-#include "beam.h"
 #include "linalg.h"
+#include "onemode.h"
 #include "repr.h"
 
 /* Every a * b + c below is rounded twice, as in Python; only the explicit
@@ -80,35 +80,20 @@ static const double FRICTION_SLOPES[OB_N_SLOPES] = OB_FRICTION_SLOPES;
 #define OB_HOT static
 #endif
 
-/* ---- onemode.one_mode and model.corrected_model ---- */
+/* ---- model.corrected_model (common/onemode.c: onemode.one_mode) ---- */
 int ob_corrected_model(const Physical *p, int static_correction, double z[13], double *omega1, double *scale)
 {
-    BeamModes md;
-    if (beam_modal_model(p, 1, &md) != 0) return -1;
-    double a0 = md.a0, a1 = md.a[0], phi1e = md.phi_e[0], w1 = md.omega[0];
-    double l = p->l, pb = phi1e / l, D = a0 - pow(a1, 2), kv = p->kappa_2 + p->b_v;
-    double w1sq = w1 * w1;
-    z[0] = 0.0;
-    z[1] = p->kappa_1 / D;
-    z[2] = a1 * w1sq / (pb * D);
-    z[3] = -kv / D;
-    z[4] = 2 * a1 * p->xi * w1 / (pb * D);
-    z[5] = -a1 * p->kappa_1 * pb / D;
-    z[6] = -a0 * w1sq / D;
-    z[7] = a1 * pb * kv / D;
-    z[8] = -2 * a0 * p->xi * w1 / D;
-    z[9] = -p->A_f / D;
-    z[10] = a1 * pb * p->A_f / D;
-    z[11] = (l - a1 * phi1e) / D;
-    z[12] = pb * (a0 * phi1e - a1 * l) / D;
-    *omega1 = w1;
+    OneMode om;
+    if (one_mode(p, &om) != 0) return -1;
+    memcpy(z, om.zeta, sizeof om.zeta);
+    *omega1 = om.omega1;
     *scale = 1.0;
     if (static_correction) {
-        double s = (pow(phi1e, 2) / pow(w1, 2)) / (pow(l, 3) / (3.0 * p->EI));
+        double s = (pow(om.phi1e, 2) / pow(om.omega1, 2)) / (pow(p->l, 3) / (3.0 * p->EI));
         /* zeta_4 and zeta_8 hold the damping 2 xi omega_1, which stays as it is */
         z[2] *= s;
         z[6] *= s;
-        *omega1 = w1 * sqrt(s);
+        *omega1 = om.omega1 * sqrt(s);
         *scale = s;
     }
     return 0;
@@ -555,6 +540,14 @@ int ob_step(ObModel *m, double h, double u, double theta_meas, double alpha_meas
         snprintf(why, why_len, "step size h = %s must be > 0", r);
         return -1;
     }
+    if (ceil(h / m->prm.max_substep - 1e-9) > OB_MAX_SUBSTEPS) { /* Python would loop for hours */
+        char r2[64];
+        repr_double(h, r, sizeof r);
+        repr_double(m->prm.max_substep, r2, sizeof r2);
+        snprintf(why, why_len, "step size h = %s s needs more than %d substeps of max_substep = %s s", r,
+                 OB_MAX_SUBSTEPS, r2);
+        return -1;
+    }
     const ObPlan *pl = plan_for(m, h);
     if (!pl) { /* where Python's expm_taylor fails on an infinite norm */
         snprintf(why, why_len, "cannot convert float infinity to integer");
@@ -571,5 +564,3 @@ ObState *ob_state(ObModel *m) { return &m->s; }
 size_t ob_model_size(void) { return sizeof(ObModel); }
 
 double ob_f_e_std(const ObModel *m) { return sqrt(fmax(0.0, m->s.P[4][4])); }
-double ob_y_hat(const ObModel *m) { return m->s.x[1] + m->s.x[3]; }
-double ob_dy_hat(const ObModel *m) { return m->s.x[0] + m->s.x[2]; }
