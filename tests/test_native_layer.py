@@ -129,8 +129,12 @@ def test_same_variables_as_the_python_fmu(model):
         return (v.name, v.valueReference, v.type, v.causality, v.variability, v.initial, v.start, v.unit,
                 v.description)
 
-    assert [key(v) for v in na.modelVariables] == [key(v) for v in py.modelVariables]
-    assert [u.name for u in na.unitDefinitions] == [u.name for u in py.unitDefinitions]
+    # beyond the Python FMU's: only a Model Exchange interface's locals (tests/test_model_exchange.py)
+    n = len(py.modelVariables)
+    assert [key(v) for v in na.modelVariables[:n]] == [key(v) for v in py.modelVariables]
+    assert all(v.causality == "local" for v in na.modelVariables[n:])
+    assert (len(na.modelVariables) > n) == (na.modelExchange is not None)
+    assert {u.name for u in py.unitDefinitions} <= {u.name for u in na.unitDefinitions}
     assert na.guid != py.guid and na.coSimulation.modelIdentifier == model
     assert na.coSimulation.canGetAndSetFMUstate and na.coSimulation.canSerializeFMUstate
 

@@ -617,7 +617,8 @@ static int me_refused(Instance *in, const char *call, size_t n, size_t want, con
     if (refused(in, call, M_STEP)) return 1;
     if (n != want || (n > 0 && !array)) {
         char why[160];
-        snprintf(why, sizeof why, "%zu values given, the FMU has %zu%s", n, want, n > 0 && !array ? " (NULL array)" : "");
+        snprintf(why, sizeof why, "%lu values given, the FMU has %lu%s", (unsigned long)n, (unsigned long)want,
+                 n > 0 && !array ? " (NULL array)" : "");
         char where[64];
         snprintf(where, sizeof where, "in %s", call);
         report(in, fmi2Error, where, why);
@@ -643,7 +644,7 @@ fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t n
         if (!isfinite(x[k])) {
             char why[128], rep[64];
             repr_double(x[k], rep, sizeof rep);
-            snprintf(why, sizeof why, "state x_%zu = %s is not finite", k + 1, rep);
+            snprintf(why, sizeof why, "state x_%lu = %s is not finite", (unsigned long)(k + 1), rep);
             return report(IN, fmi2Error, "in fmi2SetContinuousStates", why);
         }
     block_me_set_states(IN->model, x);

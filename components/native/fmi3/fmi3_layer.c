@@ -230,7 +230,8 @@ static fmi3Status counts(Wrap *w, const char *call, size_t nvr, size_t nv)
 {
     if (nvr == nv) return fmi3OK;
     char why[128];
-    snprintf(why, sizeof why, "%zu values for %zu value references (every variable is a scalar)", nv, nvr);
+    snprintf(why, sizeof why, "%lu values for %lu value references (every variable is a scalar)", (unsigned long)nv,
+             (unsigned long)nvr);
     return refuse(w, call, why);
 }
 
