@@ -55,6 +55,7 @@ bench: fmus
 	$(BIN)/python benchmarks/master_overhead.py
 	$(BIN)/python benchmarks/block_steps.py
 	$(BIN)/python benchmarks/plant_step.py
+	$(BIN)/python benchmarks/fmi3_speed.py
 
 bench-sweep: fmus
 	$(BIN)/python benchmarks/sweep_reuse.py
