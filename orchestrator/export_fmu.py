@@ -205,8 +205,32 @@ def _reproducible(src: Path, dst: Path) -> None:
             info = zipfile.ZipInfo(name, date_time=(2020, 1, 1, 0, 0, 0))
             info.compress_type = zipfile.ZIP_DEFLATED
             info.external_attr = 0o644 << 16
-            zout.writestr(info, zin.read(name))
+            data = zin.read(name)
+            zout.writestr(info, _model_structure(data) if name == "modelDescription.xml" else data)
     dst.with_suffix(".tmp").replace(dst)
+
+
+def _model_structure(xml: bytes) -> bytes:
+    """What fmpy 0.3.32's writer leaves out or adds: the ModelStructure's Outputs and
+    InitialUnknowns (FMI 2.0 wants every output there), and canHandleMultipleSetPerTimeInstant,
+    a Model Exchange attribute that some hosts (fmi-sim) refuse on a co-simulation FMU."""
+    from xml.etree.ElementTree import SubElement, fromstring, tostring
+
+    root = fromstring(xml)
+    variables = list(root.find("ModelVariables"))
+    for sv in variables:
+        sv.attrib.pop("canHandleMultipleSetPerTimeInstant", None)
+    ms = root.find("ModelStructure")
+    for child in list(ms):
+        ms.remove(child)
+    ms.text = None
+    outputs = [str(i) for i, sv in enumerate(variables, start=1) if sv.get("causality") == "output"]
+    if outputs:
+        for tag in ("Outputs", "InitialUnknowns"):
+            sec = SubElement(ms, tag)
+            for i in outputs:
+                SubElement(sec, "Unknown", index=i)
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="utf-8")
 
 
 def _toml_value(x) -> str:

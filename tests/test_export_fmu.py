@@ -121,3 +121,50 @@ def test_a_group_of_everything_is_refused():
     sc = _scenario()
     with pytest.raises(ScenarioError, match="leaves nothing outside"):
         export_fmu(sc, list(MODELS), ROOT / "build" / "never.fmu")
+
+
+def test_the_container_runs_in_fmi_sim_and_in_the_c_host(runs, tmp_path):
+    import shutil
+    import zipfile
+    from pathlib import Path
+
+    import fmpy
+    from fmpy import read_model_description
+
+    r, fmu, p, members = runs["four"]
+    exe = shutil.which("fmi-sim") or str(Path.home() / ".cargo" / "bin" / "fmi-sim")
+    if Path(exe).is_file():
+        out = tmp_path / "fmi_sim.csv"
+        sim = subprocess.run([exe, "--model", str(fmu), "-o", str(out), "co-simulation", "-f", "0.5", "--step",
+                              "0.001", "-n", "0"], capture_output=True, text=True, timeout=120)
+        assert sim.returncode == 0, sim.stderr[-500:]
+        assert out.read_text().splitlines()[0].startswith("time,ttarc.u,")
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no C compiler for tests/c/host.c")
+    host = tmp_path / "host"
+    subprocess.run([cc, "-O2", "-ffp-contract=off", f"-I{Path(fmpy.__file__).parent / 'c-code'}",
+                    str(ROOT / "tests" / "c" / "host.c"), "-o", str(host), "-ldl"], check=True)
+    plant = FMU_DIR / "native" / "FlexibleLinkPlant.fmu"
+    dirs = {}
+    for name, path in (("ctrl", fmu), ("plant", plant)):
+        dirs[name] = tmp_path / name
+        with zipfile.ZipFile(path) as zf:
+            zf.extractall(dirs[name])
+    c, pl = read_model_description(str(fmu)), read_model_description(str(plant))
+    cv = {v.name: v.valueReference for v in c.modelVariables}
+    pv = {v.name: v.valueReference for v in pl.modelVariables}
+    script = [f"fmu ctrl {dirs['ctrl']} container_fmu {c.guid}",
+              f"fmu plant {dirs['plant']} FlexibleLinkPlant {pl.guid}", f"int plant {pv['n_modes']} 3",
+              f"link ctrl {cv['ttarc.u']} plant {pv['u']}", f"link plant {pv['u_applied']} ctrl {cv['obs.u']}",
+              f"link plant {pv['theta_meas']} ctrl {cv['obs.theta_meas']}",
+              f"link plant {pv['alpha_meas']} ctrl {cv['obs.alpha_meas']}",
+              f"record plant {pv['theta']}", f"run 0.001 3000 {tmp_path / 'host.csv'}"]
+    (tmp_path / "script").write_text("\n".join(script) + "\n")
+    run = subprocess.run([str(host), str(tmp_path / "script")], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    assert all(line.endswith(" 0") for line in run.stdout.splitlines() if line.startswith("status")), run.stdout
+    t, theta = np.loadtxt(tmp_path / "host.csv", delimiter=",", unpack=True)
+    assert t[-1] == pytest.approx(3.0)
+    # the arm went to the first set point, -40 deg at 1 s to 3 s (no wall before 5.5 s)
+    assert abs(theta[-1] - np.deg2rad(-40.0)) < 0.02
