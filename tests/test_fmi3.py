@@ -282,3 +282,38 @@ def test_fmi_sim_integrates_the_plant_through_model_exchange(built, tmp_path):
                       start_values={"u": 2.0, "alpha_noise": 0.0}, output=["theta"])
     assert float(last[0]) == pytest.approx(0.3)
     assert abs(float(last[1]) - cs["theta"][-1]) < 1e-5  # 1.2e-6 rad: Euler's error at 2 us, not the model's
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_fmi3_source_fmu_rebuilds_to_the_same_results(built, model, tmp_path):
+    """sources/ of the FMI 3.0 FMU compiles alone; that binary steps as the shipped one."""
+    import shutil
+    import zipfile
+
+    from fmpy.model_description import read_build_description
+
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no C compiler")
+    f3 = built[model][1]
+    (bc,) = read_build_description(str(f3), validate=True)
+    assert "fmi3_layer.c" in bc.sourceFileSets[0].sourceFiles
+    d = tmp_path / "fmu"
+    with zipfile.ZipFile(f3) as zf:
+        zf.extractall(d)
+    so = d / "binaries" / "x86_64-linux" / f"{model}.so"
+    so.unlink()
+    r = subprocess.run(f"{cc} -shared -fPIC -ffp-contract=off sources/*.c -o {so} -lm", shell=True, cwd=d,
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    rebuilt = tmp_path / f"{model}.fmu"
+    with zipfile.ZipFile(rebuilt, "w") as zf:
+        for f in sorted(d.rglob("*")):
+            if f.is_file():
+                zf.write(f, f.relative_to(d).as_posix())
+    md = read_model_description(str(f3))
+    outs = [v.name for v in md.modelVariables if v.causality == "output"]
+    a = simulate_fmu(str(f3), stop_time=0.3, output_interval=1e-3, output=outs)
+    b = simulate_fmu(str(rebuilt), stop_time=0.3, output_interval=1e-3, output=outs)
+    for name in outs:
+        assert np.array_equal(a[name], b[name]), name
