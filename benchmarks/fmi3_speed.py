@@ -1,5 +1,5 @@
 """paper_soft (five FMUs, 14 s at 1 ms) on the native blocks as FMI 2.0 and as FMI 3.0 FMUs,
-and with the controller group as one container FMU (slfm export-fmu, fmpy's container).
+and with the controller group as one container FMU (slfm export-fmu: ours and fmpy's).
 
 Prints, best of N in-process runs, the stepping loop's wall time and microseconds
 per communication step of each set, and whether the FMI 3.0 run's results equal
@@ -48,8 +48,10 @@ def main() -> int:
         rows[label] = best(scenario, fmu, args.runs)
     with tempfile.TemporaryDirectory() as td:
         sc = load_scenario(scenario, {"fmu": sets["FMI 2.0 native"]})
-        _, rest, _ = export_fmu(sc, ["traj", "imp", "ttarc", "obs"], Path(td) / "Controller.fmu")
-        rows["container + plant (FMI 2.0)"] = best(rest, {}, args.runs)
+        for kind in ("slfm", "fmpy"):
+            _, rest, _ = export_fmu(sc, ["traj", "imp", "ttarc", "obs"], Path(td) / kind / "Controller.fmu",
+                                    container=kind)
+            rows[f"{kind} container + plant"] = best(rest, {}, args.runs)
     same = all(np.array_equal(rows["FMI 2.0 native"][1].data[k], rows["FMI 3.0 native"][1].data[k])
                for k in rows["FMI 2.0 native"][1].data.dtype.names)
     print(f"paper_soft, {n} steps, best of {args.runs} runs (stepping loop only)")

@@ -123,12 +123,15 @@ def _cmd_export_fmu(args) -> int:
     src = Path(args.scenario)
     sc = load_scenario(src, _native(args, src, _overrides(args)) or None)
     members = [c.strip() for c in args.components.split(",") if c.strip()]
-    fmu, scenario, plan = export_fmu(sc, members, Path(args.out), model_name=Path(args.out).stem)
+    fmu, scenario, plan = export_fmu(sc, members, Path(args.out), model_name=Path(args.out).stem,
+                                     container=args.container)
     if not args.quiet:
         print(f"{args.scenario}: {', '.join(members)} -> {fmu} ({len(plan.inputs)} inputs, {len(plan.outputs)} "
               f"outputs, {len(plan.parameters)} parameters, {len(plan.inside)} connections inside); "
               f"the rest with it: {scenario}")
-        for line in timing_changes(wire(sc), plan):
+        lines = timing_changes(wire(sc), plan, args.container)
+        print("  timing: " + ("as in the scenario" if not lines else f"{len(lines)} connections change their delay"))
+        for line in lines:
             print(f"  timing: {line}")
     return 0
 
@@ -282,6 +285,9 @@ def build_parser() -> argparse.ArgumentParser:
     ef.add_argument("scenario", help="scenario TOML file")
     ef.add_argument("--components", required=True, metavar="A,B,...", help="the components to put in the FMU")
     ef.add_argument("-o", "--out", required=True, help="the .fmu to write (and beside it the scenario of the rest)")
+    ef.add_argument("--container", choices=("slfm", "fmpy"), default="slfm",
+                    help="slfm: ours, the members stepped in the scenario's order (default); fmpy: fmpy's "
+                         "container FMU, every inside connection one step late")
     ef.add_argument("--fmu", action="append", metavar="COMP=PATH", help="replace a component's FMU")
     ef.add_argument("--native", action="store_true", help="use the native (C) twin of every component whose FMU has one")
     ef.add_argument("--param", action="append", metavar="COMP.VAR=VALUE", help="set a parameter")

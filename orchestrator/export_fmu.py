@@ -1,9 +1,12 @@
 """``slfm export-fmu``: a group of a scenario's components as one FMI 2.0 co-simulation FMU.
 
-The FMU is fmpy's container FMU (fmpy.container_fmu; why this one:
-docs/interop.md): a generic binary that loads the member FMUs from its
-resources/ and moves values between them.  Its variables, each named
-``<component>.<variable>`` with the member's unit:
+Two containers (measured and compared in docs/interop.md): ours
+(components/native/container/container.c, compiled at export), which steps
+the members in the scenario's order with the master's semantics, and fmpy's
+container FMU (fmpy.container_fmu), which delays every inside connection by a
+step.  Either loads the member FMUs from its resources/ and moves values
+between them.  The FMU's variables, each named ``<component>.<variable>``
+with the member's unit:
 
 - inputs: the members' inputs that the rest of the scenario drives (a
   connection from outside, or a source);
@@ -11,13 +14,11 @@ resources/ and moves values between them.  Its variables, each named
 - parameters: the members' parameters the scenario sets, with the scenario's
   values as start values (so the FMU alone behaves as in the scenario).
 
-The connections among the members live inside.  Timing: on each fmi2DoStep
-the container first copies every inside connection, then steps every member
-from the same t: inside, every connection has a one-step delay (Jacobi), and
-the group is stepped as one block at the container's place in the master's
-order.  :func:`timing_changes` lists which connections of the scenario this
-changes.  Beside the FMU the export writes the scenario of the rest plus the
-container (``<out>.toml``), so that the two can be run and compared.
+The master steps the container as one component, at its first member's place
+in the scenario's order; :func:`timing_changes` lists which connections that
+(and, for fmpy's, the Jacobi inside) makes immediate or late.  Beside the FMU
+the export writes the scenario of the rest plus the container
+(``<out>.toml``), so that the two can be run and compared.
 """
 from __future__ import annotations
 
@@ -87,21 +88,39 @@ def _unique(items):
     return list(dict.fromkeys(items))
 
 
-def timing_changes(wiring: Wiring, p: Plan) -> list[str]:
-    """The scenario's connections whose delay the container changes, one sentence each."""
-    jacobi = wiring.scenario.experiment.ordering == "jacobi"
-    delayed = set(wiring.delayed)
-    out = []
-    for src, dst in p.inside:
-        if not jacobi and (src[0], dst[0]) not in delayed:
-            out.append(f"{src[0]}.{src[1]} -> {dst[0]}.{dst[1]}: immediate in the scenario's order, "
-                       "one step late inside the container")
+def timing_changes(wiring: Wiring, p: Plan, container: str = "slfm") -> list[str]:
+    """The scenario's connections whose delay the container changes, one line each.
+
+    In the scenario a connection a -> b is immediate when a is stepped before b
+    (Gauss-Seidel) and one step late otherwise (and always under Jacobi).  With
+    the container, the group is stepped as one block at its first member's place;
+    inside, ours keeps the members' order (Gauss-Seidel), fmpy's delays every
+    connection."""
+    sc = wiring.scenario
+    jacobi = sc.experiment.ordering == "jacobi"
+    group = set(p.members)
     order = wiring.order
-    at = [order.index(m) for m in p.members]
-    if not jacobi and max(at) - min(at) + 1 != len(at):
-        between = [c for c in order[min(at):max(at) + 1] if c not in p.members]
-        out.append(f"the scenario's order puts {', '.join(between)} between the members "
-                   f"({' -> '.join(order)}); the container steps them as one block")
+    first = min(order.index(m) for m in group)
+    new_order = [c for c in order[:first] if c not in group] + [c for c in order if c in group] + \
+        [c for c in order[first:] if c not in group]
+
+    def late(a, b, seq, inside=False):
+        if inside and container == "fmpy":
+            return True
+        if jacobi and not (inside and container == "slfm"):
+            return True
+        return seq.index(a) >= seq.index(b)
+
+    out = []
+    for c in sc.connections:
+        for dst in c.dst:
+            a, b = c.src[0], dst[0]
+            inside = a in group and b in group
+            before, after = late(a, b, order), late(a, b, new_order, inside)
+            if before != after:
+                was, now = ("one step late", "immediate") if before else ("immediate", "one step late")
+                where = "inside the container" if inside else "with the container"
+                out.append(f"{a}.{c.src[1]} -> {b}.{dst[1]}: {was} in the scenario, {now} {where}")
     return out
 
 
@@ -123,17 +142,26 @@ def _variable(name, vr, causality, inner, start=None, variability=None):
     return v
 
 
-def export_fmu(sc: Scenario, members: list[str], out: Path, model_name: str = "Controller") -> tuple[Path, Path, Plan]:
+CONTAINERS = ("slfm", "fmpy")
+
+
+def export_fmu(sc: Scenario, members: list[str], out: Path, model_name: str = "Controller",
+               container: str = "slfm") -> tuple[Path, Path, Plan]:
     """Write the container FMU ``out`` and the scenario ``out.with_suffix('.toml')``
-    that runs it in place of the members."""
+    that runs it in place of the members.  ``container``: "slfm" (ours,
+    components/native/container: the members in the scenario's order, as our
+    master steps them) or "fmpy" (fmpy's container FMU: Jacobi inside)."""
+    if container not in CONTAINERS:
+        raise ScenarioError(sc.path, "--container", container, f"expected one of {', '.join(CONTAINERS)}")
     from fmpy import read_model_description
-    from fmpy.container_fmu import Configuration
-    from fmpy.container_fmu.cli import create_container_fmu
     from fmpy.container_fmu.config import Component
     from fmpy.model_description import CoSimulation, DefaultExperiment, ModelDescription, ModelVariable, Unknown
 
     wiring = wire(sc)
     p = plan(sc, wiring, members)
+    if container == "slfm":  # stepped in the scenario's order, as the master would
+        p.members = [c for c in wiring.order if c in p.members]
+        members = p.members
     mds = {m: read_model_description(str(wiring.comps[m].info.path)) for m in members}
     comps = {m: Component(name=m, filename=Path(wiring.comps[m].info.path), modelDescription=mds[m])
              for m in members}
@@ -143,12 +171,12 @@ def export_fmu(sc: Scenario, members: list[str], out: Path, model_name: str = "C
         digest.update(m.encode())
         digest.update(Path(wiring.comps[m].info.path).read_bytes())
     md = ModelDescription(fmiVersion="2.0", modelName=model_name, description=(
-        f"{', '.join(members)} of scenario {sc.name}, one FMU (fmpy container; docs/interop.md)"),
+        f"{', '.join(members)} of scenario {sc.name}, one FMU ({container} container; docs/interop.md)"),
         generationTool="slfm export-fmu", variableNamingConvention="structured")
     md.guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"slfm:export:{digest.hexdigest()}")) + "}"
     md.instantiationToken = md.guid
     exp = sc.experiment
-    md.coSimulation = CoSimulation(modelIdentifier="container_fmu")
+    md.coSimulation = CoSimulation(modelIdentifier="container_fmu" if container == "fmpy" else model_name)
     md.coSimulation.canHandleVariableCommunicationStepSize = False
     md.coSimulation.fixedInternalStepSize = exp.step
     md.defaultExperiment = DefaultExperiment(startTime=exp.start, stopTime=exp.stop, stepSize=exp.step)
@@ -175,6 +203,72 @@ def export_fmu(sc: Scenario, members: list[str], out: Path, model_name: str = "C
     md.modelVariables = variables
     md.outputs = [Unknown(index=i + 1, variable=v) for i, v in enumerate(variables) if v.causality == "output"]
     md.initialUnknowns = list(md.outputs)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if container == "slfm":
+        _write_slfm(md, p, mappings, inner, wiring, out)
+    else:
+        _write_fmpy(md, p, mappings, inner, comps, out)
+    scenario_file = out.with_suffix(".toml")
+    scenario_file.write_text(rest_scenario(sc, p, out, model_name.lower()))
+    return out, scenario_file, p
+
+
+_TYPE_CODE = {"Real": "R", "Integer": "I", "Enumeration": "I", "Boolean": "B"}
+
+
+def _write_slfm(md, p: Plan, mappings: dict, inner: dict, wiring: Wiring, out: Path) -> None:
+    """Our container: components/native/container/container.c compiled, the members unzipped
+    into resources/<member>/, resources/container.txt describing the rest."""
+    import subprocess
+
+    from fmpy.model_description import write_model_description
+
+    from components.fmi.build import NATIVE_DIR, BuildError, _cc, _fmi_headers
+
+    index = {m: i for i, m in enumerate(p.members)}
+    lines = [f"members {len(p.members)}"]
+    for m in p.members:
+        info = wiring.comps[m].info
+        if not m.isidentifier():
+            raise ScenarioError(wiring.scenario.path, "--components", m, "a member's name must be an identifier")
+        lines.append(f"member {m} {info.model_identifier} {info.guid}")
+    lines.append(f"vars {len(mappings)}")
+    for v in md.modelVariables[1:]:
+        ((comp, iv),) = [(c.name, x) for c, x in mappings[v]]
+        lines.append(f"var {_TYPE_CODE[iv.type]} {index[comp]} {iv.valueReference}")
+    lines.append(f"links {len(p.inside)}")
+    for s, d in p.inside:
+        sv, dv = inner[s[0]][s[1]], inner[d[0]][d[1]]
+        if _TYPE_CODE.get(sv.type) is None:
+            raise ScenarioError(wiring.scenario.path, "connections", f"{s[0]}.{s[1]}", f"type {sv.type} cannot be moved")
+        lines.append(f"link {_TYPE_CODE[sv.type]} {index[s[0]]} {sv.valueReference} {index[d[0]]} {dv.valueReference}")
+    src = NATIVE_DIR / "container" / "container.c"
+    with tempfile.TemporaryDirectory(prefix="slfm_export_") as td:
+        td = Path(td)
+        so = td / f"{md.coSimulation.modelIdentifier}.so"
+        cmd = [_cc(), "-shared", "-fPIC", "-O2", "-std=c99", "-fvisibility=hidden", f"-I{_fmi_headers()}", str(src),
+               "-o", str(so), "-ldl"]
+        r = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        if r.returncode != 0:
+            raise BuildError(f"compiling the container failed:\n{' '.join(cmd)}\n{r.stderr}")
+        write_model_description(md, td / "modelDescription.xml")
+        with zipfile.ZipFile(td / "c.fmu", "w") as zf:
+            zf.writestr("modelDescription.xml", (td / "modelDescription.xml").read_bytes())
+            zf.writestr(f"binaries/linux64/{so.name}", so.read_bytes())
+            zf.writestr("sources/container.c", src.read_bytes())
+            zf.writestr("resources/container.txt", "\n".join(lines) + "\n")
+            for m in p.members:
+                with zipfile.ZipFile(wiring.comps[m].info.path) as member:
+                    for name in member.namelist():
+                        if not name.endswith("/"):
+                            zf.writestr(f"resources/{m}/{name}", member.read(name))
+        _reproducible(td / "c.fmu", out)
+
+
+def _write_fmpy(md, p: Plan, mappings: dict, inner: dict, comps: dict, out: Path) -> None:
+    from fmpy.container_fmu import Configuration
+    from fmpy.container_fmu.cli import create_container_fmu
     from fmpy.container_fmu.config import Connection
 
     def typed(v):  # fmpy 0.3.32 writes a connection's type as read; the container wants FMI 3.0's names
@@ -182,18 +276,13 @@ def export_fmu(sc: Scenario, members: list[str], out: Path, model_name: str = "C
 
     conns = [Connection(startElement=comps[s[0]], startConnectors=[typed(inner[s[0]][s[1]])],
                         endElement=comps[d[0]], endConnectors=[typed(inner[d[0]][d[1]])]) for s, d in p.inside]
-    config = Configuration(parallelDoStep=False, modelDescription=md, components=[comps[m] for m in members],
+    config = Configuration(parallelDoStep=False, modelDescription=md, components=[comps[m] for m in p.members],
                            connections=conns, variableMappings=mappings)
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="slfm_export_") as td:
         tmp = Path(td) / "fmu.fmu"
         (Path(td) / "tree").mkdir()  # fmpy empties it first
         create_container_fmu(config, Path(td) / "tree", tmp)
         _reproducible(tmp, out)
-    scenario_file = out.with_suffix(".toml")
-    scenario_file.write_text(rest_scenario(sc, p, out, model_name.lower()))
-    return out, scenario_file, p
 
 
 def _reproducible(src: Path, dst: Path) -> None:

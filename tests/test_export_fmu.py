@@ -1,12 +1,15 @@
-"""slfm export-fmu: a group of components as one FMI 2.0 co-simulation FMU (fmpy's container).
+"""slfm export-fmu: a group of components as one FMI 2.0 co-simulation FMU.
 
-Inside the container every connection is delayed by one step (it copies
-them after each step) and nothing is copied at initialisation.  So the
-container plus the rest reproduces the five-FMU run bit for bit under
-Jacobi ordering when no inside connection carries, at t0, a value other than
-its destination's start value; the controller group {traj, imp, ttarc, obs}
-differs from the first step on, because obs's outputs at t0 are not the start
-values of ttarc's inputs (docs/interop.md).
+Our container (the default, components/native/container) steps the members
+in the scenario's order with the master's semantics, so the container plus
+the rest is the five-FMU run with the group moved to its first member's
+place: bit for bit the same as the five-FMU run in that order.
+
+fmpy's container (``--container fmpy``) delays every inside connection by one
+step (it copies them after each step) and copies nothing at initialisation:
+under Jacobi ordering it reproduces the five-FMU run bit for bit when no
+inside connection carries, at t0, a value other than its destination's start
+value; the controller group differs from the first step on (docs/interop.md).
 """
 from __future__ import annotations
 
@@ -57,12 +60,12 @@ def runs(tmp_path_factory):
     out = {"full": full}
     for label, members in (("three", ["traj", "imp", "ttarc"]), ("four", ["traj", "imp", "ttarc", "obs"])):
         d = tmp_path_factory.mktemp(label)
-        fmu, scenario, p = export_fmu(sc, members, d / "Controller.fmu")
+        fmu, scenario, p = export_fmu(sc, members, d / "Controller.fmu", container="fmpy")
         out[label] = (run_scenario(scenario), fmu, p, members)
     return out
 
 
-def test_container_of_traj_imp_ttarc_reproduces_the_five_fmu_run_bit_for_bit(runs):
+def test_fmpy_container_of_traj_imp_ttarc_reproduces_the_five_fmu_run_bit_for_bit(runs):
     r, fmu, p, members = runs["three"]
     assert runs["full"].status == r.status == "ok"
     assert validate_fmu(str(fmu)) == []
@@ -71,7 +74,7 @@ def test_container_of_traj_imp_ttarc_reproduces_the_five_fmu_run_bit_for_bit(run
     assert np.any(r.data["plant.f_e"] != 0)
 
 
-def test_container_of_the_controller_differs_from_the_first_step_and_says_why(runs):
+def test_fmpy_container_of_the_controller_differs_from_the_first_step_and_says_why(runs):
     r, fmu, p, members = runs["four"]
     full = runs["full"]
     assert r.status == "ok" and validate_fmu(str(fmu)) == []
@@ -100,9 +103,14 @@ def test_the_containers_interface_keeps_names_and_units(runs):
 def test_timing_changes_under_the_papers_order():
     sc = _scenario()
     w = wire(sc)
-    lines = timing_changes(w, plan(sc, w, ["traj", "imp", "ttarc", "obs"]))
-    assert "traj.y_d -> imp.y_d: immediate in the scenario's order, one step late inside the container" in lines
-    assert any("puts plant between the members" in line for line in lines)
+    p = plan(sc, w, ["traj", "imp", "ttarc", "obs"])
+    # ours: the group steps at ttarc's place, before the plant, so obs reads the plant one step late
+    assert timing_changes(w, p, "slfm") == [
+        f"plant.{v} -> obs.{u}: immediate in the scenario, one step late with the container"
+        for v, u in (("u_applied", "u"), ("theta_meas", "theta_meas"), ("alpha_meas", "alpha_meas"))]
+    lines = timing_changes(w, p, "fmpy")
+    assert "traj.y_d -> imp.y_d: immediate in the scenario, one step late inside the container" in lines
+    assert len(lines) == 7
 
 
 def test_export_fmu_cli(tmp_path):
@@ -110,7 +118,7 @@ def test_export_fmu_cli(tmp_path):
            "--native", "--components", "traj,imp,ttarc,obs", "-o", str(tmp_path / "Controller.fmu")]
     r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stderr
-    assert "3 inputs" in r.stdout and "timing: the scenario's order puts plant between" in r.stdout
+    assert "3 inputs" in r.stdout and "timing: 3 connections change their delay" in r.stdout
     assert (tmp_path / "Controller.toml").is_file()
     bad = subprocess.run(cmd[:-4] + ["--components", "traj,nosuch", "-o", str(tmp_path / "x.fmu")],
                          capture_output=True, text=True, cwd=ROOT)
@@ -123,7 +131,7 @@ def test_a_group_of_everything_is_refused():
         export_fmu(sc, list(MODELS), ROOT / "build" / "never.fmu")
 
 
-def test_the_container_runs_in_fmi_sim_and_in_the_c_host(runs, tmp_path):
+def test_the_container_runs_in_fmi_sim_and_in_the_c_host(slfm_runs, tmp_path):
     import shutil
     import zipfile
     from pathlib import Path
@@ -131,7 +139,7 @@ def test_the_container_runs_in_fmi_sim_and_in_the_c_host(runs, tmp_path):
     import fmpy
     from fmpy import read_model_description
 
-    r, fmu, p, members = runs["four"]
+    fmu = slfm_runs["fmu"]
     exe = shutil.which("fmi-sim") or str(Path.home() / ".cargo" / "bin" / "fmi-sim")
     if Path(exe).is_file():
         out = tmp_path / "fmi_sim.csv"
@@ -154,7 +162,7 @@ def test_the_container_runs_in_fmi_sim_and_in_the_c_host(runs, tmp_path):
     c, pl = read_model_description(str(fmu)), read_model_description(str(plant))
     cv = {v.name: v.valueReference for v in c.modelVariables}
     pv = {v.name: v.valueReference for v in pl.modelVariables}
-    script = [f"fmu ctrl {dirs['ctrl']} container_fmu {c.guid}",
+    script = [f"fmu ctrl {dirs['ctrl']} {c.coSimulation.modelIdentifier} {c.guid}",
               f"fmu plant {dirs['plant']} FlexibleLinkPlant {pl.guid}", f"int plant {pv['n_modes']} 3",
               f"link ctrl {cv['ttarc.u']} plant {pv['u']}", f"link plant {pv['u_applied']} ctrl {cv['obs.u']}",
               f"link plant {pv['theta_meas']} ctrl {cv['obs.theta_meas']}",
@@ -168,3 +176,40 @@ def test_the_container_runs_in_fmi_sim_and_in_the_c_host(runs, tmp_path):
     assert t[-1] == pytest.approx(3.0)
     # the arm went to the first set point, -40 deg at 1 s to 3 s (no wall before 5.5 s)
     assert abs(theta[-1] - np.deg2rad(-40.0)) < 0.02
+
+
+@pytest.fixture(scope="session")
+def slfm_runs(tmp_path_factory):
+    """Our container of the controller group, under paper_soft's order (to 8 s), and the
+    five-FMU runs it must equal: the scenario's order with the group at ttarc's place."""
+    sc = _scenario()
+    d = tmp_path_factory.mktemp("slfm")
+    members = ["traj", "imp", "ttarc", "obs"]
+    fmu, scenario, p = export_fmu(sc, members, d / "Controller.fmu")
+    moved = _scenario(order=["ttarc", "obs", "traj", "imp", "plant"])
+    return {"fmu": fmu, "plan": p, "members": members, "container": run_scenario(scenario),
+            "moved": run_scenario(moved), "paper": run_scenario(sc)}
+
+
+def test_our_container_is_the_five_fmu_run_with_the_group_in_one_place(slfm_runs):
+    r, moved, paper = slfm_runs["container"], slfm_runs["moved"], slfm_runs["paper"]
+    assert r.status == moved.status == paper.status == "ok"
+    assert validate_fmu(str(slfm_runs["fmu"])) == []
+    for name, a, b in _columns(moved, r, slfm_runs["members"]):
+        assert np.array_equal(a, b), name
+    # and what that move does to paper_soft: obs reads the plant one step later (timing_changes)
+    d = np.abs(r.data["plant.theta"] - paper.data["plant.theta"])
+    assert 0 < d.max() < 1e-2
+    print(f"\nour container under paper_soft's order vs the five FMUs: max |theta| difference {d.max():.3g} rad")
+
+
+def test_our_container_reproduces_a_gauss_seidel_run_whose_group_is_contiguous(tmp_path):
+    sc = _scenario(order=["plant", "obs", "traj", "imp", "ttarc"])
+    members = ["traj", "imp", "ttarc", "obs"]
+    fmu, scenario, p = export_fmu(sc, members, tmp_path / "Controller.fmu")
+    assert timing_changes(wire(sc), p) == []
+    full, r = run_scenario(sc), run_scenario(scenario)
+    assert full.status == r.status == "ok"
+    for name, a, b in _columns(full, r, members):
+        assert np.array_equal(a, b), name
+    assert np.any(r.data["plant.f_e"] != 0)
