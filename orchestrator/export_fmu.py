@@ -236,7 +236,11 @@ def _write_slfm(md, p: Plan, mappings: dict, inner: dict, wiring: Wiring, out: P
     lines.append(f"vars {len(mappings)}")
     for v in md.modelVariables[1:]:
         ((comp, iv),) = [(c.name, x) for c, x in mappings[v]]
-        lines.append(f"var {_TYPE_CODE[iv.type]} {index[comp]} {iv.valueReference}")
+        start = "-"
+        if v.causality == "parameter" and v.start is not None:  # the scenario's value, the FMU's start
+            start = {"true": "1", "false": "0"}.get(v.start, v.start)
+            float(start)  # our own repr(); never a word
+        lines.append(f"var {_TYPE_CODE[iv.type]} {index[comp]} {iv.valueReference} {start}")
     lines.append(f"links {len(p.inside)}")
     for s, d in p.inside:
         sv, dv = inner[s[0]][s[1]], inner[d[0]][d[1]]

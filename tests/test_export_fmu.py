@@ -31,10 +31,11 @@ MODELS = {"plant": "FlexibleLinkPlant", "traj": "Trajectory", "imp": "Impedance"
 STOP = 8.0  # the first wall contact (5.5 s to 7.4 s) included
 
 
-def _scenario(ordering="gauss-seidel", order=None):
+def _scenario(ordering="gauss-seidel", order=None, param=None):
     fmu_file("FlexibleLinkPlant")
     sc = load_scenario(ROOT / "scenarios" / "paper_soft.toml",
-                       {"fmu": {c: str(FMU_DIR / "native" / f"{m}.fmu") for c, m in MODELS.items()}})
+                       {"fmu": {c: str(FMU_DIR / "native" / f"{m}.fmu") for c, m in MODELS.items()},
+                        "param": param or {}})
     sc.experiment.stop, sc.experiment.n_steps = STOP, round(STOP / sc.experiment.step)
     sc.experiment.ordering = ordering
     if order is not None:
@@ -204,7 +205,8 @@ def test_our_container_is_the_five_fmu_run_with_the_group_in_one_place(slfm_runs
 
 
 def test_our_container_reproduces_a_gauss_seidel_run_whose_group_is_contiguous(tmp_path):
-    sc = _scenario(order=["plant", "obs", "traj", "imp", "ttarc"])
+    # parameters away from the blocks' defaults: the container must carry the scenario's values
+    sc = _scenario(order=["plant", "obs", "traj", "imp", "ttarc"], param={"imp.K_d": 7.0, "ttarc.Gamma": 0.3})
     members = ["traj", "imp", "ttarc", "obs"]
     fmu, scenario, p = export_fmu(sc, members, tmp_path / "Controller.fmu")
     assert timing_changes(wire(sc), p) == []
@@ -213,3 +215,12 @@ def test_our_container_reproduces_a_gauss_seidel_run_whose_group_is_contiguous(t
     for name, a, b in _columns(full, r, members):
         assert np.array_equal(a, b), name
     assert np.any(r.data["plant.f_e"] != 0)
+
+
+def test_a_members_refusal_reaches_the_master_with_its_reason(tmp_path):
+    sc = _scenario(param={"ttarc.Gamma": -1.0})
+    _, scenario, _ = export_fmu(sc, ["traj", "imp", "ttarc", "obs"], tmp_path / "Controller.fmu")
+    r = run_scenario(scenario)
+    assert r.status == "failed"
+    assert r.error.startswith("FMU controller: fmi2ExitInitializationMode returned fmi2Error: TTARC 'controller' "
+                              "at fmi2ExitInitializationMode: parameter Gamma = -1.0 is outside [0, Gamma*)")

@@ -13,7 +13,9 @@
  * read as data only (numbers and names, every index bounded).
  *
  *   members N                     then N lines:  member NAME MODEL_IDENTIFIER GUID
- *   vars M                        then M lines:  var TYPE MEMBER VR    (container vr = line number)
+ *   vars M                        then M lines:  var TYPE MEMBER VR START  (container vr = line number;
+ *                                 START a number, or - for none: set on the member at instantiation
+ *                                 and after fmi2Reset, the container's start values being the FMU's)
  *   links L                       then L lines:  link TYPE SRC_MEMBER SRC_VR DST_MEMBER DST_VR
  * TYPE is R (Real), I (Integer) or B (Boolean).  Container value reference 0 is time.
  */
@@ -53,6 +55,8 @@ typedef struct {
     char type;
     int member;
     fmi2ValueReference vr;
+    int has_start;
+    double start;
 } Var;
 
 typedef struct {
@@ -144,9 +148,15 @@ static int read_config(Container *k, const char *dir, char *why, size_t wn)
     for (int i = 0; ok && k->vars && i < k->n_vars; i++) {
         Var *v = &k->vars[i];
         unsigned vr;
-        ok = fscanf(f, " var %c %d %u", &v->type, &v->member, &vr) == 3 && valid_type(v->type) && v->member >= 0 &&
-             v->member < k->n_members;
+        char start[64], *end = NULL;
+        ok = fscanf(f, " var %c %d %u %63s", &v->type, &v->member, &vr, start) == 4 && valid_type(v->type) &&
+             v->member >= 0 && v->member < k->n_members;
         v->vr = vr;
+        v->has_start = ok && strcmp(start, "-") != 0;
+        if (v->has_start) {
+            v->start = strtod(start, &end);
+            ok = end && *end == '\0';
+        }
     }
     ok = ok && k->vars && fscanf(f, " links %d", &k->n_links) == 1 && k->n_links >= 0 && k->n_links < 100000;
     if (ok) k->links = calloc((size_t)k->n_links + 1, sizeof *k->links);
@@ -207,6 +217,24 @@ static int load_member(Container *k, Member *m, const char *dir, fmi2Boolean vis
     return 0;
 }
 
+/* the container's start values onto the members */
+static fmi2Status apply_starts(Container *k)
+{
+    for (int i = 0; i < k->n_vars; i++) {
+        const Var *v = &k->vars[i];
+        if (!v->has_start) continue;
+        Member *m = &k->m[v->member];
+        fmi2Status st;
+        if (v->type == 'R') st = m->set_real(m->c, &v->vr, 1, &v->start);
+        else {
+            fmi2Integer x = (fmi2Integer)v->start;
+            st = v->type == 'I' ? m->set_int(m->c, &v->vr, 1, &x) : m->set_bool(m->c, &v->vr, 1, &x);
+        }
+        if (st > fmi2Warning) return st;
+    }
+    return fmi2OK;
+}
+
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
 
@@ -229,6 +257,10 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
     if (!k->name || read_config(k, dir, why, sizeof why) != 0) goto fail;
     for (int i = 0; i < k->n_members; i++)
         if (load_member(k, &k->m[i], dir, visible, why, sizeof why) != 0) goto fail;
+    if (apply_starts(k) > fmi2Warning) {
+        snprintf(why, sizeof why, "a member refused a start value (its message says which)");
+        goto fail;
+    }
     return k;
 fail:
     say(cb, name, fmi2Error, "container '%s': %s", name ? name : "", why[0] ? why : "out of memory");
@@ -339,7 +371,11 @@ fmi2Status fmi2Reset(fmi2Component c)
 {
     NEED(c);
     K->time = 0.0;
-    EACH(m->reset(m->c));
+    for (int i = 0; i < K->n_members; i++) {
+        fmi2Status st = K->m[i].reset(K->m[i].c);
+        if (st > fmi2Warning) return st;
+    }
+    return apply_starts(K);
 }
 
 /* container value reference vr (1..n_vars) -> its member variable; 0 is time */
