@@ -247,12 +247,12 @@ def _write_slfm(md, p: Plan, mappings: dict, inner: dict, wiring: Wiring, out: P
         if _TYPE_CODE.get(sv.type) is None:
             raise ScenarioError(wiring.scenario.path, "connections", f"{s[0]}.{s[1]}", f"type {sv.type} cannot be moved")
         lines.append(f"link {_TYPE_CODE[sv.type]} {index[s[0]]} {sv.valueReference} {index[d[0]]} {dv.valueReference}")
-    src = NATIVE_DIR / "container" / "container.c"
+    srcs = [NATIVE_DIR / "container" / "container.c", NATIVE_DIR / "fmi2" / "not_provided.c"]
     with tempfile.TemporaryDirectory(prefix="slfm_export_") as td:
         td = Path(td)
         so = td / f"{md.coSimulation.modelIdentifier}.so"
-        cmd = [_cc(), "-shared", "-fPIC", "-O2", "-std=c99", "-fvisibility=hidden", f"-I{_fmi_headers()}", str(src),
-               "-o", str(so), "-ldl"]
+        cmd = [_cc(), "-shared", "-fPIC", "-O2", "-std=c99", "-fvisibility=hidden", f"-I{_fmi_headers()}",
+               *map(str, srcs), "-o", str(so), "-ldl"]
         r = subprocess.run(cmd, capture_output=True, text=True, check=False)
         if r.returncode != 0:
             raise BuildError(f"compiling the container failed:\n{' '.join(cmd)}\n{r.stderr}")
@@ -260,7 +260,8 @@ def _write_slfm(md, p: Plan, mappings: dict, inner: dict, wiring: Wiring, out: P
         with zipfile.ZipFile(td / "c.fmu", "w") as zf:
             zf.writestr("modelDescription.xml", (td / "modelDescription.xml").read_bytes())
             zf.writestr(f"binaries/linux64/{so.name}", so.read_bytes())
-            zf.writestr("sources/container.c", src.read_bytes())
+            for f in srcs:
+                zf.writestr(f"sources/{f.name}", f.read_bytes())
             zf.writestr("resources/container.txt", "\n".join(lines) + "\n")
             for m in p.members:
                 with zipfile.ZipFile(wiring.comps[m].info.path) as member:
