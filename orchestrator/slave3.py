@@ -30,7 +30,13 @@ class Slave3(Slave):
         self._f64_set, self._f64_get = dll.fmi3SetFloat64, dll.fmi3GetFloat64
         self._i32_set, self._i32_get = dll.fmi3SetInt32, dll.fmi3GetInt32
         self._b_set, self._b_get = dll.fmi3SetBoolean, dll.fmi3GetBoolean
-        self.doStep = dll.fmi3DoStep
+        # fmi3DoStep through a prototype that takes its four result pointers as c_void_p
+        # objects: ctypes converts those about twice as fast as byref() arguments, and
+        # the kernel makes this call once per FMU and step (docs/interop.md, speed)
+        step = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_bool,
+                                ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p)
+        self.doStep = step(ctypes.cast(dll.fmi3DoStep, ctypes.c_void_p).value)
+        self._dll = dll  # the prototype holds an address into it
         # FMI 2.0-shaped callables for the master's non-stepping calls
         self.setReal = lambda c, vr, n, v: self._f64_set(c, vr, n, v, n)
         self.getReal = lambda c, vr, n, v: self._f64_get(c, vr, n, v, n)
@@ -39,6 +45,7 @@ class Slave3(Slave):
         self.setBoolean, self.getBoolean = self._set_bool, self._get_bool
         # fmi3DoStep's results, which a co-simulation without event mode ignores
         self._flags = (ctypes.c_bool(), ctypes.c_bool(), ctypes.c_bool(), ctypes.c_double())
+        self._flag_ptrs = tuple(ctypes.c_void_p(ctypes.addressof(x)) for x in self._flags)
 
     # the master's Boolean buffers hold C ints (connections.py); FMI 3.0 Booleans are bytes
     def _set_bool(self, c, vr, n, v):
@@ -61,7 +68,7 @@ class Slave3(Slave):
         if kind == "step":
             f, c = args
             names = [f"dsf{i}_{j}" for j in range(4)]
-            env = {n: ctypes.byref(x) for n, x in zip(names, self._flags)}
+            env = dict(zip(names, self._flag_ptrs))
             return f"{f}({c}, t, h, 1, {', '.join(names)})", env
         f, c, vr, n, buf = args
         return f"{f}({c}, {vr}, {n}, {buf}, {n})", {}
