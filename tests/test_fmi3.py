@@ -87,6 +87,13 @@ def test_fmi3_rules_and_messages(built):
     # an element count that does not match: refused, named
     assert dll.fmi3SetFloat64(c, vrs, 1, (ctypes.c_double * 2)(0.5, 0.5), 2) == 3
     assert "2 values for 1 value references" in log.lines[-1][1]
+    # types: Int32 is FMI 2.0's Integer, a Boolean is one byte, the other types have no variable
+    assert s.getInt32([vr["n_modes"]]) == [3]
+    assert dll.fmi3GetBoolean(c, vrs, 1, (ctypes.c_bool * 1)(), 1) == 3
+    assert f"value reference {vr['l']} is not a Boolean variable" in log.lines[-1][1]
+    assert "fmi3GetBoolean" in log.lines[-1][1]
+    assert dll.fmi3GetFloat32(c, vrs, 1, (ctypes.c_float * 1)(), 1) == 3
+    assert "no variable has type Float32" in log.lines[-1][1]
     s.enterInitializationMode(startTime=0.0)
     # the layer's rules come through with FMI 3.0 names: time is not settable
     assert dll.fmi3SetFloat64(c, (ctypes.c_uint * 1)(vr["time"]), 1, (ctypes.c_double * 1)(1.0), 1) == 3
