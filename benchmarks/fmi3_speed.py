@@ -1,7 +1,7 @@
 """paper_soft (five FMUs, 14 s at 1 ms) on the native blocks as FMI 2.0 and as FMI 3.0 FMUs,
 and with the controller group as one container FMU (slfm export-fmu: ours and fmpy's).
 
-Prints, best of N in-process runs, the stepping loop's wall time and microseconds
+Prints, best of N in-process runs (the sets alternating), the stepping loop's wall time and microseconds
 per communication step of each set, and whether the FMI 3.0 run's results equal
 the FMI 2.0 run's (they must: same model code, same master).
 
@@ -26,35 +26,39 @@ MODELS = {"plant": "FlexibleLinkPlant", "traj": "Trajectory", "imp": "Impedance"
           "obs": "ForceObserver"}
 
 
-def best(scenario, fmu: dict, runs: int):
-    times, result = [], None
+def interleaved(cases: dict, runs: int) -> dict:
+    """Best stepping time of each case over ``runs`` rounds, the cases alternating within a
+    round, so that the load of a shared machine drifting over the minutes touches them alike."""
+    out: dict = {}
     for _ in range(runs):
-        result = run_scenario(scenario, fmu=fmu)
-        assert result.status == "ok", result.error
-        times.append(result.meta["metrics"]["stepping_wall_time_s"])
-    return min(times), result
+        for label, (scenario, fmu) in cases.items():
+            r = run_scenario(scenario, fmu=fmu)
+            assert r.status == "ok", r.error
+            t = r.meta["metrics"]["stepping_wall_time_s"]
+            if label not in out or t < out[label][0]:
+                out[label] = (t, r)
+    return out
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--runs", type=int, default=7)
     args = ap.parse_args()
     scenario = ROOT / "scenarios" / "paper_soft.toml"
     n = load_scenario(scenario).experiment.n_steps
     sets = {f"FMI {v} native": {c: str(ROOT / "fmus" / d / f"{m}.fmu") for c, m in MODELS.items()}
             for v, d in (("2.0", "native"), ("3.0", "native3"))}
-    rows = {}
-    for label, fmu in sets.items():
-        rows[label] = best(scenario, fmu, args.runs)
     with tempfile.TemporaryDirectory() as td:
         sc = load_scenario(scenario, {"fmu": sets["FMI 2.0 native"]})
+        cases = {label: (scenario, fmu) for label, fmu in sets.items()}
         for kind in ("slfm", "fmpy"):
             _, rest, _ = export_fmu(sc, ["traj", "imp", "ttarc", "obs"], Path(td) / kind / "Controller.fmu",
                                     container=kind)
-            rows[f"{kind} container + plant"] = best(rest, {}, args.runs)
+            cases[f"{kind} container + plant"] = (rest, {})
+        rows = interleaved(cases, args.runs)
     same = all(np.array_equal(rows["FMI 2.0 native"][1].data[k], rows["FMI 3.0 native"][1].data[k])
                for k in rows["FMI 2.0 native"][1].data.dtype.names)
-    print(f"paper_soft, {n} steps, best of {args.runs} runs (stepping loop only)")
+    print(f"paper_soft, {n} steps, best of {args.runs} interleaved runs (stepping loop only)")
     for label, (t, _) in rows.items():
         print(f"  {label:28s} {t:7.3f} s  {1e6 * t / n:7.1f} us/step")
     t2, t3 = rows["FMI 2.0 native"][0], rows["FMI 3.0 native"][0]
