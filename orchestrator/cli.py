@@ -123,8 +123,16 @@ def _cmd_export_fmu(args) -> int:
     src = Path(args.scenario)
     sc = load_scenario(src, _native(args, src, _overrides(args)) or None)
     members = [c.strip() for c in args.components.split(",") if c.strip()]
-    fmu, scenario, plan = export_fmu(sc, members, Path(args.out), model_name=Path(args.out).stem,
-                                     container=args.container)
+    from components.fmi.build import BuildError
+
+    if not Path(args.out).stem.isidentifier():
+        raise CliError(f"-o {args.out}: the file name (without .fmu) becomes the model identifier; "
+                       "use letters, digits and _")
+    try:
+        fmu, scenario, plan = export_fmu(sc, members, Path(args.out), model_name=Path(args.out).stem,
+                                         container=args.container)
+    except BuildError as exc:  # no C compiler, or it failed: one line, not a traceback
+        raise CliError(f"export-fmu: {str(exc).splitlines()[0]}") from None
     if not args.quiet:
         print(f"{args.scenario}: {', '.join(members)} -> {fmu} ({len(plan.inputs)} inputs, {len(plan.outputs)} "
               f"outputs, {len(plan.parameters)} parameters, {len(plan.inside)} connections inside); "

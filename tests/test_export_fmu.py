@@ -124,6 +124,8 @@ def test_export_fmu_cli(tmp_path):
     bad = subprocess.run(cmd[:-4] + ["--components", "traj,nosuch", "-o", str(tmp_path / "x.fmu")],
                          capture_output=True, text=True, cwd=ROOT)
     assert bad.returncode == 2 and "no component 'nosuch'" in bad.stderr and "Traceback" not in bad.stderr
+    name = subprocess.run(cmd[:-1] + [str(tmp_path / "my-controller.fmu")], capture_output=True, text=True, cwd=ROOT)
+    assert name.returncode == 2 and "becomes the model identifier" in name.stderr
 
 
 def test_a_group_of_everything_is_refused():
