@@ -373,13 +373,13 @@ def rest_scenario(sc: Scenario, p: Plan, fmu: Path, name: str) -> str:
                       f"to = {_toml_value(dsts if len(dsts) > 1 else dsts[0])}"]
     lines += ["", "[sources]"]
     for s in sc.sources:
-        lines.append(f'"{ref(*s.target)}" = ' + _source(s))
+        lines.append(f'"{ref(*s.target)}" = ' + _source(s, sc.path))
     lines += ["", "[record]", f"variables = {_toml_value([ref(c, v) for c, v in sc.record.patterns])}",
               f"decimation = {sc.record.decimation}", ""]
     return "\n".join(lines)
 
 
-def _source(s) -> str:
+def _source(s, path) -> str:
     if s.type == "constant":
         return _toml_value(s.value)
     if s.type == "table":
@@ -387,5 +387,6 @@ def _source(s) -> str:
                 f'interpolation = "{s.interpolation}" }}')
     if s.type == "step":
         return f'{{ type = "step", time = {s.time!r}, before = {s.before!r}, after = {s.after!r} }}'
-    raise ScenarioError(s.key, s.key, s.type, "export-fmu cannot rewrite a source of this type")
+    raise ScenarioError(path, s.key, s.type, "export-fmu cannot rewrite a source of this type (constant, step and "
+                        "table sources only)")
 
