@@ -84,10 +84,11 @@ bench: fmus
 	$(BIN)/python benchmarks/master_overhead.py
 	$(BIN)/python benchmarks/block_steps.py
 	$(BIN)/python benchmarks/plant_step.py
+	$(BIN)/python benchmarks/fmi3_speed.py
 
 bench-sweep: fmus
 	$(BIN)/python benchmarks/sweep_reuse.py
 	$(BIN)/python benchmarks/sweep_throughput.py
 
 clean:
-	rm -rf fmus/*.fmu fmus/native fmus/.built results build *.egg-info
+	rm -rf fmus/*.fmu fmus/native fmus/native3 fmus/.built results build *.egg-info
