@@ -263,9 +263,8 @@ def test_fmi_sim_runs_the_native_fmus(built, model, version, tmp_path):
     if exe is None:
         pytest.skip("fmi-sim is not installed")
     path = built[model][version]
-    if version == 1 and "A" in _base_units(path):
-        # fmi-sim 0.7's FMI 3.0 reader refuses BaseUnit's A attribute (FMI 3.0 schema: kg m s A K mol cd rad)
-        pytest.xfail("fmi-sim 0.7 cannot read an FMI 3.0 unit in amperes (V, N.m/V)")
+    if version == 1:  # fmi-sim 0.7 refuses an ampere exponent: units in volts keep no BaseUnit in FMI 3.0
+        assert "A" not in _base_units(path)
     out = tmp_path / "out.csv"
     r = subprocess.run([exe, "--model", str(path), "-o", str(out), "co-simulation", "-f", "0.5", "--step", "0.001",
                         "-n", "0"], capture_output=True, text=True, timeout=120)

@@ -66,6 +66,12 @@ def to_fmi3(md2: Element, token: str, *, cosimulation: bool = True, model_exchan
             if "s" not in {u.get("name") for u in units}:
                 units.append(unit_definition("s"))
                 units[:] = sorted(units, key=lambda u: u.get("name"))
+            for u in units:
+                base = u.find("BaseUnit")
+                if base is not None and "A" in base.attrib:
+                    # fmi-sim 0.7's FMI 3.0 reader refuses the ampere exponent that the schema allows; a
+                    # Unit without BaseUnit is valid FMI 3.0, and hosts match units by name (docs/interop.md)
+                    u.remove(base)
     mv = SubElement(root, "ModelVariables")
     vr_of_index: dict[int, str] = {}
     names = set()
