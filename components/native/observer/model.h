@@ -15,6 +15,7 @@
 
 #define OB_DIM 5   /* v = [theta', theta, alpha', alpha, f_e] */
 #define OB_PLANS 2 /* step sizes whose plans are kept (a master alternating two sizes) */
+#define OB_MAX_SUBSTEPS 1000000 /* of max_substep in one step; more is refused */
 
 /* the arguments of ObserverModel.__init__ */
 typedef struct {
@@ -74,8 +75,6 @@ ObState *ob_state(ObModel *m);
 size_t ob_model_size(void);
 
 double ob_f_e_std(const ObModel *m);
-double ob_y_hat(const ObModel *m);
-double ob_dy_hat(const ObModel *m);
 
 /* building blocks, exposed for tests */
 /* the discrete map over h from v and its Jacobian F (row-major 5 x 5) */
