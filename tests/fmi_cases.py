@@ -50,6 +50,37 @@ def wrap(guid: str, payload: bytes, version: int = 1) -> bytes:
     return body + hashlib.sha256(body).digest()
 
 
+# The native FMUs' envelope (components/native/fmi2/state_format.h): a 64-byte
+# header (magic, u32 version, u32 header length 64, the GUID NUL-padded to 40
+# bytes, u64 payload length), the payload, FNV-1a 64 of all before it.
+NATIVE_HEADER = 64
+
+
+def is_native_state(b: bytes) -> bool:
+    return len(b) >= NATIVE_HEADER + 8 and b[:8] == b"SLFMSTAT" and struct.unpack_from("<I", b, 12)[0] == NATIVE_HEADER
+
+
+def fnv1a64(data: bytes) -> int:
+    h = 0xCBF29CE484222325
+    for byte in data:
+        h = ((h ^ byte) * 0x100000001B3) & 0xFFFFFFFFFFFFFFFF
+    return h
+
+
+def wrap_native(guid: str, payload: bytes, version: int) -> bytes:
+    """``payload`` in the native envelope, checksum valid: what a forger would write."""
+    body = (struct.pack("<8sII", b"SLFMSTAT", version, NATIVE_HEADER) + guid.encode().ljust(40, b"\0")[:40]
+            + struct.pack("<Q", len(payload)) + payload)
+    return body + struct.pack("<Q", fnv1a64(body))
+
+
+def wrap_like(own: bytes, guid: str, payload: bytes, version: int | None = None) -> bytes:
+    """``payload`` in the envelope of the FMU whose own state bytes are ``own``."""
+    if is_native_state(own):
+        return wrap_native(guid, payload, struct.unpack_from("<I", own, 8)[0] if version is None else version)
+    return wrap(guid, payload, 1 if version is None else version)
+
+
 class Instance:
     """One instance of the FMU, driven call by call; statuses returned, never raised."""
 
@@ -142,12 +173,16 @@ class Context:
         return v.valueReference, v.name
 
 
-def _envelope_payload(b: bytes) -> bytes | None:
-    """The payload of our own state bytes (components/fmi/state_format.py), else None."""
-    if b[:8] != b"SLFMSTAT":
-        return None
+def _envelope_payload(b: bytes) -> bytes:
+    """The payload of an FMU's own state bytes, in either envelope."""
+    if is_native_state(b):
+        return b[NATIVE_HEADER:-8]
     glen = struct.unpack_from("<H", b, 10)[0]
     return b[12 + glen + 8:-32]
+
+
+def _version(b: bytes) -> int:
+    return struct.unpack_from("<I" if is_native_state(b) else "<H", b, 8)[0]
 
 
 def _flip_last_payload_byte(i, x):
@@ -157,41 +192,62 @@ def _flip_last_payload_byte(i, x):
 
 
 def _other_version(i, x):
+    """A well-formed envelope of the next format version around the FMU's own payload."""
     b = i.state_bytes()
-    payload = _envelope_payload(b)
-    if payload is not None:  # a well-formed envelope of format version 2
-        return i.deserialize(wrap(x.md.guid, payload, version=2))
-    return i.deserialize(b[:8] + bytes([b[8] ^ 0xFF]) + b[9:])
+    return i.deserialize(wrap_like(b, x.md.guid, _envelope_payload(b), version=_version(b) + 1))
 
 
 def _other_fmu(i, x):
-    payload = _envelope_payload(i.state_bytes())
-    return i.deserialize(wrap(WRONG_GUID, payload if payload is not None else b'{"vars":{}}'))
+    b = i.state_bytes()
+    return i.deserialize(wrap_like(b, WRONG_GUID, _envelope_payload(b)))
 
 
-def _edited(mutate):
-    """Our own state bytes with the payload edited by ``mutate`` and the envelope
-    (checksum included) made valid again: plain data, but not this FMU's state."""
+def _edited(mutate, mutate_native):
+    """Our own state bytes with the payload edited (``mutate`` on the Python FMUs'
+    JSON tree, ``mutate_native`` on the native FMUs' binary payload) and the
+    envelope (checksum included) made valid again: plain data, but not this
+    FMU's state."""
     def action(i, x):
-        payload = _envelope_payload(i.state_bytes())
-        if payload is None:  # another format: our envelope is foreign to it anyway
-            return i.deserialize(wrap(x.md.guid, b'{"vars":{}}'))
+        b = i.state_bytes()
+        payload = _envelope_payload(b)
+        if is_native_state(b):
+            return i.deserialize(wrap_like(b, x.md.guid, mutate_native(payload)))
         tree = json.loads(payload)
         mutate(tree)
-        return i.deserialize(wrap(x.md.guid, json.dumps(tree).encode()))
+        return i.deserialize(wrap_like(b, x.md.guid, json.dumps(tree).encode()))
     return action
+
+
+# the native payload (components/native/fmi2/fmu_layer.c): failed, have_model,
+# the number of variables, the block state's size, the mode (u32 each), the
+# Reals (f64 each), the Integers and Booleans (i32), the block's state bytes
+_NATIVE_HEAD = 20
 
 
 def _drop_a_variable(tree):
     tree["vars"].pop(next(iter(tree["vars"])))
 
 
+def _drop_a_native_variable(p: bytes) -> bytes:
+    nv = struct.unpack_from("<I", p, 8)[0]
+    return p[:8] + struct.pack("<I", nv - 1) + p[12:_NATIVE_HEAD] + p[_NATIVE_HEAD + 8:]
+
+
 def _retype_a_variable(tree):
     tree["vars"][next(iter(tree["vars"]))] = "a string"
 
 
+def _retype_the_native_failed_flag(p: bytes) -> bytes:
+    return struct.pack("<I", 7) + p[4:]  # a flag that is no boolean
+
+
 def _add_to_the_block_state(tree):
     tree["extra"]["injected"] = [1, 2, 3]
+
+
+def _add_to_the_native_block_state(p: bytes) -> bytes:
+    size = struct.unpack_from("<I", p, 12)[0]
+    return p[:12] + struct.pack("<I", size + 3) + p[16:] + b"\1\2\3"
 
 
 def _small_buffer(i, x):
@@ -267,10 +323,13 @@ CASES = [
     ("deserialize_raw_pickle", "step", lambda i, x: i.deserialize(crafted_pickle(x.marker_dir / "raw")), _STATE,
      _STEP_OK),
     ("deserialize_wrapped_pickle", "step",
-     lambda i, x: i.deserialize(wrap(x.md.guid, crafted_pickle(x.marker_dir / "wrapped"))), _STATE, _STEP_OK),
-    ("deserialize_missing_variable", "step", _edited(_drop_a_variable), _STATE, _STEP_OK),
-    ("deserialize_mistyped_variable", "step", _edited(_retype_a_variable), _STATE, _STEP_OK),
-    ("deserialize_other_block_state", "step", _edited(_add_to_the_block_state), _STATE, _STEP_OK),
+     lambda i, x: i.deserialize(wrap_like(i.state_bytes(), x.md.guid, crafted_pickle(x.marker_dir / "wrapped"))),
+     _STATE, _STEP_OK),
+    ("deserialize_missing_variable", "step", _edited(_drop_a_variable, _drop_a_native_variable), _STATE, _STEP_OK),
+    ("deserialize_mistyped_variable", "step", _edited(_retype_a_variable, _retype_the_native_failed_flag), _STATE,
+     _STEP_OK),
+    ("deserialize_other_block_state", "step", _edited(_add_to_the_block_state, _add_to_the_native_block_state),
+     _STATE, _STEP_OK),
     ("serialize_into_a_small_buffer", "step", _small_buffer, ("SerializeFMUstate", "buffer", "size"), _STEP_OK),
     ("set_fmu_state_null", "step", lambda i, x: i.dll.fmi2SetFMUstate(i.c, None), ("NULL", "null", "state"),
      _STEP_OK),

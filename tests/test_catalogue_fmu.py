@@ -20,10 +20,12 @@ from pathlib import Path
 import pytest
 from conftest import FMU_DIR, fmu_file
 from fmi_cases import CASE_NAMES, crafted_pickle
+from native_support import native_models
 
 from components.fmi.build import CATALOG
 
-MODELS = [f"{m}.fmu" for m in CATALOG] + ["native/FlexibleLinkPlant.fmu"]
+# every Python FMU and every native one: one set of rules (docs/fmi-rules.md)
+MODELS = [f"{m}.fmu" for m in CATALOG] + [f"native/{m}.fmu" for m in native_models()]
 RUNNER = Path(__file__).with_name("fmi_cases.py")
 
 

@@ -2,7 +2,10 @@
 every FMU in fmus/native/: FMI 2.0's call sequence, variability and
 causality rules, value references, NULL arguments, logging, and the FMU state
 format (round trip bit for bit; foreign, truncated or altered bytes refused
-with the instance unchanged).  docs/native.md lists the rules."""
+with the instance unchanged).  The rules and their semantics are the Python
+FMUs' (docs/fmi-rules.md): a broken rule is refused (fmi2Error, one line, the
+instance unchanged and usable), a block failure is sticky; the catalogue
+tests/test_catalogue_fmu.py holds both kinds of FMU to the same cases."""
 from __future__ import annotations
 
 import ctypes
@@ -12,6 +15,7 @@ import struct
 
 import numpy as np
 import pytest
+from fmi_cases import fnv1a64
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
@@ -169,11 +173,17 @@ def test_call_sequence(model, make):
     a.fmu.setupExperiment(startTime=0.0)
     a.fmu.enterInitializationMode()
     assert refused(a.fmu.doStep, 0.0, H) == 3
-    assert "fmi2DoStep before fmi2ExitInitializationMode" in a.text()
+    assert ("fmi2DoStep: not allowed in initialization mode; allowed only after fmi2ExitInitializationMode"
+            in a.text())
+    a.fmu.exitInitializationMode()  # a refusal: the instance goes on
+    a.step(0)
 
     b = make(model)  # the ExitInitializationMode without EnterInitializationMode
     assert refused(b.fmu.exitInitializationMode) == 3
-    assert "fmi2ExitInitializationMode is not allowed in instantiated mode" in b.text()
+    assert "fmi2ExitInitializationMode: not allowed in instantiated; allowed only in initialization mode" in b.text()
+    assert refused(b.fmu.terminate) == 3  # nothing to wind up yet
+    assert "fmi2Terminate: not allowed in instantiated" in b.text()
+    b.init()
 
     c = make(model)
     c.init()
@@ -198,9 +208,37 @@ def test_initialisation_calls_in_step_mode_are_refused(model, make, call):
     fn = {"fmi2EnterInitializationMode": a.fmu.enterInitializationMode,
           "fmi2ExitInitializationMode": a.fmu.exitInitializationMode,
           "fmi2SetupExperiment": lambda: a.fmu.setupExperiment(startTime=0.0)}[call]
+    before = a.outputs()
     assert refused(fn) == 3
-    assert f"{call} is not allowed in step mode" in a.text()
-    assert refused(a.fmu.doStep, 0.0, H) == 3  # latched until fmi2Reset
+    assert f"{call}: not allowed in step mode" in a.text()
+    assert a.outputs() == before
+    a.step(0)  # refused, not failed: stepping goes on
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_terminate_in_initialisation_mode_winds_down(model, make):
+    a = make(model)
+    a.fmu.setupExperiment(startTime=0.0)
+    a.fmu.enterInitializationMode()
+    a.fmu.terminate()
+    assert refused(a.fmu.terminate) == 3 and "fmi2Terminate: not allowed in terminated" in a.text()
+
+
+@pytest.mark.parametrize("model", MODELS)
+@pytest.mark.parametrize("args, culprit", [
+    ((False, 0.0, 0.0, True, -1.0), "stopTime = -1.0 is not a finite time at or after startTime = 0.0"),
+    ((True, 0.0, 0.0, False, 0.0), "tolerance = 0.0 is not positive and finite"),
+    ((False, 0.0, math.inf, False, 0.0), "startTime = inf is not finite"),
+])
+def test_setup_experiment_arguments(model, make, args, culprit):
+    a = make(model)
+    lib = a.fmu.dll
+    tol_defined, tol, start, stop_defined, stop = args
+    assert lib.fmi2SetupExperiment(a.c, tol_defined, ctypes.c_double(tol), ctypes.c_double(start), stop_defined,
+                                   ctypes.c_double(stop)) == 3
+    assert culprit in a.text()
+    a.init()  # refused, not failed
+    a.step(0)
 
 
 @pytest.mark.parametrize("model", MODELS)
@@ -210,12 +248,9 @@ def test_step_size_must_be_finite_and_positive(model, make, h):
     a.init()
     before = a.outputs()
     assert refused(a.fmu.doStep, 0.0, h) == 3
-    assert f"of size {h!r} s: the size must be finite and > 0" in a.text()
+    assert f"fmi2DoStep: communication step size h = {h!r}: it must be positive and finite" in a.text()
     assert a.outputs() == before
-    assert refused(a.fmu.doStep, 0.0, H) == 3  # the error latches
-    a.fmu.reset()
-    a.init()
-    a.step(0)
+    a.step(0)  # a refusal: the instance is unchanged and usable
 
 
 @pytest.mark.parametrize("model", MODELS)
@@ -223,7 +258,39 @@ def test_non_finite_time_is_refused(model, make):
     a = make(model)
     a.init()
     assert refused(a.fmu.doStep, math.nan, H) == 3
-    assert "the time finite" in a.text()
+    assert "currentCommunicationPoint = nan is not finite" in a.text()
+    a.step(0)
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_a_block_failure_is_sticky_until_reset_or_rollback(model, make):
+    """A non-finite input is a failure, not a refusal: FMI's error state."""
+    a = make(model)
+    u = a.first("input")
+    if u.type != "Real":
+        pytest.skip("no Real input")
+    a.init()
+    a.step(0)
+    saved = a.fmu.getFMUState()
+    out = a.outputs()
+    a.fmu.setReal([u.valueReference], [math.nan])
+    assert refused(a.fmu.doStep, H, H) == 3
+    assert f"input {u.name} = nan is not finite" in a.text()
+    n = len(a.log)
+    assert refused(a.fmu.doStep, H, H) == 3  # failed: refused without a new line
+    assert refused(a.fmu.setReal, [u.valueReference], [0.0]) == 3
+    assert refused(a.fmu.exitInitializationMode) == 3
+    assert len(a.log) == n
+    assert a.outputs() == out  # fmi2Get* still answers
+    a.fmu.setFMUState(saved)  # a rollback to before the failure clears it
+    a.step(1)
+    a.fmu.setReal([u.valueReference], [math.nan])
+    assert refused(a.fmu.doStep, 2 * H, H) == 3
+    a.fmu.terminate()  # winds a failed instance down
+    a.fmu.reset()  # and starts over
+    a.init()
+    a.step(0)
+    a.fmu.freeFMUState(saved)
 
 
 # -- variability and causality ------------------------------------------------------------------
@@ -236,9 +303,10 @@ def test_fixed_parameter_cannot_be_set_after_initialisation(model, make):
     a.set(p, start)  # allowed before initialisation
     a.init()
     assert refused(a.set, p, start) == 3
-    assert f"variable {p.name} is a fixed parameter" in a.text()
+    assert (f"{p.name} (value reference {p.valueReference}) is a fixed parameter: settable only before "
+            "fmi2ExitInitializationMode, not in step mode") in a.text()
     assert a.get(p) == start
-    assert refused(a.fmu.doStep, 0.0, H) == 3
+    a.step(0)
 
 
 @pytest.mark.parametrize("model", MODELS)
@@ -246,7 +314,7 @@ def test_output_cannot_be_set(model, make):
     a = make(model)
     y = a.first("output")
     assert refused(a.set, y, 1.0) == 3
-    assert f"variable {y.name} is an output" in a.text()
+    assert f"{y.name} (value reference {y.valueReference}) is an output" in a.text()
 
 
 @pytest.mark.parametrize("model", MODELS)
@@ -278,11 +346,30 @@ def test_unknown_value_reference(model, make):
     bad = len(a.md.modelVariables) + 7
     for call in (a.fmu.getReal, a.fmu.getInteger, a.fmu.getBoolean):
         assert refused(call, [bad]) == 3
-    assert f"value reference {bad} is not a Real variable" in a.text()
+    assert f"fmi2GetReal: no Real variable with value reference {bad}" in a.text()
     a.init()
-    a.step(0)  # a get with a bad reference does not latch
+    a.step(0)  # refusals, not failures
     assert refused(a.fmu.setReal, [bad], [0.0]) == 3
-    assert refused(a.fmu.doStep, H, H) == 3  # a set does, as in the Python FMUs
+    a.step(1)
+    y = a.first("output")
+    if y.type == "Real":
+        assert refused(a.fmu.getInteger, [y.valueReference]) == 3
+        assert f"no Integer variable with value reference {y.valueReference} ({y.name} is a Real)" in a.text()
+
+
+@pytest.mark.parametrize("model", MODELS)
+@pytest.mark.parametrize("name", [b"", b"  "])
+def test_blank_instance_name_is_refused(model, unzipped, name):
+    md = read_model_description(str(native_fmu(model)))
+    lib = ctypes.CDLL(f"{unzipped(model)}/binaries/linux64/{model}.so")
+    seen = []
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(lambda env, inst, st, cat, msg: seen.append(msg))
+    cb.allocateMemory = defaultCallbacks.allocateMemory
+    cb.freeMemory = defaultCallbacks.freeMemory
+    lib.fmi2Instantiate.restype = ctypes.c_void_p
+    assert lib.fmi2Instantiate(name, 1, md.guid.encode(), b"", ctypes.byref(cb), 0, 1) is None
+    assert len(seen) == 1 and b"instanceName is empty" in seen[0]
 
 
 @pytest.mark.parametrize("model", MODELS)
@@ -298,8 +385,10 @@ def test_null_arguments(model, make):
     assert lib.fmi2SetFMUstate(a.c, None) == 3
     assert lib.fmi2SerializedFMUstateSize(a.c, None, None) == 3
     assert lib.fmi2DeSerializeFMUstate(a.c, None, 0, None) == 3
+    assert lib.fmi2FreeFMUstate(a.c, None) == 3
     lib.fmi2FreeInstance(None)
     assert all(cat and msg for _, cat, msg in a.log)
+    assert len([1 for st, _, _ in a.log if st == 3]) == 7  # each refusal said why (the NULL instance on stderr)
 
 
 @pytest.mark.parametrize("model", MODELS)
@@ -348,10 +437,7 @@ def test_state_round_trip_is_bit_identical(model, make):
 def _reseal(blob: bytes) -> bytes:
     """Recompute the FNV-1a checksum after an edit, as a forger would."""
     body = blob[:-8]
-    h = 0xcbf29ce484222325
-    for byte in body:
-        h = ((h ^ byte) * 0x100000001b3) & 0xFFFFFFFFFFFFFFFF
-    return body + struct.pack("<Q", h)
+    return body + struct.pack("<Q", fnv1a64(body))
 
 
 def _bad_states(blob: bytes, model: str, unzipped) -> dict[str, bytes]:
@@ -371,9 +457,11 @@ def _bad_states(blob: bytes, model: str, unzipped) -> dict[str, bytes]:
         "checksum": flip(n - 1),
         "pickle": pickle.dumps({"vars": {}, "failed": False}),
         "zeros": bytes(n),
-        "resealed version": _reseal(blob[:8] + struct.pack("<I", 2) + blob[12:]),
+        "resealed version": _reseal(blob[:8] + struct.pack("<I", struct.unpack_from("<I", blob, 8)[0] + 1)
+                                    + blob[12:]),
         "resealed flags": _reseal(blob[:64] + struct.pack("<I", 5) + blob[68:]),
         "resealed variable count": _reseal(blob[:72] + struct.pack("<I", 999) + blob[76:]),
+        "resealed mode": _reseal(blob[:80] + struct.pack("<I", 3) + blob[84:]),
         "resealed guid": _reseal(blob[:17] + b"X" + blob[18:]),
     }
     for other in MODELS:
@@ -421,3 +509,51 @@ def test_a_state_object_of_another_fmu_is_refused(model, make):
         a.fmu.serializeFMUState(foreign)
     a.step(0)  # refused, not latched
     b.fmu.freeFMUState(foreign)
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_a_state_brings_back_the_mode(model, make):
+    """As in the Python FMUs: a state taken while stepping, restored after fmi2Terminate, steps again."""
+    a = make(model)
+    a.init()
+    a.step(0)
+    s = a.fmu.getFMUState()
+    a.step(1)
+    a.fmu.terminate()
+    assert refused(a.fmu.doStep, 2 * H, H) == 3
+    a.fmu.setFMUState(s)
+    a.step(1)
+    a.fmu.freeFMUState(s)
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_a_state_of_the_other_phase_is_refused(model, make):
+    """A state taken before initialisation does not fit an initialised instance, nor the other way round."""
+    a, b = make(model), make(model)
+    early = a.fmu.getFMUState()
+    b.init()
+    late = b.fmu.getFMUState()
+    out = b.outputs()
+    assert refused(b.fmu.setFMUState, early) == 3 and "a state saved before initialisation" in b.text()
+    assert refused(a.fmu.setFMUState, late) == 3 and "a state saved after initialisation" in a.text()
+    assert b.outputs() == out
+    b.step(0)
+    a.init()
+    a.fmu.freeFMUState(early)
+    b.fmu.freeFMUState(late)
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_serialisation_buffer_of_exactly_the_size(model, make):
+    a = make(model)
+    lib = a.fmu.dll
+    s = a.fmu.getFMUState()
+    n = ctypes.c_size_t()
+    assert lib.fmi2SerializedFMUstateSize(a.c, s, ctypes.byref(n)) == 0
+    for size in (n.value - 1, n.value + 1):
+        buf = (ctypes.c_char * (n.value + 1))()
+        assert lib.fmi2SerializeFMUstate(a.c, s, buf, size) == 3
+        assert f"a buffer of {size} bytes for a state of {n.value}" in a.text()
+    buf = (ctypes.c_char * n.value)()
+    assert lib.fmi2SerializeFMUstate(a.c, s, buf, n.value) == 0
+    a.fmu.freeFMUState(s)

@@ -3,7 +3,7 @@
  * (components/native/fmi2/) and one block's native facade
  * (components/native/<block>/fmu.c), in the spirit of the Modelica
  * Reference-FMUs: the layer owns the entry points, the instance life cycle,
- * the error latch, logging, the FMI call-sequence rules and the FMU state;
+ * the failed state, logging, the FMI call-sequence rules and the FMU state;
  * a block owns only its mathematics (model.c/model.h, no FMI) and a thin
  * facade that maps value references to the model (fmu.c, like fmu.py).
  *

@@ -2,10 +2,13 @@
  * The FMI 2.0 co-simulation entry points, written once for every native
  * block (block.h is the contract with a block's facade).
  *
- * The behaviour at the interface is the Python FMUs' as seen through our
- * loader: an error is logged and returned as fmi2Error, and the instance then
- * refuses to step (fmi2Error) until fmi2Reset, while fmi2Get*, fmi2Terminate
- * and fmi2FreeInstance keep working.  The host's logger never receives a NULL
+ * The behaviour at the interface is the Python FMUs' (docs/fmi-rules.md), in
+ * the same words: a call that breaks an FMI rule is *refused* (fmi2Error, one
+ * log line, the instance unchanged and usable); a block that cannot do what a
+ * valid call asked *fails* the instance (FMI's error state: fmi2DoStep,
+ * fmi2Set* and the mode changes return fmi2Error until fmi2Reset or a rollback
+ * with fmi2SetFMUstate, while fmi2Get*, fmi2Terminate, the FMU-state calls and
+ * fmi2FreeInstance keep working).  The host's logger never receives a NULL
  * string, and a '%' in a message reaches it doubled (hosts such as fmpy treat
  * the message as a format).
  */
@@ -24,21 +27,22 @@
 #include "repr.h"
 #include "state_format.h"
 
+/* FMI 2.0's co-simulation states, as bits so that a call names where it is allowed */
+enum { M_INSTANTIATED = 1, M_INIT = 2, M_STEP = 4, M_TERMINATED = 8 };
+
+/* everything an FMU state restores */
 typedef struct {
-    int failed;     /* the error latch */
+    int failed;     /* FMI's error state: a block failure, until fmi2Reset or a rollback */
     int have_model; /* block_setup succeeded since the last reset */
+    int mode;       /* M_* */
     double r[NV];
     int i[NV];
 } Vars;
-
-/* FMI 2.0's co-simulation states, as bits so that a call names where it is allowed */
-enum { M_INSTANTIATED = 1, M_INIT = 2, M_STEP = 4, M_TERMINATED = 8 };
 
 typedef struct {
     char *name;
     fmi2CallbackLogger logger;
     fmi2ComponentEnvironment env;
-    int mode;
     Vars v;
     void *model; /* BLOCK_MODEL_SIZE bytes, zeroed or set up by block_setup */
     double start_time, last_time;
@@ -87,25 +91,35 @@ static void log_message(Instance *in, fmi2Status st, const char *fmt, ...)
     }
 }
 
-/* "<Model> '<instance>' <where>: <why>", the Python facade's form */
-static fmi2Status report(Instance *in, fmi2Status st, const char *where, const char *why)
+/* "<Model> '<instance>' <where>: <why>", the Python facade's form (base._say) */
+static void say(Instance *in, fmi2Status st, const char *where, const char *why)
 {
-    if (st >= fmi2Error) in->v.failed = 1;
     log_message(in, st, "%s '%s' %s: %s", MODEL_IDENTIFIER, in->name ? in->name : "", where, why);
-    return st;
 }
 
-/* a refused FMU state or its bytes: logged, fmi2Error, the instance as it was (not latched) */
-static fmi2Status refuse_state(Instance *in, const char *call, const char *why)
+/* The call breaks a rule: fmi2Error for it, nothing changed (base._refuse). */
+static fmi2Status refuse(Instance *in, const char *where, const char *why)
 {
-    log_message(in, fmi2Error, "%s '%s' in %s: %s", MODEL_IDENTIFIER, in->name ? in->name : "", call, why);
+    say(in, fmi2Error, where, why);
+    return fmi2Error;
+}
+
+/* The block could not do what a valid call asked: the instance is failed (base._fail). */
+static fmi2Status fail(Instance *in, const char *where, const char *why)
+{
+    in->v.failed = 1;
+    say(in, fmi2Error, where, why);
     return fmi2Error;
 }
 
 static fmi2Status from_block(Instance *in, BlockStatus bs, const char *where, const char *why)
 {
     if (bs == BLOCK_OK) return fmi2OK;
-    return report(in, bs == BLOCK_WARNING ? fmi2Warning : fmi2Error, where, why[0] ? why : "failed");
+    if (bs == BLOCK_WARNING) {
+        say(in, fmi2Warning, where, why[0] ? why : "warning");
+        return fmi2Warning;
+    }
+    return fail(in, where, why[0] ? why : "failed");
 }
 
 static BlockValues values(Instance *in) { return (BlockValues){in->v.r, in->v.i}; }
@@ -126,37 +140,42 @@ static void defaults(Instance *in)
         else in->v.i[k] = (int)VAR_START[k];
     }
     in->start_time = in->last_time = 0.0;
-    in->mode = M_INSTANTIATED;
+    in->v.mode = M_INSTANTIATED;
 }
 
+/* the Python base's names of the modes (base.INSTANTIATED ...) */
 static const char *mode_name(int mode)
 {
     switch (mode) {
     case M_INSTANTIATED: return "instantiated";
-    case M_INIT: return "initialisation";
-    case M_STEP: return "step";
+    case M_INIT: return "initialization mode";
+    case M_STEP: return "step mode";
     default: return "terminated";
     }
 }
 
-/* The FMI 2.0 call sequence: fmi2Error and a log line (latching the error)
- * when `call` comes in a state not in `modes`.  A latched instance refuses
- * everything but fmi2Get*, the FMU state, fmi2Terminate, fmi2Reset and fmi2FreeInstance. */
-static int refused(Instance *in, const char *call, int modes)
+/* The FMI 2.0 call sequence: a call that comes in a mode not in `modes` is
+ * refused, with `allowed` saying where it belongs.  A failed instance refuses
+ * these calls without a line (it said why when it failed), as the Python FMUs'
+ * loader does. */
+static int out_of_sequence(Instance *in, const char *call, int modes, const char *allowed)
 {
     if (in->v.failed) return 1;
-    if (in->mode & modes) return 0;
-    char why[160];
-    snprintf(why, sizeof why, "%s is not allowed in %s mode (FMI 2.0 co-simulation call sequence)", call,
-             mode_name(in->mode));
-    report(in, fmi2Error, "in the call sequence", why);
+    if (in->v.mode & modes) return 0;
+    char why[200];
+    snprintf(why, sizeof why, "not allowed in %s; allowed %s", mode_name(in->v.mode), allowed);
+    refuse(in, call, why);
     return 1;
 }
 
 #define IN ((Instance *)c)
+/* a NULL instance: fmi2Error and a line on stderr (there is no logger to tell) */
 #define NEED_INSTANCE(c)                                                                                          \
     do {                                                                                                          \
-        if (!(c)) return fmi2Error;                                                                               \
+        if (!(c)) {                                                                                               \
+            fprintf(stderr, "%s: %s called with a NULL instance\n", MODEL_IDENTIFIER, __func__);                \
+            return fmi2Error;                                                                                     \
+        }                                                                                                         \
     } while (0)
 
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
@@ -169,13 +188,27 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     Instance probe = {.name = (char *)(instanceName ? instanceName : ""),
                       .logger = functions ? functions->logger : NULL,
                       .env = functions ? functions->componentEnvironment : NULL};
+    /* the loader's checks and words (loader.c, instantiate_refused), but for the
+     * resource location: a native block reads no resources */
+    if (!functions) {
+        log_message(&probe, fmi2Error, "%s '%s' fmi2Instantiate: no callback functions (NULL)", MODEL_IDENTIFIER,
+                    probe.name);
+        return NULL;
+    }
+    if (!instanceName || !instanceName[strspn(instanceName, " \t\r\n")]) {
+        log_message(&probe, fmi2Error, "%s '%s' fmi2Instantiate: instanceName is %s; FMI 2.0 wants a non-empty name",
+                    MODEL_IDENTIFIER, probe.name, instanceName ? "empty" : "NULL");
+        return NULL;
+    }
     if (fmuType != fmi2CoSimulation) {
-        log_message(&probe, fmi2Error, "%s '%s': only co-simulation is supported", MODEL_IDENTIFIER, probe.name);
+        log_message(&probe, fmi2Error,
+                    "%s '%s' fmi2Instantiate: fmuType %d: this FMU is co-simulation only (fmi2CoSimulation = %d)",
+                    MODEL_IDENTIFIER, probe.name, (int)fmuType, (int)fmi2CoSimulation);
         return NULL;
     }
     if (!fmuGUID || strcmp(fmuGUID, MODEL_GUID) != 0) {
-        log_message(&probe, fmi2Error, "%s '%s': GUID %s does not match this binary's %s", MODEL_IDENTIFIER,
-                    probe.name, fmuGUID ? fmuGUID : "(none)", MODEL_GUID);
+        log_message(&probe, fmi2Error, "%s '%s' fmi2Instantiate: GUID %s is not this FMU's GUID %s",
+                    MODEL_IDENTIFIER, probe.name, fmuGUID ? fmuGUID : "(NULL)", MODEL_GUID);
         return NULL;
     }
     Instance *in = calloc(1, sizeof *in);
@@ -216,12 +249,23 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol
                                fmi2Boolean stopDef, fmi2Real stop)
 {
     NEED_INSTANCE(c);
-    if (refused(IN, "fmi2SetupExperiment", M_INSTANTIATED)) return fmi2Error;
+    const char *call = "fmi2SetupExperiment";
+    if (out_of_sequence(IN, call, M_INSTANTIATED, "only before fmi2EnterInitializationMode")) return fmi2Error;
+    char why[200], a[64], b[64];
+    repr_double(start, a, sizeof a);
     if (!isfinite(start)) {
-        char why[96], rep[64];
-        repr_double(start, rep, sizeof rep);
-        snprintf(why, sizeof why, "start time %s is not finite", rep);
-        return report(IN, fmi2Error, "in fmi2SetupExperiment", why);
+        snprintf(why, sizeof why, "startTime = %s is not finite", a);
+        return refuse(IN, call, why);
+    }
+    if (stopDef && !(isfinite(stop) && stop >= start)) {
+        repr_double(stop, b, sizeof b);
+        snprintf(why, sizeof why, "stopTime = %s is not a finite time at or after startTime = %s", b, a);
+        return refuse(IN, call, why);
+    }
+    if (tolDef && !(isfinite(tol) && tol > 0.0)) {
+        repr_double(tol, b, sizeof b);
+        snprintf(why, sizeof why, "tolerance = %s is not positive and finite", b);
+        return refuse(IN, call, why);
     }
     IN->start_time = IN->last_time = start;
     return fmi2OK;
@@ -230,8 +274,9 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol
 fmi2Status fmi2EnterInitializationMode(fmi2Component c)
 {
     NEED_INSTANCE(c);
-    if (refused(IN, "fmi2EnterInitializationMode", M_INSTANTIATED)) return fmi2Error;
-    IN->mode = M_INIT;
+    if (out_of_sequence(IN, "fmi2EnterInitializationMode", M_INSTANTIATED, "once, after fmi2Instantiate"))
+        return fmi2Error;
+    IN->v.mode = M_INIT;
     return fmi2OK;
 }
 
@@ -239,7 +284,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
     NEED_INSTANCE(c);
     Instance *in = IN;
-    if (refused(in, "fmi2ExitInitializationMode", M_INIT)) return fmi2Error;
+    if (out_of_sequence(in, "fmi2ExitInitializationMode", M_INIT, "only in initialization mode")) return fmi2Error;
     char why[512] = "";
     drop_model(in);
     BlockStatus bs = block_setup(in->model, values(in), in->start_time, why, sizeof why);
@@ -248,16 +293,19 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
         return from_block(in, bs, "at fmi2ExitInitializationMode", why);
     }
     in->v.have_model = 1;
-    in->mode = M_STEP;
+    in->v.mode = M_STEP;
     return from_block(in, bs, "at fmi2ExitInitializationMode", why);
 }
 
 fmi2Status fmi2Terminate(fmi2Component c)
 {
     NEED_INSTANCE(c);
-    /* allowed after stepping and, to wind up, after an error */
-    if (!IN->v.failed && refused(IN, "fmi2Terminate", M_STEP)) return fmi2Error;
-    IN->mode = M_TERMINATED;
+    /* allowed in initialization mode too and, to wind up, after a failure
+     * (FMI 2.0 asks for step mode only): a host can always end the same way */
+    if (!IN->v.failed &&
+        out_of_sequence(IN, "fmi2Terminate", M_INIT | M_STEP, "after fmi2EnterInitializationMode"))
+        return fmi2Error;
+    IN->v.mode = M_TERMINATED;
     return fmi2OK;
 }
 
@@ -272,24 +320,24 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
 {
     NEED_INSTANCE(c);
     Instance *in = IN;
-    if (in->v.failed) return fmi2Error;
-    if (!in->v.have_model && in->mode != M_TERMINATED)
-        return report(in, fmi2Error, "in the call sequence", "fmi2DoStep before fmi2ExitInitializationMode");
-    if (refused(in, "fmi2DoStep", M_STEP)) return fmi2Error;
-    char where[64], why[512] = "", rep[64], rep2[64];
-    if (!isfinite(t) || !(h > 0) || !isfinite(h)) {
+    if (out_of_sequence(in, "fmi2DoStep", M_STEP, "only after fmi2ExitInitializationMode")) return fmi2Error;
+    char where[64], why[512] = "", rep[64];
+    if (!(h > 0) || !isfinite(h)) {
+        repr_double(h, rep, sizeof rep);
+        snprintf(why, sizeof why, "communication step size h = %s: it must be positive and finite", rep);
+        return refuse(in, "fmi2DoStep", why);
+    }
+    if (!isfinite(t)) {
         repr_double(t, rep, sizeof rep);
-        repr_double(h, rep2, sizeof rep2);
-        snprintf(why, sizeof why, "communication step from t = %s s of size %s s: the size must be finite and > 0%s",
-                 rep, rep2, isfinite(t) ? "" : ", the time finite");
-        return report(in, fmi2Error, "in fmi2DoStep", why);
+        snprintf(why, sizeof why, "currentCommunicationPoint = %s is not finite", rep);
+        return refuse(in, "fmi2DoStep", why);
     }
     snprintf(where, sizeof where, "at t = %.6g s", t + h);
     for (int k = 0; k < NV; k++)
         if (VAR_CAUS[k] == 'i' && VAR_TYPE[k] == 'R' && !isfinite(in->v.r[k])) {
             repr_double(in->v.r[k], rep, sizeof rep);
             snprintf(why, sizeof why, "input %s = %s is not finite", VAR_NAME[k], rep);
-            return report(in, fmi2Error, where, why);
+            return fail(in, where, why);
         }
     BlockStatus bs = block_step(in->model, values(in), t, h, why, sizeof why);
     if (bs != BLOCK_ERROR) in->last_time = t + h;
@@ -299,39 +347,49 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
 fmi2Status fmi2CancelStep(fmi2Component c) { return fmi2Error; }
 
 /* ---- variables by value reference ---- */
-static int bad_vr(Instance *in, fmi2ValueReference vr, char type, const char *call);
+static const char *type_name(char type)
+{
+    return type == 'R' ? "Real" : type == 'I' ? "Integer" : type == 'B' ? "Boolean" : "String";
+}
 
-/* FMI 2.0's rules on what may be set when: never an output, a calculated
- * parameter, a local or a constant; a fixed parameter only before
- * fmi2ExitInitializationMode; in step mode only inputs and tunable
- * parameters; nothing after fmi2Terminate.  fmi2Error (latched) otherwise. */
+/* "no Integer variable with value reference 8 (y_r is a Real)": base._unknown */
+static int bad_vr(Instance *in, fmi2ValueReference vr, char type, const char *call)
+{
+    if (vr < NV && VAR_TYPE[vr] == type) return 0;
+    char why[256];
+    int n = snprintf(why, sizeof why, "no %s variable with value reference %u", type_name(type), (unsigned)vr);
+    if (vr < NV && n > 0 && (size_t)n < sizeof why)
+        snprintf(why + n, sizeof why - (size_t)n, " (%s is %s %s)", VAR_NAME[vr], VAR_TYPE[vr] == 'I' ? "an" : "a",
+                 type_name(VAR_TYPE[vr]));
+    refuse(in, call, why);
+    return 1;
+}
+
+/* FMI 2.0's rules on what may be set when (base._refuse_set): never an output,
+ * a calculated parameter, a local or a constant; a fixed parameter only before
+ * fmi2ExitInitializationMode; in step mode only inputs and tunable parameters;
+ * nothing after fmi2Terminate.  A refusal, not a failure. */
 static int not_settable(Instance *in, fmi2ValueReference vr, char type, const char *call)
 {
     if (bad_vr(in, vr, type, call)) return 1;
     char c = VAR_CAUS[vr], v = VAR_VARI[vr];
     const char *why = NULL;
-    if (c == 'o' || c == 'c' || c == 'l' || c == 'x' || v == 'n')
-        why = c == 'o' ? "is an output" : c == 'c' ? "is a calculated parameter" : v == 'n' ? "is a constant"
-                                                                                    : "is not an input or a parameter";
-    else if (in->mode == M_TERMINATED)
+    if (c == 'o')
+        why = "is an output: the FMU computes it, a host cannot set it";
+    else if (c == 'c')
+        why = "is a calculated parameter: the FMU computes it, a host cannot set it";
+    else if (v == 'n')
+        why = "is a constant";
+    else if (c != 'p' && c != 'i')
+        why = "is not an input or a parameter";
+    else if (in->v.mode == M_TERMINATED)
         why = "cannot be set after fmi2Terminate";
-    else if (in->mode == M_STEP && c == 'p' && v != 't')
-        why = "is a fixed parameter: it cannot be set after fmi2ExitInitializationMode (fmi2Reset, then set it)";
+    else if (in->v.mode == M_STEP && c == 'p' && v != 't')
+        why = "is a fixed parameter: settable only before fmi2ExitInitializationMode, not in step mode";
     if (!why) return 0;
-    char where[64], msg[256];
-    snprintf(where, sizeof where, "in %s", call);
-    snprintf(msg, sizeof msg, "variable %s %s", VAR_NAME[vr], why);
-    report(in, fmi2Error, where, msg);
-    return 1;
-}
-
-static int bad_vr(Instance *in, fmi2ValueReference vr, char type, const char *call)
-{
-    if (vr < NV && VAR_TYPE[vr] == type) return 0;
-    char why[128];
-    snprintf(why, sizeof why, "value reference %u is not a%s variable", (unsigned)vr,
-             type == 'R' ? " Real" : type == 'I' ? "n Integer" : type == 'B' ? " Boolean" : " String");
-    log_message(in, fmi2Error, "%s '%s' in %s: %s", MODEL_IDENTIFIER, in->name, call, why);
+    char msg[256];
+    snprintf(msg, sizeof msg, "%s (value reference %u) %s", VAR_NAME[vr], (unsigned)vr, why);
+    refuse(in, call, msg);
     return 1;
 }
 
@@ -340,23 +398,23 @@ static int bad_vr(Instance *in, fmi2ValueReference vr, char type, const char *ca
     do {                                                                                                          \
         NEED_INSTANCE(c);                                                                                         \
         if ((n) > 0 && (!(vr) || !(v))) {                                                                         \
-            log_message(IN, fmi2Error, "%s '%s' in %s: NULL array for %lu values", MODEL_IDENTIFIER, IN->name,   \
-                        call, (unsigned long)(n));                                                                \
-            return fmi2Error;                                                                                     \
+            char why_[96];                                                                                        \
+            snprintf(why_, sizeof why_, "%lu values but a NULL array", (unsigned long)(n));                      \
+            return refuse(IN, call, why_);                                                                        \
         }                                                                                                         \
     } while (0)
 
 /* fmi2Get<Type>/fmi2Set<Type>: one body each, over the store the type lives
- * in (Reals in r, Integers and Booleans in i); a bad value reference in a set
- * latches the error, as in the Python FMUs. */
+ * in (Reals in r, Integers and Booleans in i).  Both are all or nothing: a
+ * refused reference and no value is read or written.  A failed instance
+ * answers gets but refuses sets, without a line. */
 #define GETTER(Name, T, code, store, convert)                                                                     \
     fmi2Status fmi2Get##Name(fmi2Component c, const fmi2ValueReference vr[], size_t n, T v[])                     \
     {                                                                                                             \
         NEED_ARRAYS(c, vr, v, n, "fmi2Get" #Name);                                                                \
-        for (size_t k = 0; k < n; k++) {                                                                          \
+        for (size_t k = 0; k < n; k++)                                                                            \
             if (bad_vr(IN, vr[k], code, "fmi2Get" #Name)) return fmi2Error;                                       \
-            v[k] = convert(IN->v.store[vr[k]]);                                                                   \
-        }                                                                                                         \
+        for (size_t k = 0; k < n; k++) v[k] = convert(IN->v.store[vr[k]]);                                       \
         return fmi2OK;                                                                                            \
     }
 #define SETTER(Name, T, code, store, convert)                                                                     \
@@ -364,11 +422,8 @@ static int bad_vr(Instance *in, fmi2ValueReference vr, char type, const char *ca
     {                                                                                                             \
         NEED_ARRAYS(c, vr, v, n, "fmi2Set" #Name);                                                                \
         if (IN->v.failed) return fmi2Error;                                                                       \
-        for (size_t k = 0; k < n; k++) /* all or nothing */                                                       \
-            if (not_settable(IN, vr[k], code, "fmi2Set" #Name)) {                                                 \
-                IN->v.failed = 1;                                                                                 \
-                return fmi2Error;                                                                                 \
-            }                                                                                                     \
+        for (size_t k = 0; k < n; k++)                                                                            \
+            if (not_settable(IN, vr[k], code, "fmi2Set" #Name)) return fmi2Error;                                \
         for (size_t k = 0; k < n; k++) IN->v.store[vr[k]] = convert(v[k]);                                       \
         return fmi2OK;                                                                                            \
     }
@@ -396,22 +451,22 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
     NEED_ARRAYS(c, vr, v, n, "fmi2SetString");
     if (IN->v.failed) return fmi2Error;
     for (size_t k = 0; k < n; k++)
-        if (bad_vr(IN, vr[k], 'S', "fmi2SetString")) {
-            IN->v.failed = 1;
-            return fmi2Error;
-        }
+        if (bad_vr(IN, vr[k], 'S', "fmi2SetString")) return fmi2Error;
     return fmi2OK;
 }
 
-/* ---- FMU state: the variables, the error latch and the block's state bytes ---- */
+/* ---- FMU state: the variables, the mode, the failed flag and the block's state bytes ---- */
+static int foreign(const void *state) { return ((const Snapshot *)state)->tag != &SNAPSHOT_TAG; }
+
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state)
 {
     NEED_INSTANCE(c);
-    if (!state) return fmi2Error;
+    if (!state) return refuse(IN, "fmi2GetFMUstate", "the FMU state is NULL");
+    if (*state && foreign(*state)) return refuse(IN, "fmi2GetFMUstate", "not an FMU state of this FMU");
     size_t size = 0;
     const void *bytes = block_state(IN->model, &size);
     Snapshot *s = realloc(*state, sizeof *s + size); /* FMI: a given state is reused */
-    if (!s) return report(IN, fmi2Error, "in fmi2GetFMUstate", "out of memory");
+    if (!s) return refuse(IN, "fmi2GetFMUstate", "out of memory");
     s->tag = &SNAPSHOT_TAG;
     s->v = IN->v;
     s->state_size = size;
@@ -420,43 +475,50 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state)
     return fmi2OK;
 }
 
+/* A rollback: values, mode and failed flag as they were (a failure after the
+ * state was taken is undone).  What block_setup derived from the parameters
+ * stays, as in the Python FMUs: a state brings back values and stepping
+ * state, not a rebuild; so a state taken before initialisation does not fit
+ * an initialised instance, nor the other way round (base._layout_mismatch). */
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state)
 {
     NEED_INSTANCE(c);
-    if (!state) return refuse_state(IN, "fmi2SetFMUstate", "NULL state");
+    const char *call = "fmi2SetFMUstate";
+    if (!state) return refuse(IN, call, "the FMU state is NULL");
     const Snapshot *s = state;
-    if (s->tag != &SNAPSHOT_TAG) return refuse_state(IN, "fmi2SetFMUstate", "not an FMU state of this FMU");
+    if (foreign(s)) return refuse(IN, call, "not an FMU state of this FMU");
     size_t size = 0;
     void *bytes = block_state(IN->model, &size);
-    if (s->state_size != size) return refuse_state(IN, "fmi2SetFMUstate", "state of another model");
-    int had_model = IN->v.have_model;
+    if (s->state_size != size) return refuse(IN, call, "state of another model");
+    if (s->v.have_model != IN->v.have_model)
+        return refuse(IN, call, s->v.have_model ? "a state saved after initialisation, this instance is not initialised"
+                                                : "a state saved before initialisation, this instance is initialised");
     IN->v = s->v;
-    /* what block_setup derived from the parameters stays: like the Python
-     * FMUs, a restored state brings back values and stepping state, not a rebuild */
-    IN->v.have_model = had_model && s->v.have_model;
     if (IN->v.have_model) memcpy(bytes, s->state, size);
     return fmi2OK;
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state)
 {
-    if (state) {
-        free(*state);
-        *state = NULL;
-    }
+    NEED_INSTANCE(c);
+    if (!state) return refuse(IN, "fmi2FreeFMUstate", "the FMU state is NULL");
+    if (*state && foreign(*state)) return refuse(IN, "fmi2FreeFMUstate", "not an FMU state of this FMU");
+    free(*state);
+    *state = NULL;
     return fmi2OK;
 }
 
-/* payload: failed, have_model, NV, state size (u32 each), the Reals (f64),
- * the Integers and Booleans (i32), the block's state bytes */
-static size_t payload_size(size_t state_size) { return 16 + 12 * (size_t)NV + state_size; }
+/* payload: failed, have_model, NV, state size, mode (u32 each), the Reals
+ * (f64), the Integers and Booleans (i32), the block's state bytes */
+#define PAYLOAD_HEAD 20u
+static size_t payload_size(size_t state_size) { return PAYLOAD_HEAD + 12 * (size_t)NV + state_size; }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size)
 {
     NEED_INSTANCE(c);
-    if (!state || !size) return refuse_state(IN, "fmi2SerializedFMUstateSize", "NULL argument");
-    if (((const Snapshot *)state)->tag != &SNAPSHOT_TAG)
-        return refuse_state(IN, "fmi2SerializedFMUstateSize", "not an FMU state of this FMU");
+    const char *call = "fmi2SerializedFMUstateSize";
+    if (!state || !size) return refuse(IN, call, state ? "the size pointer is NULL" : "the FMU state is NULL");
+    if (foreign(state)) return refuse(IN, call, "not an FMU state of this FMU");
     *size = sf_size(payload_size(((const Snapshot *)state)->state_size));
     return fmi2OK;
 }
@@ -464,18 +526,26 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size)
 {
     NEED_INSTANCE(c);
-    if (!state || !bytes) return refuse_state(IN, "fmi2SerializeFMUstate", "NULL argument");
+    const char *call = "fmi2SerializeFMUstate";
+    if (!state || !bytes) return refuse(IN, call, state ? "the buffer is NULL" : "the FMU state is NULL");
     const Snapshot *s = state;
-    if (s->tag != &SNAPSHOT_TAG) return refuse_state(IN, "fmi2SerializeFMUstate", "not an FMU state of this FMU");
+    if (foreign(s)) return refuse(IN, call, "not an FMU state of this FMU");
     size_t n = payload_size(s->state_size);
-    if (size < sf_size(n))
-        return refuse_state(IN, "fmi2SerializeFMUstate", "buffer smaller than fmi2SerializedFMUstateSize");
+    if (size != sf_size(n)) {
+        /* exactly the size, as the Python FMUs' loader wants it: a host that
+         * passes another size has not asked fmi2SerializedFMUstateSize */
+        char why[160];
+        snprintf(why, sizeof why, "a buffer of %lu bytes for a state of %lu (fmi2SerializedFMUstateSize)",
+                 (unsigned long)size, (unsigned long)sf_size(n));
+        return refuse(IN, call, why);
+    }
     unsigned char *p = (unsigned char *)bytes + SF_HEADER;
     sf_put_u32(p, (uint32_t)s->v.failed);
     sf_put_u32(p + 4, (uint32_t)s->v.have_model);
     sf_put_u32(p + 8, (uint32_t)NV);
     sf_put_u32(p + 12, (uint32_t)s->state_size);
-    p += 16;
+    sf_put_u32(p + 16, (uint32_t)s->v.mode);
+    p += PAYLOAD_HEAD;
     for (int k = 0; k < NV; k++, p += 8) sf_put_f64(p, s->v.r[k]);
     for (int k = 0; k < NV; k++, p += 4) sf_put_u32(p, (uint32_t)s->v.i[k]);
     memcpy(p, s->state, s->state_size);
@@ -486,22 +556,33 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte b
 /* the payload of a sealed state into s; -1 with why[] if it is not this block's */
 static int unpack(const unsigned char *p, size_t n, Snapshot *s, char *why, size_t why_len)
 {
-    if (n < 16 || sf_get_u32(p + 8) != (uint32_t)NV || sf_get_u32(p + 12) != (uint32_t)s->state_size ||
+    if (n < PAYLOAD_HEAD || sf_get_u32(p + 8) != (uint32_t)NV || sf_get_u32(p + 12) != (uint32_t)s->state_size ||
         n != payload_size(s->state_size)) {
         snprintf(why, why_len, "state payload of %lu bytes does not fit this model (%lu expected)",
                  (unsigned long)n, (unsigned long)payload_size(s->state_size));
         return -1;
     }
-    uint32_t failed = sf_get_u32(p), have_model = sf_get_u32(p + 4);
+    uint32_t failed = sf_get_u32(p), have_model = sf_get_u32(p + 4), mode = sf_get_u32(p + 16);
     if (failed > 1 || have_model > 1) {
         snprintf(why, why_len, "state flags %u, %u are not 0 or 1", (unsigned)failed, (unsigned)have_model);
         return -1;
     }
+    if (mode != M_INSTANTIATED && mode != M_INIT && mode != M_STEP && mode != M_TERMINATED) {
+        snprintf(why, why_len, "state mode %u is not an FMI 2.0 co-simulation mode", (unsigned)mode);
+        return -1;
+    }
     s->v.failed = (int)failed;
     s->v.have_model = (int)have_model;
-    p += 16;
+    s->v.mode = (int)mode;
+    p += PAYLOAD_HEAD;
     for (int k = 0; k < NV; k++, p += 8) s->v.r[k] = sf_get_f64(p);
-    for (int k = 0; k < NV; k++, p += 4) s->v.i[k] = (int)(int32_t)sf_get_u32(p);
+    for (int k = 0; k < NV; k++, p += 4) {
+        s->v.i[k] = (int)(int32_t)sf_get_u32(p);
+        if (VAR_TYPE[k] == 'B' && (uint32_t)s->v.i[k] > 1) {
+            snprintf(why, why_len, "variable %s = %d is not a Boolean", VAR_NAME[k], s->v.i[k]);
+            return -1;
+        }
+    }
     memcpy(s->state, p, s->state_size);
     return 0;
 }
@@ -509,21 +590,26 @@ static int unpack(const unsigned char *p, size_t n, Snapshot *s, char *why, size
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *state)
 {
     NEED_INSTANCE(c);
-    if (!bytes || !state) return refuse_state(IN, "fmi2DeSerializeFMUstate", "NULL argument");
+    const char *call = "fmi2DeSerializeFMUstate";
+    if (!state) return refuse(IN, call, "the FMU state is NULL");
+    if (!bytes && size > 0) return refuse(IN, call, "the bytes are NULL");
+    if (*state && foreign(*state)) return refuse(IN, call, "not an FMU state of this FMU");
     size_t state_size = 0;
     block_state(IN->model, &state_size);
     Snapshot *s = calloc(1, sizeof *s + state_size);
-    if (!s) return refuse_state(IN, "fmi2DeSerializeFMUstate", "out of memory");
+    if (!s) return refuse(IN, call, "out of memory");
     s->tag = &SNAPSHOT_TAG;
     s->state_size = state_size;
     char why[256] = "";
     const unsigned char *payload;
     size_t n;
-    if (sf_open((const unsigned char *)bytes, size, MODEL_GUID, &payload, &n, why, sizeof why) != 0 ||
+    if (sf_open(bytes ? (const unsigned char *)bytes : (const unsigned char *)"", size, MODEL_GUID, &payload, &n,
+                why, sizeof why) != 0 ||
         unpack(payload, n, s, why, sizeof why) != 0) {
         free(s);
-        /* refused bytes are no fault of the instance: it stays as it was, not latched */
-        return refuse_state(IN, "fmi2DeSerializeFMUstate", why);
+        char msg[320];
+        snprintf(msg, sizeof msg, "%lu bytes refused: %s", (unsigned long)size, why);
+        return refuse(IN, call, msg);
     }
     free(*state); /* FMI: a given state is replaced */
     *state = s;

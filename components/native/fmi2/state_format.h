@@ -20,7 +20,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#define SF_VERSION 1u
+#define SF_VERSION 2u /* 2: the payload holds the mode */
 #define SF_HEADER 64u
 #define SF_GUID_LEN 40u
 
