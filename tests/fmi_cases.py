@@ -261,6 +261,21 @@ def _small_buffer(i, x):
     return s
 
 
+def _state_of_the_other_phase(i, x):
+    """A state taken before initialisation, by another instance, put into one that steps."""
+    j = Instance(i.fmu, i.md, i.uri, i.log)
+    if not j.instantiate(name=b"other"):
+        raise RuntimeError("a valid fmi2Instantiate failed")
+    try:
+        st = c_void_p()
+        j.ok(j.dll.fmi2GetFMUstate(j.c, byref(st)), "get state")
+        s = i.dll.fmi2SetFMUstate(i.c, st)
+        j.dll.fmi2FreeFMUstate(j.c, byref(st))
+        return s
+    finally:
+        j.free()
+
+
 _BAD_H = ("h =", "step size", "communicationStepSize", "stepSize")
 _STATE = ("DeSerializeFMUstate", "SetFMUstate", "serialized", "serialised", "state")
 _VR = (str(UNKNOWN_VR),)
@@ -333,6 +348,7 @@ CASES = [
     ("serialize_into_a_small_buffer", "step", _small_buffer, ("SerializeFMUstate", "buffer", "size"), _STEP_OK),
     ("set_fmu_state_null", "step", lambda i, x: i.dll.fmi2SetFMUstate(i.c, None), ("NULL", "null", "state"),
      _STEP_OK),
+    ("set_fmu_state_of_the_other_phase", "step", _state_of_the_other_phase, ("before initialisation",), _STEP_OK),
 ]
 CASE_NAMES = [c[0] for c in CASES]
 

@@ -109,7 +109,7 @@ INSTANTIATED, INITIALIZATION, STEP, TERMINATED = ("instantiated", "initializatio
 _SETTABLE = {INSTANTIATED: ("parameter", "input"), INITIALIZATION: ("parameter", "input"),
              STEP: ("input",), TERMINATED: ()}
 _TYPE_NAME = {Real: "Real", Integer: "Integer", Boolean: "Boolean", String: "String"}
-_STATE_KEYS = {"guid", "mode", "vars", "failed", "extra"}
+_STATE_KEYS = {"guid", "mode", "vars", "failed", "initialised", "extra"}
 
 
 class SlfmSlave(Fmi2Slave):
@@ -392,7 +392,8 @@ class SlfmSlave(Fmi2Slave):
     def _snapshot(self) -> dict:
         values = {v.name: getattr(self, v.name) for v in self.variables}
         return copy.deepcopy({"guid": self.fmu_guid, "mode": self._fmi_mode, "vars": values,
-                              "failed": self.failed, "extra": self.get_state()})
+                              "failed": self.failed, "initialised": self.model is not None,
+                              "extra": self.get_state()})
 
     def _get_fmu_state(self):
         try:
@@ -436,8 +437,15 @@ class SlfmSlave(Fmi2Slave):
             return "not a state of this FMU (wrong structure)"
         if state["guid"] != self.fmu_guid:
             return f"a state of another FMU (GUID {state['guid']!r}, this FMU is {self.fmu_guid!r})"
-        if state["mode"] not in _SETTABLE or not isinstance(state["failed"], bool):
-            return f"mode {state['mode']!r} or failed {state['failed']!r} is not valid"
+        if state["mode"] not in _SETTABLE or not isinstance(state["failed"], bool) \
+                or not isinstance(state["initialised"], bool):
+            return (f"mode {state['mode']!r}, failed {state['failed']!r} or initialised {state['initialised']!r} "
+                    "is not valid")
+        # what setup() built from the parameters is not in a state (a block without
+        # stepping state could otherwise take a state of the other phase and fail later)
+        if state["initialised"] != (self.model is not None):
+            return ("a state saved after initialisation, this instance is not initialised" if state["initialised"]
+                    else "a state saved before initialisation, this instance is initialised")
         values = state["vars"]
         if not isinstance(values, dict):
             return "its variables are not a table of names"
