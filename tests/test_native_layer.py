@@ -392,6 +392,24 @@ def test_null_arguments(model, make):
 
 
 @pytest.mark.parametrize("model", MODELS)
+def test_functions_the_fmu_does_not_provide_are_refused_with_a_line(model, make):
+    a = make(model)
+    a.init()
+    lib = a.fmu.dll
+    vr, order, val = (ctypes.c_uint * 1)(0), (ctypes.c_int * 1)(1), (ctypes.c_double * 1)(0.0)
+    calls = {"fmi2CancelStep": lambda: lib.fmi2CancelStep(a.c),
+             "fmi2SetRealInputDerivatives": lambda: lib.fmi2SetRealInputDerivatives(a.c, vr, 1, order, val),
+             "fmi2GetRealOutputDerivatives": lambda: lib.fmi2GetRealOutputDerivatives(a.c, vr, 1, order, val),
+             "fmi2GetDirectionalDerivative": lambda: lib.fmi2GetDirectionalDerivative(a.c, vr, 1, vr, 1, val, val)}
+    for name, call in calls.items():
+        a.log.clear()
+        assert call() == 3, name
+        ((st, _, msg),) = a.log
+        assert st == 3 and f"{name}: not supported".encode() in msg
+    a.step(0)  # refusals
+
+
+@pytest.mark.parametrize("model", MODELS)
 def test_log_lines_are_never_null_and_percent_is_doubled(model, make):
     a = make(model, name="odd%s%d")
     with pytest.raises(FMICallException):

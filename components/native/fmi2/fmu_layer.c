@@ -344,7 +344,12 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
     return from_block(in, bs, where, why);
 }
 
-fmi2Status fmi2CancelStep(fmi2Component c) { return fmi2Error; }
+/* fmi2DoStep never returns fmi2Pending: there is no step to cancel */
+fmi2Status fmi2CancelStep(fmi2Component c)
+{
+    NEED_INSTANCE(c);
+    return refuse(IN, "fmi2CancelStep", "not supported: this FMU steps synchronously");
+}
 
 /* ---- variables by value reference ---- */
 static const char *type_name(char type)
@@ -616,22 +621,30 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size
     return fmi2OK;
 }
 
-/* ---- not provided (the modelDescription does not claim them) ---- */
+/* ---- not provided (the modelDescription does not claim them): refused, as pythonfmu does ---- */
+static fmi2Status not_supported(fmi2Component c, const char *call)
+{
+    if (!c) {
+        fprintf(stderr, "%s: %s called with a NULL instance\n", MODEL_IDENTIFIER, call);
+        return fmi2Error;
+    }
+    return refuse(IN, call, "not supported by this FMU (its modelDescription does not claim it)");
+}
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu,
                                         const fmi2ValueReference z[], size_t nz, const fmi2Real dv[],
                                         fmi2Real dz[])
 {
-    return fmi2Error;
+    return not_supported(c, "fmi2GetDirectionalDerivative");
 }
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                                        const fmi2Integer order[], const fmi2Real v[])
 {
-    return fmi2Error;
+    return not_supported(c, "fmi2SetRealInputDerivatives");
 }
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                                         const fmi2Integer order[], fmi2Real v[])
 {
-    return fmi2Error;
+    return not_supported(c, "fmi2GetRealOutputDerivatives");
 }
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind k, fmi2Status *v) { return fmi2Discard; }
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v)
