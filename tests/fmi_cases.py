@@ -276,6 +276,26 @@ def _state_of_the_other_phase(i, x):
         j.free()
 
 
+def _nan_parameter_at_exit_init(i, x):
+    i.ok(i.set("Real", x.par_vr, math.nan), "set a parameter in initialization mode")
+    return i.dll.fmi2ExitInitializationMode(i.c)
+
+
+def _failed_as_documented(inst: Instance) -> bool:
+    """FMI's error state (docs/fmi-rules.md): fmi2DoStep and the mode changes refused
+    without a further line, fmi2Get* answered, fmi2Terminate and fmi2Reset accepted,
+    and after the reset a valid run again."""
+    n = len(inst.log)
+    refused = inst.step() == 3 and inst.dll.fmi2EnterInitializationMode(inst.c) == 3
+    silent = not [m for s, m in inst.log[n:] if s >= 3]
+    readable = inst.reals() is not None
+    wound_down = inst.dll.fmi2Terminate(inst.c) <= 1 and inst.dll.fmi2Reset(inst.c) <= 1
+    again = (inst.dll.fmi2SetupExperiment(inst.c, 0, 0.0, 0.0, 0, 0.0) <= 1
+             and inst.dll.fmi2EnterInitializationMode(inst.c) <= 1
+             and inst.dll.fmi2ExitInitializationMode(inst.c) <= 1 and inst.step() <= 1)
+    return refused and silent and readable and wound_down and again
+
+
 _BAD_H = ("h =", "step size", "communicationStepSize", "stepSize")
 _STATE = ("DeSerializeFMUstate", "SetFMUstate", "serialized", "serialised", "state")
 _VR = (str(UNKNOWN_VR),)
@@ -283,7 +303,8 @@ _STEP_OK = "step"
 
 # (name, mode, action(inst, ctx) -> status, culprit: words of which one must be in a
 # logged line (or ctx -> words), after: the valid call that must then succeed, None
-# when the instance need not be usable)
+# when the instance need not be usable, "failed" for a failure, not a refusal: the
+# instance must then be in FMI's error state, _failed_as_documented)
 CASES = [
     # fmi2Instantiate: NULL and a log line
     ("instantiate_wrong_guid", None, lambda i, x: i.instantiate(guid=WRONG_GUID), ("00000000-1111",),
@@ -349,8 +370,12 @@ CASES = [
     ("set_fmu_state_null", "step", lambda i, x: i.dll.fmi2SetFMUstate(i.c, None), ("NULL", "null", "state"),
      _STEP_OK),
     ("set_fmu_state_of_the_other_phase", "step", _state_of_the_other_phase, ("before initialisation",), _STEP_OK),
+    # a failure: the block cannot do what a valid call asked
+    ("exit_init_with_a_nan_parameter", "init", _nan_parameter_at_exit_init, lambda x: (f"{x.par} = nan",),
+     "failed"),
 ]
 CASE_NAMES = [c[0] for c in CASES]
+FAILURES = [c[0] for c in CASES if c[4] == "failed"]
 
 
 def _logger(env, instance, status, category, message):
@@ -389,6 +414,8 @@ def run_case(fmu, ctx: Context, uri, case) -> dict:
             usable = usable and inst.dll.fmi2ExitInitializationMode(inst.c) <= 1
         elif after == "step":
             usable = inst.step() <= 1
+        elif after == "failed":
+            unchanged, usable = None, _failed_as_documented(inst)
         return {"case": name, "status": status, "lines": lines, "culprit": list(culprit), "unchanged": unchanged,
                 "usable": usable}
     finally:

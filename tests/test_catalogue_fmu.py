@@ -5,7 +5,9 @@ Each case of tests/fmi_cases.py makes one call that breaks an FMI 2.0 rule
 fixed parameter set after initialisation, foreign or crafted state bytes, a
 wrong GUID, ...) and must get fmi2Error (NULL from fmi2Instantiate), one log
 line that names the culprit, an instance that is unchanged and still usable
-(the rules are refusals, not failures), and no crash.  The cases run in one
+(the rules are refusals, not failures), and no crash.  The cases in FAILURES
+make a valid call the block cannot carry out: the instance must then be in
+FMI's error state as docs/fmi-rules.md describes it, and usable after fmi2Reset.  The cases run in one
 subprocess per FMU, started again after a case that kills it, so a crash is
 reported as that case's failure.  docs/fmi-rules.md lists the rules.
 """
@@ -19,7 +21,7 @@ from pathlib import Path
 
 import pytest
 from conftest import FMU_DIR, fmu_file
-from fmi_cases import CASE_NAMES, crafted_pickle
+from fmi_cases import CASE_NAMES, FAILURES, crafted_pickle
 from native_support import native_models
 
 from components.fmi.build import CATALOG
@@ -81,7 +83,9 @@ def test_bad_call_is_refused_with_one_line_naming_the_culprit(catalogue, model, 
     assert any(c in line for c in r["culprit"]), f"{model}: {case}: {line!r} names none of {r['culprit']}"
     if r["unchanged"] is not None:
         assert r["unchanged"], f"{model}: {case}: the refused call changed the instance's values"
-    if r["usable"] is not None:
+    if case in FAILURES:
+        assert r["usable"], f"{model}: {case}: not failed as documented (silent refusals, gets, reset, a new run)"
+    elif r["usable"] is not None:
         assert r["usable"], f"{model}: {case}: the instance refused a valid call afterwards"
 
 
