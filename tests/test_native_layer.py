@@ -506,7 +506,7 @@ def test_foreign_truncated_or_altered_state_is_refused(model, make, unzipped):
         with pytest.raises(FMICallException):
             a.fmu.deSerializeFMUstate(bad)
         assert len(a.log) == 1 and a.log[0][0] == 3 and b"fmi2DeSerializeFMUstate" in a.log[0][2], what
-        # the instance is as it was: not latched, and on the same trajectory
+        # the instance is as it was: not failed, and on the same trajectory
         assert bytes(a.fmu.serializeFMUState(a.fmu.getFMUState())) == blob, what
     assert np.array_equal(_run(a, 20, 20), _run(reference, 20, 20))
 
@@ -525,7 +525,7 @@ def test_a_state_object_of_another_fmu_is_refused(model, make):
     assert "not an FMU state of this FMU" in a.text()
     with pytest.raises(FMICallException):
         a.fmu.serializeFMUState(foreign)
-    a.step(0)  # refused, not latched
+    a.step(0)  # refused, not failed
     b.fmu.freeFMUState(foreign)
 
 
