@@ -90,7 +90,7 @@ def test_fmi3_rules_and_messages(built):
     # types: Int32 is FMI 2.0's Integer, a Boolean is one byte, the other types have no variable
     assert s.getInt32([vr["n_modes"]]) == [3]
     assert dll.fmi3GetBoolean(c, vrs, 1, (ctypes.c_bool * 1)(), 1) == 3
-    assert f"value reference {vr['l']} is not a Boolean variable" in log.lines[-1][1]
+    assert f"no Boolean variable with value reference {vr['l']} (l is a Real)" in log.lines[-1][1]
     assert "fmi3GetBoolean" in log.lines[-1][1]
     assert dll.fmi3GetFloat32(c, vrs, 1, (ctypes.c_float * 1)(), 1) == 3
     assert "no variable has type Float32" in log.lines[-1][1]
@@ -103,7 +103,8 @@ def test_fmi3_rules_and_messages(built):
     # a fixed parameter after initialisation: the FMI 2.0 layer's rule, FMI 3.0's words
     assert dll.fmi3SetFloat64(c, vrs, 1, (ctypes.c_double * 1)(0.5), 1) == 3
     msg = log.lines[-1][1]
-    assert "variable l is a fixed parameter" in msg and "fmi3SetFloat64" in msg and "fmi3Reset" in msg
+    assert "l (value reference" in msg and "is a fixed parameter" in msg and "fmi3SetFloat64" in msg
+    assert "fmi3ExitInitializationMode" in msg
     assert "fmi2" not in msg
     s.reset()
     s.enterInitializationMode(startTime=0.0)
@@ -116,7 +117,7 @@ def test_fmi3_rules_and_messages(built):
     # h = 0: refused by the layer, named as FMI 3.0 calls it
     assert dll.fmi3DoStep(c, 1e-3, 0.0, True, ctypes.byref(eh), ctypes.byref(term), ctypes.byref(early),
                           ctypes.byref(last)) == 3
-    assert "in fmi3DoStep" in log.lines[-1][1] and "must be finite and > 0" in log.lines[-1][1]
+    assert "fmi3DoStep" in log.lines[-1][1] and "must be positive and finite" in log.lines[-1][1]
     s.terminate()
     s.freeInstance()
 
