@@ -53,3 +53,15 @@ def driver():
     yield make
     for d in made:
         d.close()
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _own_temporary_directory(tmp_path_factory):
+    """Each test process unpacks into a temporary directory of its own, so that a check of what a
+    command left behind there (the catalogue's) sees only its own process under parallel workers."""
+    import tempfile
+
+    before = tempfile.tempdir
+    tempfile.tempdir = str(tmp_path_factory.mktemp("tmp"))
+    yield
+    tempfile.tempdir = before
