@@ -10,8 +10,13 @@ the returned status itself.
 from __future__ import annotations
 
 import atexit
+import compileall
 import ctypes
+import hashlib
+import os
 import shutil
+import tempfile
+import time
 from collections import deque
 from pathlib import Path
 from typing import ClassVar
@@ -37,32 +42,113 @@ class FmuCallError(RuntimeError):
         super().__init__(f"FMU {comp}: {call} returned fmi2{label.capitalize()}" + (f": {detail}" if detail else ""))
 
 
-class Extracted:
-    """FMUs unzipped once per process, shared by every instance and every run.
+def cache_root() -> Path | None:
+    """Where unzipped FMUs are kept between processes: ``$SLFM_FMU_CACHE``, else
+    ``$XDG_CACHE_HOME/slfm/fmus`` (``~/.cache/slfm/fmus``); None (unzip per
+    process) when the variable is empty, or the directory is not ours alone:
+    what is in it is loaded and run."""
+    env = os.environ.get("SLFM_FMU_CACHE")
+    if env is not None:
+        if not env:
+            return None
+        root = Path(env)
+    else:
+        base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+        root = Path(base) / "slfm" / "fmus"
+    try:
+        root.mkdir(parents=True, exist_ok=True, mode=0o700)
+        st = root.stat()
+    except OSError:
+        return None
+    if st.st_uid != os.getuid() or st.st_mode & 0o022:
+        return None  # another user could put code there
+    return root
 
-    Extracting per run would load a fresh copy of the FMU's libraries each
-    time (our loader pins itself, so copies accumulate over a parameter
-    study), and pythonfmu's embedded package would stay in ``sys.modules``
-    with its ``__path__`` in a deleted directory, so a lazy import inside a
-    block would fail from the second run on.  The directories go at exit."""
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+_CACHE_DAYS = 14  # an entry unused this long is removed (a rebuilt FMU is a new entry)
+
+
+class Extracted:
+    """FMUs unzipped once, shared by every instance and every run.
+
+    An FMU is unzipped into the cache (:func:`cache_root`) under the SHA-256
+    of its file, once for all processes: a later process skips the unzip, and
+    Python finds the compiled bytecode of the FMU's embedded package that the
+    unzip compiled there.  A rebuilt FMU has another hash, so a new entry.
+    Without a usable cache each process unzips into a temporary directory,
+    removed at exit.  Extracting per run would load a fresh copy of the FMU's
+    libraries each time (our loader pins itself, so copies accumulate over a
+    parameter study), and pythonfmu's embedded package would stay in
+    ``sys.modules`` with its ``__path__`` in a deleted directory, so a lazy
+    import inside a block would fail from the second run on."""
 
     _dirs: ClassVar[dict[tuple[Path, int, int], str]] = {}
+    _temporary: ClassVar[list[str]] = []
+    _pruned: ClassVar[bool] = False
 
     def get(self, path: Path) -> str:
         path = Path(path).resolve()
         st = path.stat()
         key = (path, st.st_mtime_ns, st.st_size)  # a rebuilt FMU is a new FMU
         if key not in Extracted._dirs:
-            Extracted._dirs[key] = extract(str(path))
+            Extracted._dirs[key] = self._unzip(path)
         return Extracted._dirs[key]
+
+    @staticmethod
+    def _unzip(path: Path) -> str:
+        root = cache_root()
+        if root is None:
+            d = extract(str(path))
+            Extracted._temporary.append(d)
+            return d
+        Extracted._prune(root)
+        final = root / _sha256(path)
+        if not final.is_dir():
+            # unzipped beside the entry and renamed: another process sees all or nothing
+            tmp = tempfile.mkdtemp(prefix=".unzip-", dir=root)
+            try:
+                extract(str(path), tmp)
+                # bytecode now, whatever PYTHONDONTWRITEBYTECODE says: later processes load it
+                compileall.compile_dir(os.path.join(tmp, "resources"), quiet=2)
+                os.rename(tmp, final)
+            except OSError:
+                shutil.rmtree(tmp, ignore_errors=True)
+                if not final.is_dir():  # not a concurrent process that renamed first
+                    raise
+        else:
+            os.utime(final)  # in use: kept by the pruning
+        return str(final)
+
+    @staticmethod
+    def _prune(root: Path) -> None:
+        if Extracted._pruned:
+            return
+        Extracted._pruned = True
+        old = time.time() - _CACHE_DAYS * 86400
+        for d in root.iterdir():
+            try:
+                if d.is_dir() and d.stat().st_mtime < old:
+                    shutil.rmtree(d, ignore_errors=True)
+            except OSError:
+                continue
 
     def cleanup(self) -> None:
         """Kept for the callers' symmetry: the directories outlive a run (see above)."""
 
     @staticmethod
     def remove_all() -> None:
-        for d in Extracted._dirs.values():
+        """Remove this process's temporary directories (the cache stays)."""
+        for d in Extracted._temporary:
             shutil.rmtree(d, ignore_errors=True)
+        Extracted._temporary.clear()
         Extracted._dirs.clear()
 
 
