@@ -91,11 +91,13 @@ import itertools
 import math
 
 import numpy as np
-from filterpy.kalman import ExtendedKalmanFilter
 
 from ..linalg import expm_taylor
 from ..onemode import OneMode, one_mode
 from ..params import Physical
+from .filterpy_ekf import extended_kalman_filter
+
+ExtendedKalmanFilter = extended_kalman_filter()  # without scipy.stats: see filterpy_ekf.py
 
 # measurement matrix: theta and alpha (the fast path uses it as the slice [1::2])
 H = np.array([[0.0, 1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0, 0.0]])
