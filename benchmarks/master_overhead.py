@@ -27,7 +27,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from components.fmi.build import TEST_CATALOG, build_all
+from components.fmi.build import build_all
+from components.testing import CATALOG as TEST_CATALOG
 from orchestrator.api import run_scenario
 from orchestrator.interface import read_fmu
 from orchestrator.slave import Extracted, Slave

@@ -15,7 +15,8 @@ from scipy.optimize import brentq
 
 from .params import Physical
 
-_GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(96)
+GAUSS_ORDER = 96  # Gauss-Legendre nodes of the modal integrals (the native beam.c uses as many)
+_GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(GAUSS_ORDER)
 
 
 def _freq_eq_scaled(b: float, mu: float) -> float:

@@ -12,7 +12,8 @@ TEST_MODELS = ("Gain", "Product", "UnitDelay", "Integrator", "FaultInjector")
 
 @pytest.fixture(scope="session")
 def test_fmus(tmp_path_factory) -> dict[str, Path]:
-    from components.fmi.build import TEST_CATALOG, build_all
+    from components.fmi.build import build_all
+    from components.testing import CATALOG as TEST_CATALOG
 
     dest = tmp_path_factory.mktemp("orch_fmus")
     paths = build_all(dest, list(TEST_MODELS), catalog=TEST_CATALOG)

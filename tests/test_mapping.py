@@ -25,8 +25,9 @@ def build_vendor_fmus(dest: Path) -> dict[str, Path]:
     import sys
 
     models = ["Gain", "Integrator", "VendorGain"]
-    code = ("import sys; from pathlib import Path; from components.fmi.build import TEST_CATALOG, build_all; "
-            "build_all(Path(sys.argv[1]), sys.argv[2:], catalog=dict(TEST_CATALOG, VendorGain='testing.blocks'))")
+    code = ("import sys; from pathlib import Path; from components.fmi.build import build_all; "
+            "from components.testing import CATALOG; "
+            "build_all(Path(sys.argv[1]), sys.argv[2:], catalog=dict(CATALOG, VendorGain='testing.blocks'))")
     subprocess.run([sys.executable, "-c", code, str(dest), *models], cwd=ROOT, check=True)
     return {m: dest / f"{m}.fmu" for m in models}
 

@@ -20,7 +20,8 @@ from fmpy.validation import validate_fmu
 from fmu_driver import FmuDriver, init_refused_log
 
 from components.beam import modal_model
-from components.observer.model import ObserverModel, corrected_model, expm_taylor
+from components.linalg import expm_taylor
+from components.observer.model import ObserverModel, corrected_model
 from components.params import Physical
 from components.trajectory.model import TrajectoryModel
 

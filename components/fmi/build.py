@@ -26,6 +26,7 @@ its zip carries timestamps; ours is reproducible from the sources.
 """
 from __future__ import annotations
 
+import ast
 import hashlib
 import importlib
 import os
@@ -51,16 +52,6 @@ CATALOG: dict[str, str] = {
     "Impedance": "impedance.fmu",
     "ForceObserver": "observer.fmu",
     "TTARC": "ttarc.fmu",
-}
-
-# Small blocks for the orchestrator's tests and benchmark; built on request
-# into a directory of the caller's choice, never into fmus/.
-TEST_CATALOG: dict[str, str] = {
-    "Gain": "testing.blocks",
-    "Product": "testing.blocks",
-    "UnitDelay": "testing.blocks",
-    "Integrator": "testing.blocks",
-    "FaultInjector": "testing.blocks",
 }
 
 _ZIP_DATE = (2020, 1, 1, 0, 0, 0)
@@ -182,6 +173,62 @@ def _slave_source(model: str, pkg: str, module: str, guid: str) -> str:
             "hold_reference(globals())\n")
 
 
+def _module_file(name: str) -> Path | None:
+    """The file of module ``name`` (dotted, inside ``components``; "" is the package itself)."""
+    base = COMPONENTS_DIR.joinpath(*name.split(".")) if name else COMPONENTS_DIR
+    for f in (base.with_suffix(".py") if name else None, base / "__init__.py"):
+        if f is not None and f.is_file():
+            return f
+    return None
+
+
+def _imported_modules(name: str, path: Path) -> set[str]:
+    """Modules of ``components`` that the source of module ``name`` imports (anywhere in it,
+    relative or as ``components.*``); what it imports from elsewhere is not the build's to ship."""
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.ImportFrom):
+            if node.level:
+                parts = package.split(".") if package else []
+                if node.level - 1 > len(parts):
+                    raise BuildError(f"{path}: a relative import leaves the components package")
+                base = ".".join(parts[:len(parts) - (node.level - 1)] + ([node.module] if node.module else []))
+            elif node.module == "components" or (node.module or "").startswith("components."):
+                base = node.module.removeprefix("components").lstrip(".")
+            else:
+                continue
+            found.add(base)
+            # ``from . import state_format``: the names may be modules themselves
+            found.update(f"{base}.{a.name}" if base else a.name for a in node.names
+                         if _module_file(f"{base}.{a.name}" if base else a.name) is not None)
+        elif isinstance(node, ast.Import):
+            found.update(a.name.removeprefix("components").lstrip(".") for a in node.names
+                         if a.name == "components" or a.name.startswith("components."))
+    return found
+
+
+def shipped_sources(module: str) -> list[Path]:
+    """The Python files an FMU whose facade is ``components.<module>`` ships: that module,
+    every module of ``components`` it imports, directly or through others, and the
+    ``__init__.py`` of each package on their way.  Nothing else: not the other blocks,
+    not the build, not the test blocks."""
+    todo, seen, files = [module], set(), set()
+    while todo:
+        name = todo.pop()
+        if name in seen:
+            continue
+        seen.add(name)
+        path = _module_file(name)
+        if path is None:
+            raise BuildError(f"components.{module} imports components.{name}, which has no source file")
+        files.add(path)
+        parts = name.split(".") if name else []
+        todo += [".".join(parts[:k]) for k in range(len(parts))]  # the packages it lies in
+        todo += sorted(_imported_modules(name, path))
+    return sorted(files)
+
+
 def _add(zf: zipfile.ZipFile, arcname: str, data: bytes) -> None:
     info = zipfile.ZipInfo(arcname, date_time=_ZIP_DATE)
     info.compress_type = zipfile.ZIP_DEFLATED
@@ -216,9 +263,7 @@ def build_fmu(model: str, dest_dir: Path, loader: Path, digest: str | None = Non
              _slave_source(model, pkg, module, guid).encode())
         _add(zf, "resources/slfm_python.txt", _python_paths().encode())
         _add(zf, "resources/requirements.txt", _requirements().encode())
-        for f in sorted(COMPONENTS_DIR.rglob("*.py")):
-            if "__pycache__" in f.parts:
-                continue
+        for f in shipped_sources(module):
             _add(zf, f"resources/{pkg}/{f.relative_to(COMPONENTS_DIR).as_posix()}", f.read_bytes())
         for f in sorted(pyfmu_dir.glob("*.py")):
             _add(zf, f"resources/pythonfmu/{f.name}", f.read_bytes())
@@ -294,19 +339,21 @@ def native_source_files(block: str) -> list[Path]:
 
 
 def native_config_header(block: str) -> str:
-    """config.h: constants the C code takes from the Python models (what -D flags would carry)."""
-    from components import beam
-
-    defines = {"BEAM_GAUSS_N": str(len(beam._GAUSS_X))}
-    if (NATIVE_DIR / block / "config.py").is_file():
-        mod = importlib.import_module(f"components.native.{block}.config")
+    """config.h: constants the C code takes from the Python models (what -D flags would carry),
+    from ``defines()`` of components/native/common/config.py and of the block's own config.py."""
+    defines: dict[str, str] = {}
+    for part in ("common", block):
+        if not (NATIVE_DIR / part / "config.py").is_file():
+            continue
+        mod = importlib.import_module(f"components.native.{part}.config")
         try:
             extra = mod.defines()
         except ValueError as exc:
-            raise BuildError(f"native block {block!r}: {exc}") from None
+            raise BuildError(f"native block {block!r}: components/native/{part}/config.py: {exc}") from None
         clash = set(extra) & set(defines)
         if clash:
-            raise BuildError(f"native block {block!r}: config.py redefines {', '.join(sorted(clash))}")
+            raise BuildError(f"native block {block!r}: components/native/{part}/config.py redefines "
+                             f"{', '.join(sorted(clash))}")
         defines.update(extra)
     guard = "SLFM_CONFIG_H"
     lines = [f"/* generated by components/fmi/build.py for components/native/{block}: do not edit */",

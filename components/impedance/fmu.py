@@ -2,17 +2,17 @@
 from __future__ import annotations
 
 from ..fmi.base import SlfmSlave, inp, out, param, require_finite
-from .model import ImpedanceModel
+from .model import DEFAULTS, ImpedanceModel
 
 
 class Impedance(SlfmSlave):
     model_description = ("Cartesian impedance outer loop M_d l e'' + B_d l e' + K_d l e = f_e on the deviation "
                          "e = y_r - y_d, exact zero-order-hold discretisation")
     variables = [
-        param("M_d", 0.05, "kg", "desired impedance inertia"),
-        param("B_d", 1.0, "N.s/m", "desired impedance damping (1.0 is critical for the default M_d, K_d)"),
-        param("K_d", 5.0, "N/m", "desired impedance stiffness"),
-        param("l", 0.381, "m", "link length (x = l y)"),
+        param("M_d", DEFAULTS.M_d, "kg", "desired impedance inertia"),
+        param("B_d", DEFAULTS.B_d, "N.s/m", "desired impedance damping (1.0 is critical for the default M_d, K_d)"),
+        param("K_d", DEFAULTS.K_d, "N/m", "desired impedance stiffness"),
+        param("l", DEFAULTS.l, "m", "link length (x = l y)"),
         inp("y_d", 0.0, "rad", "desired tip angle (at the end of the step)"),
         inp("dy_d", 0.0, "rad/s", "desired tip angular velocity (at the end of the step)"),
         inp("ddy_d", 0.0, "rad/s2", "desired tip angular acceleration (at the end of the step)"),

@@ -20,13 +20,30 @@ state: the arm yields.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import expm
 
+from ..params import PHYSICAL
+
+
+@dataclass(frozen=True)
+class ImpedanceDefaults:
+    """The parameters' defaults: the model's and the FMU's start values (fmu.py reads them here)."""
+
+    M_d: float = 0.05
+    B_d: float = 1.0    # critical damping for the default M_d and K_d
+    K_d: float = 5.0
+    l: float = PHYSICAL["l"][0]
+
+
+DEFAULTS = ImpedanceDefaults()
+
 
 class ImpedanceModel:
-    def __init__(self, M_d: float = 0.05, B_d: float = 1.0, K_d: float = 5.0, l: float = 0.381):
+    def __init__(self, M_d: float = DEFAULTS.M_d, B_d: float = DEFAULTS.B_d, K_d: float = DEFAULTS.K_d,
+                 l: float = DEFAULTS.l):
         for name, v in (("M_d", M_d), ("B_d", B_d), ("K_d", K_d), ("l", l)):
             if not math.isfinite(v):
                 raise ValueError(f"parameter {name} = {v!r} is not finite")

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from ..fmi.base import SlfmSlave, inp, out, param, physical_params, require_finite
 from ..params import Physical
-from .model import ObserverModel
+from .model import DEFAULTS, ObserverModel
 
 
 class ForceObserver(SlfmSlave):
@@ -11,23 +11,23 @@ class ForceObserver(SlfmSlave):
                          "contact detection with hysteresis and an environment (K_e, y_e) estimator")
     variables = [
         *physical_params(lambda desc: f"nominal {desc}"),
-        param("static_correction", 1, None,
+        param("static_correction", int(DEFAULTS.static_correction), None,
               "1: scale the modal stiffness so the one-mode static tip compliance is l^3/(3 EI); 0: off", type=int),
-        param("q_f", 0.1, "N2/s", "intensity of the random walk of the contact force"),
-        param("sigma_ddtheta", 0.3, "rad/s2", "std of the unmodelled hub acceleration, held over each step"),
-        param("sigma_ddalpha", 3.0, "rad/s2", "std of the unmodelled deflection acceleration, held over each step"),
-        param("r_theta", 4.5e-4, "rad", "std of the theta_meas error (encoder quantum/sqrt(12))"),
-        param("r_alpha", 4e-4, "rad", "std of the alpha_meas error: twice the gauge noise, for the unmodelled modes"),
-        param("f_threshold", 0.07, "N", "contact switches on when |f_e_hat| exceeds this"),
-        param("f_threshold_off", 0.035, "N", "contact switches off when |f_e_hat| falls below this"),
-        param("env_estimator", 0, None, "0: snapshot of y at contact onset (paper); 1: recursive least squares",
+        param("q_f", DEFAULTS.q_f, "N2/s", "intensity of the random walk of the contact force"),
+        param("sigma_ddtheta", DEFAULTS.sigma_ddtheta, "rad/s2", "std of the unmodelled hub acceleration, held over each step"),
+        param("sigma_ddalpha", DEFAULTS.sigma_ddalpha, "rad/s2", "std of the unmodelled deflection acceleration, held over each step"),
+        param("r_theta", DEFAULTS.r_theta, "rad", "std of the theta_meas error (encoder quantum/sqrt(12))"),
+        param("r_alpha", DEFAULTS.r_alpha, "rad", "std of the alpha_meas error: twice the gauge noise, for the unmodelled modes"),
+        param("f_threshold", DEFAULTS.f_threshold, "N", "contact switches on when |f_e_hat| exceeds this"),
+        param("f_threshold_off", DEFAULTS.f_threshold_off, "N", "contact switches off when |f_e_hat| falls below this"),
+        param("env_estimator", DEFAULTS.env_estimator, None, "0: snapshot of y at contact onset (paper); 1: recursive least squares",
               type=int),
-        param("forgetting", 0.999, "1", "forgetting factor of the RLS estimator, per step"),
-        param("leave_speed", 0.05, "rad/s",
+        param("forgetting", DEFAULTS.forgetting, "1", "forgetting factor of the RLS estimator, per step"),
+        param("leave_speed", DEFAULTS.leave_speed, "rad/s",
               "the environment estimators skip samples where the tip leaves the wall faster than this"),
-        param("rls_lag", 0.005, "s", "lag of f_e_hat behind the tip, compensated in the RLS regressor"),
-        param("t_release", 0.05, "s", "contact ends after |f_e_hat| stayed below f_threshold_off this long"),
-        param("max_substep", 1e-3, "s", "longest substep of the prediction (Lawson RK4)"),
+        param("rls_lag", DEFAULTS.rls_lag, "s", "lag of f_e_hat behind the tip, compensated in the RLS regressor"),
+        param("t_release", DEFAULTS.t_release, "s", "contact ends after |f_e_hat| stayed below f_threshold_off this long"),
+        param("max_substep", DEFAULTS.max_substep, "s", "longest substep of the prediction (Lawson RK4)"),
         inp("u", 0.0, "V", "motor voltage applied over the step (the plant's u_applied)"),
         inp("theta_meas", 0.0, "rad", "encoder reading of theta at the end of the step"),
         inp("alpha_meas", 0.0, "rad", "strain-gauge reading of alpha at the end of the step"),

@@ -5,8 +5,8 @@ one-mode control model of DESIGN.md section 4 (``onemode.one_mode``) with
 ``f_e`` a random walk: ``v' = A v + b u + g tanh(lambda_v theta')``, linear but
 for the tanh friction, which acts along the fixed direction ``g`` and depends on
 the one coordinate ``theta'``.  It is integrated over the communication step (in
-substeps of at most ``max_substep``) with the exponential (Lawson) RK4 scheme the
-plant uses: the linear part and the held voltage exactly, from matrix exponentials
+substeps of at most ``max_substep``) with the exponential (Lawson) RK4 scheme of
+components/lawson.py, which the plant uses too: the linear part and the held voltage exactly, from matrix exponentials
 computed once per step size, and only the scalar friction by RK4.  Near zero hub
 speed the friction is a stiff damper (slope ``A_f lambda_v / D`` ~ 460 1/s at the
 defaults, half the inverse step); so a share ``c`` of its slope, the value of
@@ -85,14 +85,12 @@ tuning, from runs of the paper's windows: 3-6 ms all gave < 0.3 deg).
 """
 from __future__ import annotations
 
-import bisect
 import dataclasses
-import itertools
 import math
 
 import numpy as np
 
-from ..linalg import expm_taylor
+from ..lawson import FRICTION_SLOPES, NO_SLOPE, blocks, held_input_exponential, nearest_slope, substeps
 from ..onemode import OneMode, one_mode
 from ..params import Physical
 from .filterpy_ekf import extended_kalman_filter
@@ -103,10 +101,6 @@ ExtendedKalmanFilter = extended_kalman_filter()  # without scipy.stats: see filt
 H = np.array([[0.0, 1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0, 0.0]])
 # attributes of filterpy's EKF that together are its whole state
 _EKF_STATE = ("x", "P", "F", "Q", "R", "K", "y", "S", "SI", "z", "x_prior", "P_prior", "x_post", "P_post")
-# shares of the friction slope lambda_v sech^2 moved into the exact linear part (module doc)
-FRICTION_SLOPES = (1.0, 0.6, 0.3, 0.1, 0.0)
-# FRICTION_SLOPES is decreasing; bisecting its negated midpoints finds the closest share
-_SLOPE_MIDPOINTS = [-(a + b) / 2 for a, b in itertools.pairwise(FRICTION_SLOPES)]
 
 
 def corrected_model(p: Physical, static_correction: bool) -> tuple[OneMode, float]:
@@ -142,12 +136,9 @@ class _Lawson:
     def __init__(self, A: np.ndarray, b: np.ndarray, g: np.ndarray, lam: float, c: float, h: float):
         Ac = A.copy()
         Ac[:, 0] += c * lam * g
-        aug = np.zeros((6, 6))  # [[A_c, b], [0, 0]]: exact response to the held voltage too
-        aug[:5, :5] = Ac
-        aug[:5, 5] = b
-        half = expm_taylor(aug * (h / 2))
-        full = np.dot(half, half)
-        E, G, E2, G2 = full[:5, :5], full[:5, 5], half[:5, :5], half[:5, 5]
+        # exact response to the held voltage too; the full step as two half steps
+        half = held_input_exponential(Ac, b, h / 2)
+        (E, G), (E2, G2) = blocks(np.dot(half, half)), blocks(half)
         Eg, E2g = E @ g, E2 @ g
         self.h, self.lam, self.cl = h, lam, c * lam
         # rows giving the stage speeds: theta' of E2 v + G2 u and of E v + G u
@@ -222,14 +213,43 @@ class _OneModeEKF(ExtendedKalmanFilter):
         self.F = F  # filterpy propagates P with self.F right after predict_x
 
 
+@dataclasses.dataclass(frozen=True)
+class ObserverDefaults:
+    """Defaults of the observer's parameters beyond the nominal physical ones (components/params.py):
+    the model's and the FMU's start values (fmu.py reads them here; the FMU's ``theta_0`` and
+    ``alpha_0`` are its first readings instead)."""
+
+    static_correction: bool = True
+    q_f: float = 0.1
+    sigma_ddtheta: float = 0.3
+    sigma_ddalpha: float = 3.0
+    r_theta: float = 4.5e-4
+    r_alpha: float = 4e-4
+    f_threshold: float = 0.07
+    f_threshold_off: float = 0.035
+    env_estimator: int = 0
+    forgetting: float = 0.999
+    max_substep: float = 1e-3
+    theta_0: float = 0.0
+    alpha_0: float = 0.0
+    leave_speed: float = 0.05
+    t_release: float = 0.05
+    rls_lag: float = 0.005
+
+
+DEFAULTS = ObserverDefaults()
+
+
 class ObserverModel:
-    def __init__(self, p: Physical, static_correction: bool = True,
-                 q_f: float = 0.1, sigma_ddtheta: float = 0.3, sigma_ddalpha: float = 3.0,
-                 r_theta: float = 4.5e-4, r_alpha: float = 4e-4,
-                 f_threshold: float = 0.07, f_threshold_off: float = 0.035,
-                 env_estimator: int = 0, forgetting: float = 0.999, max_substep: float = 1e-3,
-                 theta_0: float = 0.0, alpha_0: float = 0.0, leave_speed: float = 0.05,
-                 t_release: float = 0.05, rls_lag: float = 0.005, reference: bool = False):
+    def __init__(self, p: Physical, static_correction: bool = DEFAULTS.static_correction,
+                 q_f: float = DEFAULTS.q_f, sigma_ddtheta: float = DEFAULTS.sigma_ddtheta,
+                 sigma_ddalpha: float = DEFAULTS.sigma_ddalpha, r_theta: float = DEFAULTS.r_theta,
+                 r_alpha: float = DEFAULTS.r_alpha, f_threshold: float = DEFAULTS.f_threshold,
+                 f_threshold_off: float = DEFAULTS.f_threshold_off, env_estimator: int = DEFAULTS.env_estimator,
+                 forgetting: float = DEFAULTS.forgetting, max_substep: float = DEFAULTS.max_substep,
+                 theta_0: float = DEFAULTS.theta_0, alpha_0: float = DEFAULTS.alpha_0,
+                 leave_speed: float = DEFAULTS.leave_speed, t_release: float = DEFAULTS.t_release,
+                 rls_lag: float = DEFAULTS.rls_lag, reference: bool = False):
         p.check()
         for name, v in (("q_f", q_f), ("sigma_ddtheta", sigma_ddtheta), ("sigma_ddalpha", sigma_ddalpha),
                         ("r_theta", r_theta), ("r_alpha", r_alpha), ("f_threshold", f_threshold),
@@ -318,7 +338,7 @@ class ObserverModel:
     def _plan(self, h: float) -> _Plan:
         plan = self._plans.get(h)
         if plan is None:
-            n = max(1, math.ceil(h / self.max_substep - 1e-9))
+            n = substeps(h, self.max_substep)
             if len(self._plans) > 16:
                 self._plans.clear()
             plan = self._plans[h] = _Plan(n, self._schemes(h / n), self._process_noise(h))
@@ -329,9 +349,9 @@ class ObserverModel:
         for i in range(plan.n):
             if self._has_friction:  # the share nearest sech^2(lambda_v theta')
                 t = math.tanh(self.lam * v[0])
-                scheme = plan.schemes[bisect.bisect_left(_SLOPE_MIDPOINTS, t * t - 1.0)]
+                scheme = plan.schemes[nearest_slope(t * t - 1.0)]
             else:
-                scheme = plan.schemes[-1]
+                scheme = plan.schemes[NO_SLOPE]
             x, Fs = scheme(v, u)
             F = Fs if F is None else np.dot(Fs, F)
             if i + 1 < plan.n:

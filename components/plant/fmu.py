@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from ..fmi.base import SlfmSlave, inp, out, param, physical_params
 from ..params import Physical
-from .model import ENCODER_RESOLUTION, PlantModel, Sensors
+from .model import DEFAULTS, SENSORS, PlantModel, Sensors
 
 
 class FlexibleLinkPlant(SlfmSlave):
@@ -11,14 +11,14 @@ class FlexibleLinkPlant(SlfmSlave):
                          "hub friction, voltage saturation, unilateral spring environment, noisy sensors")
     variables = [
         *physical_params(),
-        param("n_modes", 3, None, "number of assumed modes of the link (1..5)", type=int),
-        param("theta_0", 0.0, "rad", "initial hub angle"),
-        param("env_dir", -1, None, "side of the wall: -1 below y_e (the paper's case), +1 above", type=int),
-        param("seed", 0, None, "seed of the sensor-noise generator", type=int),
-        param("theta_resolution", ENCODER_RESOLUTION, "rad", "encoder quantum of theta_meas (0: none)"),
-        param("theta_noise", 0.0, "rad", "standard deviation of Gaussian noise on theta_meas"),
-        param("alpha_noise", 2e-4, "rad", "standard deviation of Gaussian noise on alpha_meas"),
-        param("max_substep", 1e-3, "s", "longest internal integration step"),
+        param("n_modes", DEFAULTS.n_modes, None, "number of assumed modes of the link (1..5)", type=int),
+        param("theta_0", DEFAULTS.theta_0, "rad", "initial hub angle"),
+        param("env_dir", DEFAULTS.env_dir, None, "side of the wall: -1 below y_e (the paper's case), +1 above", type=int),
+        param("seed", DEFAULTS.seed, None, "seed of the sensor-noise generator", type=int),
+        param("theta_resolution", SENSORS.theta_resolution, "rad", "encoder quantum of theta_meas (0: none)"),
+        param("theta_noise", SENSORS.theta_noise, "rad", "standard deviation of Gaussian noise on theta_meas"),
+        param("alpha_noise", SENSORS.alpha_noise, "rad", "standard deviation of Gaussian noise on alpha_meas"),
+        param("max_substep", DEFAULTS.max_substep, "s", "longest internal integration step"),
         inp("u", 0.0, "V", "motor voltage request (saturated at u_max)"),
         inp("env_K_e", 0.0, "N/m", "environment stiffness (0: no environment)"),
         inp("env_y_e", 0.0, "rad", "environment rest position as a tip angle"),

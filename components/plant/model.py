@@ -7,36 +7,28 @@ State ``x = [theta, q_1..q_N, theta', q_1'..q_N']``.  The equations of motion
 
 are linear except for the Coulomb friction and the contact force, both scalar
 functions of the state acting along fixed directions.  That shapes the
-integrator (:class:`ExpRK4`): the linear part and the zero-order-hold voltage
-are propagated exactly with matrix exponentials (so the stiff higher modes set
-no step-size limit and add no error), and the two scalar nonlinearities are
-integrated with a fourth-order integrating-factor Runge-Kutta scheme (Lawson
-RK4).  Each stage needs only three linear functionals of the state (theta,
+integrator, the exponential (Lawson) RK4 of components/lawson.py (:class:`ExpRK4`
+holds one step's matrices): the linear part and the zero-order-hold voltage are
+propagated exactly with matrix exponentials (so the stiff higher modes set no
+step-size limit and add no error), and the two scalar nonlinearities by the RK4
+stages.  Each stage needs only three linear functionals of the state (theta,
 tip deflection, theta'), so a step costs one matrix-vector product and a few
 dozen float operations.
 """
 from __future__ import annotations
 
-import bisect
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..beam import ModalModel, modal_model
-from ..linalg import expm_taylor
+from ..lawson import FRICTION_SLOPES, NO_SLOPE, blocks, held_input_exponential, nearest_slope, substeps
 from ..params import Physical
 from .noise import Xoshiro256
 
 ENCODER_RESOLUTION = 2 * math.pi / 4096  # SRV02 encoder, 4096 counts per turn
 
-# Near zero hub speed the tanh friction is a stiff damper (A_f lambda_v / J_h is
-# about 480 1/s).  Treated explicitly it costs the scheme its order; so a
-# share of its slope is moved into the exactly integrated linear part, picked
-# per step from these values as the one closest to sech^2(lambda_v theta').
-FRICTION_SLOPES = (1.0, 0.6, 0.3, 0.1, 0.0)
-# FRICTION_SLOPES is decreasing; bisecting its negated midpoints finds the closest slope
-_SLOPE_MIDPOINTS = [-(a + b) / 2 for a, b in zip(FRICTION_SLOPES, FRICTION_SLOPES[1:])]
 MAX_REFINE = 4  # a step is halved at most this often (1 ms -> 62.5 us)
 
 
@@ -53,6 +45,22 @@ class Sensors:
                 raise ValueError(f"parameter {name} = {v!r} must be finite and >= 0")
 
 
+@dataclass(frozen=True)
+class PlantDefaults:
+    """Defaults of the plant's parameters beyond the physical ones (components/params.py) and
+    the sensors' (:class:`Sensors`): the model's and the FMU's start values (fmu.py reads them here)."""
+
+    n_modes: int = 3
+    theta_0: float = 0.0
+    env_dir: int = -1
+    seed: int = 0
+    max_substep: float = 1e-3
+
+
+DEFAULTS = PlantDefaults()
+SENSORS = Sensors()  # the sensors' defaults
+
+
 class LinearPart:
     """Continuous-time matrices of the plant: ``x' = A x + b u + d_f g_f + d_c f_e``."""
 
@@ -62,7 +70,7 @@ class LinearPart:
         Minv = np.linalg.inv(M)
         K = np.diag(np.concatenate([[0.0], modes.omega**2]))
         # friction_slope * A_f * lambda_v of the Coulomb term is moved into the
-        # linear part (see FRICTION_SLOPES)
+        # linear part (components/lawson.py)
         self.friction_damping = friction_slope * p.A_f * p.lambda_v
         C = np.diag(np.concatenate([[p.kappa_2 + p.b_v + self.friction_damping], 2 * p.xi * modes.omega]))
         A = np.zeros((2 * n, 2 * n))
@@ -88,16 +96,9 @@ class ExpRK4:
     """One step of length ``h`` of the exponential (Lawson) RK4 scheme."""
 
     def __init__(self, lin: LinearPart, h: float):
-        dim = lin.A.shape[0]
-        # exact propagators of the linear part and of a constant input, from
-        # one exponential of the augmented matrix [[A, b], [0, 0]]
-        aug = np.zeros((dim + 1, dim + 1))
-        aug[:dim, :dim] = lin.A
-        aug[:dim, dim] = lin.b
-        full = expm_taylor(aug * h)
-        half = expm_taylor(aug * (h / 2))
-        E, G = full[:dim, :dim], full[:dim, dim]
-        E2, G2 = half[:dim, :dim], half[:dim, dim]
+        # exact propagators of the linear part and of the held voltage over h and h/2
+        E, G = blocks(held_input_exponential(lin.A, lin.b, h))
+        E2, G2 = blocks(held_input_exponential(lin.A, lin.b, h / 2))
         d1, d2 = lin.d_fric, lin.d_contact
         self.h = h
         # x_new = P @ [x, u, c1..c6] with c the stage-weighted nonlinear terms
@@ -117,8 +118,9 @@ class ExpRK4:
 class PlantModel:
     """The plant as a plain object: parameters in, ``step`` advances, outputs read off."""
 
-    def __init__(self, p: Physical, n_modes: int = 3, theta_0: float = 0.0, env_dir: int = -1,
-                 seed: int = 0, sensors: Sensors = Sensors(), max_substep: float = 1e-3):
+    def __init__(self, p: Physical, n_modes: int = DEFAULTS.n_modes, theta_0: float = DEFAULTS.theta_0,
+                 env_dir: int = DEFAULTS.env_dir, seed: int = DEFAULTS.seed, sensors: Sensors = SENSORS,
+                 max_substep: float = DEFAULTS.max_substep):
         p.check()
         sensors.check()
         if not (isinstance(n_modes, (int, np.integer)) and 1 <= n_modes <= 5):
@@ -136,7 +138,6 @@ class PlantModel:
         self.env_dir = int(env_dir)
         self._lambda_v = p.lambda_v
         self._has_friction = p.A_f > 0
-        self._no_slope = len(FRICTION_SLOPES) - 1
         self.sensors = sensors
         self.max_substep = max_substep
         self._schemes: dict[tuple[float, int], ExpRK4] = {}
@@ -181,8 +182,8 @@ class PlantModel:
         """Index of the friction slope closest to the local slope sech^2(lambda_v theta')."""
         a = self._lambda_v * dtheta
         if a > 20.0 or a < -20.0:
-            return self._no_slope
-        return bisect.bisect_left(_SLOPE_MIDPOINTS, -1.0 / math.cosh(a) ** 2) if self._has_friction else self._no_slope
+            return NO_SLOPE
+        return nearest_slope(-1.0 / math.cosh(a) ** 2) if self._has_friction else NO_SLOPE
 
     def step(self, h: float, u: float, K_e: float = 0.0, y_e: float = 0.0) -> None:
         """Advance by ``h`` with voltage request ``u`` held constant and the
@@ -192,7 +193,7 @@ class PlantModel:
         umax = self.p.u_max
         self.u_applied = umax if u > umax else (-umax if u < -umax else float(u))
         self.K_e, self.y_e = float(K_e), float(y_e)
-        n_sub = max(1, math.ceil(h / self.max_substep - 1e-9))
+        n_sub = substeps(h, self.max_substep)
         for _ in range(n_sub):
             self.x = self._advance(self.x, h / n_sub, 0)
         self.measure()

@@ -1,22 +1,20 @@
 """FMU facade of the reference trajectory: parameters in, TrajectoryModel, y_d out at t + h."""
 from __future__ import annotations
 
-import math
-
 from ..fmi.base import SlfmSlave, out, param
-from .model import TrajectoryModel
+from .model import DEFAULTS, TrajectoryModel
 
 
 class Trajectory(SlfmSlave):
     model_description = ("Square-wave tip reference between y_low and y_high with trapezoidal-velocity "
                          "transitions limited by v_max and a_max (triangular when too short)")
     variables = [
-        param("y_low", 0.0, "rad", "level before the first transition"),
-        param("y_high", math.radians(-40.0), "rad", "level reached by the first transition"),
-        param("v_max", math.radians(80.0), "rad/s", "speed limit of a transition"),
-        param("a_max", math.radians(240.0), "rad/s2", "acceleration limit of a transition"),
-        param("t_first", 1.0, "s", "start time of the first transition"),
-        param("half_period", 2.0, "s", "time between the starts of consecutive transitions"),
+        param("y_low", DEFAULTS.y_low, "rad", "level before the first transition"),
+        param("y_high", DEFAULTS.y_high, "rad", "level reached by the first transition"),
+        param("v_max", DEFAULTS.v_max, "rad/s", "speed limit of a transition"),
+        param("a_max", DEFAULTS.a_max, "rad/s2", "acceleration limit of a transition"),
+        param("t_first", DEFAULTS.t_first, "s", "start time of the first transition"),
+        param("half_period", DEFAULTS.half_period, "s", "time between the starts of consecutive transitions"),
         out("y_d", "rad", "desired tip angle"),
         out("dy_d", "rad/s", "desired tip angular velocity"),
         out("ddy_d", "rad/s2", "desired tip angular acceleration"),

@@ -60,10 +60,25 @@ class Profile:
         return self.D, 0.0, 0.0
 
 
+@dataclass(frozen=True)
+class TrajectoryDefaults:
+    """The parameters' defaults: the model's and the FMU's start values (fmu.py reads them here)."""
+
+    y_low: float = 0.0
+    y_high: float = math.radians(-40.0)
+    v_max: float = math.radians(80.0)
+    a_max: float = math.radians(240.0)
+    t_first: float = 1.0
+    half_period: float = 2.0
+
+
+DEFAULTS = TrajectoryDefaults()
+
+
 class TrajectoryModel:
-    def __init__(self, y_low: float = 0.0, y_high: float = math.radians(-40.0),
-                 v_max: float = math.radians(80.0), a_max: float = math.radians(240.0),
-                 t_first: float = 1.0, half_period: float = 2.0):
+    def __init__(self, y_low: float = DEFAULTS.y_low, y_high: float = DEFAULTS.y_high,
+                 v_max: float = DEFAULTS.v_max, a_max: float = DEFAULTS.a_max,
+                 t_first: float = DEFAULTS.t_first, half_period: float = DEFAULTS.half_period):
         for name, v in (("y_low", y_low), ("y_high", y_high), ("v_max", v_max), ("a_max", a_max),
                         ("t_first", t_first), ("half_period", half_period)):
             if not math.isfinite(v):
