@@ -7,7 +7,10 @@ import math
 
 import numpy as np
 import pytest
+from conftest import fmu_file
 
+from components.trajectory.model import DEFAULTS as TRAJ
+from components.trajectory.model import TrajectoryModel
 from orchestrator.analysis import study as S
 from orchestrator.analysis.gamma import gamma_star
 
@@ -79,17 +82,21 @@ def test_result_column_tells_unstable_from_failed_and_refused():
 
 def test_gamma_markdown_and_reading_list_every_loop_run(table, tmp_path):
     gs1, rows = table
-    loop = [S.LoopRun("0", 0.0, {}, _fake("0", contacts=[CONTACT], sat_frac=0.5)),
-            S.LoopRun("0 (fast_on=0)", 0.0, {"ttarc.fast_on": 0}, _fake("0f", contacts=[CONTACT])),
-            S.LoopRun("0.3", 0.3, {}, _fake("a", contacts=[CONTACT, CONTACT])),
-            S.LoopRun("0.7", 0.7, {}, _fake("b", contacts=[CONTACT, CONTACT])),
-            S.LoopRun("0.87", 0.87, {}, _fake("c", sat_frac=0.99)),
-            S.LoopRun("0.9", 0.9, {}, _fake("d", status="failed"))]
+    loop = [S.LoopRun(0.0, S.PLAIN, _fake("0", contacts=[CONTACT], sat_frac=0.5)),
+            S.LoopRun(0.0, S.FAST_OFF, _fake("0f", contacts=[CONTACT])),
+            S.LoopRun(0.3, S.PLAIN, _fake("a", contacts=[CONTACT, CONTACT])),
+            S.LoopRun(0.7, S.PLAIN, _fake("b", contacts=[CONTACT, CONTACT])),
+            S.LoopRun(0.87, S.PLAIN, _fake("c", sat_frac=0.99)),
+            S.LoopRun(0.9, S.PLAIN, _fake("d", status="failed"))]
     lines = S._gamma_markdown(gs1, rows, loop, tmp_path / "gamma.png")
     text = "\n".join(lines)
     assert sum(1 for ln in lines if ln.startswith("| ") and ln[2].isdigit()) == len(rows) + len(loop)
     assert "0.1900 (-5.00 %)" in text and "**failed** at t = 14.000 s" in text and "boom" in text
-    reading = " ".join(S._reading(gs1, rows, loop))
+    assert "| 0 (fast_on=0) |" in text
+    traj = TrajectoryModel()
+    st = S.GammaStudy(gs1, rows, loop, [], tmp_path / "gamma.png",
+                      S.zero_curves([0.0, *S.PAPER_RANGE]), traj)
+    reading = " ".join(S._reading(st))
     assert "0.7228" in reading and "Every Gamma of the paper's range gives a stable loop" in reading
     assert "At Gamma = 0.87" in reading and "unstable" in reading
 
@@ -100,10 +107,10 @@ def test_sensitivity_table_and_reading():
         m.residual_vibration, m.tip_free_rms = rv, tip
         return m
 
-    sens = [("0 (fast_on=0)", 0.0, {240.0: fm(1e-3, 1e-2), 300.0: fm(1e-2, 2e-2)}),
-            ("0.3", 0.3, {240.0: fm(5e-3, 8e-3), 300.0: fm(2e-3, 8e-3)}),
-            ("0.7", 0.7, {240.0: fm(3e-3, 3e-3), 300.0: fm(5e-3, 4e-3)})]
-    lines = S._sensitivity_markdown(sens)
+    sens = [S.SensitivityRun(0.0, S.FAST_OFF, {240.0: fm(1e-3, 1e-2), 300.0: fm(1e-2, 2e-2)}),
+            S.SensitivityRun(0.3, S.PLAIN, {240.0: fm(5e-3, 8e-3), 300.0: fm(2e-3, 8e-3)}),
+            S.SensitivityRun(0.7, S.PLAIN, {240.0: fm(3e-3, 3e-3), 300.0: fm(5e-3, 4e-3)})]
+    lines = S._sensitivity_markdown(sens, TrajectoryModel().profile.v_peak)
     assert sum(1 for ln in lines if ln.startswith("| 0")) == 3
     assert "t_a = 0.333 s" in lines[4]
     text = S._sensitivity_reading(sens)
@@ -111,10 +118,37 @@ def test_sensitivity_table_and_reading():
 
 
 def test_ablation_reading_formats():
-    runs = {k: _fake(k) for k in ("fast on", "fast off", "adapt off nominal", "adapt on off-nominal",
-                                  "adapt off off-nominal")}
-    runs["fast off"].residual_vibration = 9e-4
-    est = [(sc, name, name == "ideal", _fake(name, contacts=[CONTACT, CONTACT]))
-           for sc in ("paper_soft", "paper_stiff") for name in ("ekf", "rls", "ideal")]
-    text = S._ablation_reading(runs, est)
+    control = [S.ControlRun(v, off, _fake(name)) for (v, off), name in S.CONTROL_ROWS.items()]
+    ab = S.Ablations(0.7, control, [S.EstimatorRun(sc, e, ideal, _fake("x", contacts=[CONTACT, CONTACT]))
+                                    for sc in ("paper_soft", "paper_stiff") for e, ideal in ((0, False), (1, False),
+                                                                                             (0, True))])
+    ab.control_run(S.FAST_OFF, False).residual_vibration = 9e-4
+    text = S._ablation_reading(ab)
     assert "x3.0" in text and "identical with the RLSE run" in text and "within 0.00 percentage points" in text
+
+
+def test_variant_names_its_overrides():
+    assert S.PLAIN.plain and S.PLAIN.overrides() == {} and S.PLAIN.label(0.715) == "0.715"
+    assert S.FAST_OFF.overrides() == {"ttarc.fast_on": 0} and S.FAST_OFF.label(0.0) == "0 (fast_on=0)"
+    assert not S.ADAPT_OFF.plain and S.ADAPT_OFF.label(0.5) == "0.5 (adapt_on=0)"
+    loop = [S.LoopRun(0.0, v, _fake(v.label(0.0))) for v in (S.PLAIN, S.FAST_OFF, S.ADAPT_OFF)]
+    assert S.find(loop, 0.0, S.FAST_OFF) is loop[1] and S.find(loop, 0.3) is None
+
+
+def test_scenario_values_come_from_the_scenario_then_the_fmu():
+    for model in ("TTARC", "Trajectory", "Impedance"):
+        fmu_file(model)
+    soft, stiff = S._scenario("paper_soft"), S._scenario("paper_stiff")
+    assert S.scenario_value(soft, "imp.K_d") == 5.0 and S.scenario_value(stiff, "imp.K_d") == 2.0
+    # not in the scenario: the FMU's start value, which is the block's default
+    a_max = S.scenario_value(soft, "traj.a_max")
+    assert isinstance(a_max, float) and a_max == pytest.approx(TRAJ.a_max, rel=1e-15)
+    # an override equal to the default is no change, at the precision the FMU writes its start
+    assert S._unchanged(soft, "traj.a_max", TRAJ.a_max) and not S._unchanged(soft, "traj.a_max", 1.01 * TRAJ.a_max)
+    assert S._unchanged(soft, "ttarc.Gamma", 0.5) and not S._unchanged(soft, "ttarc.Gamma", 0.3)
+    assert not S._unchanged(soft, "ttarc.fast_on", 0)
+    fast_on = S.scenario_value(soft, "ttarc.fast_on")
+    assert isinstance(fast_on, int) and fast_on == 1
+    faster = S.trajectory(soft, {"traj.a_max": math.radians(300.0)})
+    assert faster.profile.t_a == pytest.approx(TRAJ.v_max / math.radians(300.0))
+    assert S.trajectory(soft).profile.t_a == pytest.approx(TRAJ.v_max / TRAJ.a_max)

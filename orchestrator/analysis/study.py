@@ -18,6 +18,7 @@ write no files; each result is kept in memory only while its metrics are taken
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -47,22 +48,45 @@ NOMINAL = Physical()
 PAPER_RANGE = (0.3, 0.7)
 N_MODES = (1, 2, 3, 4, 5)
 PLANT_MODES = 3                       # the scenarios' plant.n_modes
+
+
+@dataclass(frozen=True)
+class Variant:
+    """What a closed-loop run switches off in TTARC, beyond its Gamma."""
+
+    fast_on: bool = True
+    adapt_on: bool = True
+
+    @property
+    def plain(self) -> bool:
+        return self.fast_on and self.adapt_on
+
+    def overrides(self) -> dict:
+        return {f"ttarc.{name}": 0 for name in ("fast_on", "adapt_on") if not getattr(self, name)}
+
+    def label(self, gamma: float) -> str:
+        return f"{gamma:g}" + "".join(f" ({k.removeprefix('ttarc.')}={v})" for k, v in self.overrides().items())
+
+
+PLAIN = Variant()
+FAST_OFF = Variant(fast_on=False)
+ADAPT_OFF = Variant(adapt_on=False)
 # Closed-loop Gammas: 0 (no redefinition), the paper's range, just below the
 # 3-mode plant's Gamma* (0.7228) and just below the one-mode Gamma* (0.879) that
 # TTARC accepts; 0.9 is past it (TTARC refuses it at set-up).
 LOOP_GAMMAS = (0.0, 0.3, 0.5, 0.7, 0.715, 0.87, 0.9)
 # ... and Gamma = 0 without the fast loop, the rigid-hub controller (the fast loop
 # at Gamma = 0, where the zero dynamics are slowest, is the case to compare with)
-LOOP_EXTRA = ((0.0, {"ttarc.fast_on": 0}, "0 (fast_on=0)"), (0.0, {"ttarc.adapt_on": 0}, "0 (adapt_on=0)"))
+LOOP_EXTRA = ((0.0, FAST_OFF), (0.0, ADAPT_OFF))
 # sensitivity to the reference: free_motion at the paper's a_max and a faster one (a different
 # acceleration time t_a = v_max/a_max, see the reading on Gamma = 0)
 REF_A_MAX_DEG = (240.0, 300.0)
-SENS_RUNS = ((0.0, {"ttarc.fast_on": 0}, "0 (fast_on=0)"), (0.3, {}, "0.3"), (0.5, {}, "0.5"), (0.7, {}, "0.7"))
+SENS_RUNS = ((0.0, FAST_OFF), (0.3, PLAIN), (0.5, PLAIN), (0.7, PLAIN))
 UNSTABLE_SAT = 0.2   # u saturated this fraction of the run or more: a saturated limit cycle, not control
 
 # off-nominal plant of the adaptation ablation: a 20 g payload and a link 25 %
 # stiffer than the controller's nominal EI (which is then 20 % low)
-OFF_NOMINAL = {"plant.m_p": 0.02, "plant.EI": 0.1036 / 0.8}
+OFF_NOMINAL = {"plant.m_p": 0.02, "plant.EI": NOMINAL.EI / 0.8}
 
 
 # ---------------------------------------------------------------------------
@@ -189,9 +213,49 @@ class RunMetrics:
 
 
 _CACHE: dict = {}
-# defaults of the FMUs (and ttarc.Gamma of the three scenarios) for the overrides the study uses
-DEFAULTS = {"ttarc.Gamma": 0.5, "ttarc.fast_on": 1, "ttarc.adapt_on": 1, "obs.env_estimator": 0,
-            "traj.a_max": math.radians(240.0)}
+_SCENARIOS: dict = {}
+_START_TYPES = {"Real": float, "Integer": int, "Boolean": bool}
+
+
+def _scenario(name: str):
+    from orchestrator.api import load_scenario
+
+    if name not in _SCENARIOS:
+        _SCENARIOS[name] = load_scenario(SCENARIOS / f"{name}.toml")
+    return _SCENARIOS[name]
+
+
+def scenario_value(sc, key: str):
+    """``comp.var`` of a run of scenario ``sc`` without overrides: the scenario's value, else the
+    start value in the component's FMU (its block's default)."""
+    from orchestrator.interface import read_fmu
+
+    comp, var = key.split(".", 1)
+    c = sc.components[comp]
+    if var in c.parameters:
+        return c.parameters[var].value
+    v = read_fmu(c.fmu).vars[var]
+    return _START_TYPES.get(v.type, str)(v.start)
+
+
+def _unchanged(sc, key: str, value) -> bool:
+    """Whether overriding ``key`` with ``value`` leaves a run of ``sc`` as it is.  An FMU's start
+    value is only as precise as its modelDescription writes it (pythonfmu: 16 significant
+    digits), so a float is compared at that precision where the FMU's start decides."""
+    comp, var = key.split(".", 1)
+    was = scenario_value(sc, key)
+    if var in sc.components[comp].parameters or not isinstance(was, float):
+        return was == value
+    return float(f"{float(value):.16g}") == was
+
+
+def trajectory(sc, param: dict | None = None):
+    """The scenario's reference (components.traj) as a model, with the run's overrides."""
+    from components.trajectory.model import TrajectoryDefaults, TrajectoryModel
+
+    param = param or {}
+    names = [f.name for f in dataclasses.fields(TrajectoryDefaults)]
+    return TrajectoryModel(**{n: param.get(f"traj.{n}", scenario_value(sc, f"traj.{n}")) for n in names})
 
 
 def _contacts(data: np.ndarray, K_d: float, gamma: float, p: Physical) -> list[dict]:
@@ -212,21 +276,22 @@ _NATIVE = [False]  # main(native=...) for every run of the study
 
 
 def _run(scenario: str, param: dict | None = None, ideal: bool = False, label: str = "",
-         K_d: float | None = None, p_plant: Physical = NOMINAL, quiet: bool = True) -> RunMetrics:
-    """One closed-loop run, reduced to its metrics (cached by scenario, overrides and variant)."""
-    from orchestrator.api import ScenarioError, load_scenario, run_scenario
+         contacts: bool = False, p_plant: Physical = NOMINAL, quiet: bool = True) -> RunMetrics:
+    """One closed-loop run, reduced to its metrics (cached by scenario, overrides and variant);
+    ``contacts``: also the steady contact metrics, against the scenario's impedance K_d."""
+    from orchestrator.api import ScenarioError, run_scenario
     from orchestrator.native import native_fmus
 
     from .variants import with_ideal_force
 
     param = dict(param or {})
-    # overrides equal to the components' defaults do not change the run: one cache entry for both
-    key = (scenario, tuple(sorted((k, v) for k, v in param.items() if DEFAULTS.get(k) != v)), ideal, _NATIVE[0])
+    sc = _scenario(scenario)
+    # overrides equal to what the run has without them do not change it: one cache entry for both
+    key = (scenario, tuple(sorted((k, v) for k, v in param.items() if not _unchanged(sc, k, v))), ideal,
+           contacts, _NATIVE[0])
     if key in _CACHE:
         m = _CACHE[key]
         return RunMetrics(**{**m.__dict__, "label": label or m.label})
-    path = SCENARIOS / f"{scenario}.toml"
-    sc = load_scenario(path)
     if ideal:
         sc = with_ideal_force(sc)
     t0 = time.perf_counter()
@@ -246,8 +311,9 @@ def _run(scenario: str, param: dict | None = None, ideal: bool = False, label: s
         m.max_u, m.sat_frac, m.max_alpha = s["max_u"], s["sat_frac"], s["max_alpha_free"]
         sat = saturated(r)
         m.t_first_sat = float(data["time"][np.argmax(sat)]) if sat.any() else None
-        if K_d is not None and r.status == "ok":
-            gamma = float(param.get("ttarc.Gamma", r.meta["components"]["ttarc"]["parameters"].get("Gamma", 0.5)))
+        if contacts and r.status == "ok":
+            K_d = float(param.get("imp.K_d", scenario_value(sc, "imp.K_d")))
+            gamma = float(param.get("ttarc.Gamma", scenario_value(sc, "ttarc.Gamma")))
             m.contacts = _contacts(data, K_d, gamma, p_plant)
     _CACHE[key] = m
     if not quiet:
@@ -285,25 +351,32 @@ def _result(m: RunMetrics) -> str:
 # item 5: the Gamma study
 # ---------------------------------------------------------------------------
 
-K_D = {"paper_soft": 5.0, "paper_stiff": 2.0}
-
-
 @dataclass
 class LoopRun:
-    label: str
+    """A closed-loop run at one Gamma: ``label`` is what the tables show."""
+
     gamma: float
-    param: dict
+    variant: Variant
     m: RunMetrics
+
+    @property
+    def label(self) -> str:
+        return self.variant.label(self.gamma)
+
+
+def find(runs: list, gamma: float, variant: Variant = PLAIN):
+    """The run of ``runs`` (LoopRun or SensitivityRun) at ``gamma`` and ``variant``, or None."""
+    return next((r for r in runs if r.gamma == gamma and r.variant == variant), None)
 
 
 def gamma_loop_rows(gammas=LOOP_GAMMAS, extra=LOOP_EXTRA, quiet: bool = True) -> list[LoopRun]:
-    runs = [(g, {}, f"{g:g}") for g in gammas] + list(extra)
-    runs.sort(key=lambda r: (r[0], bool(r[1])))
+    runs = [(g, PLAIN) for g in gammas] + list(extra)
+    runs.sort(key=lambda r: (r[0], not r[1].plain))
     out = []
-    for g, par, label in runs:
-        param = {"ttarc.Gamma": g, **par}
-        out.append(LoopRun(label, g, par, _run("paper_soft", param, label=f"Gamma={label}", K_d=K_D["paper_soft"],
-                                             quiet=quiet)))
+    for g, variant in runs:
+        param = {"ttarc.Gamma": g, **variant.overrides()}
+        out.append(LoopRun(g, variant, _run("paper_soft", param, label=f"Gamma={variant.label(g)}", contacts=True,
+                                            quiet=quiet)))
     return out
 
 
@@ -351,13 +424,13 @@ def _gamma_markdown(gs1: float, rows: list[GammaRow], loop: list[LoopRun], png: 
     return lines
 
 
-def _reading(gs1: float, rows: list[GammaRow], loop: list[LoopRun], p: Physical = NOMINAL) -> list[str]:
+def _reading(st: GammaStudy, p: Physical = NOMINAL) -> list[str]:
     """The paragraph (d), its numbers and its wording's yes/no taken from this run."""
+    gs1, rows, loop, traj, c = st.gamma_star_one_mode, st.rows, st.loop, st.trajectory, st.range_curves
     gsn = {r.n_modes: r.gamma_star for r in rows}[PLANT_MODES]
     multi = [r.gamma_star for r in rows if r.n_modes >= 2]
     cross = {r.n_modes: r.omega_cross for r in rows}[PLANT_MODES]
     lo, hi = PAPER_RANGE
-    c = zero_curves([0.0, lo, hi], p, PLANT_MODES)
     k = int(np.argmax(c["real"][2]))                 # the pair that crosses later
     om = one_mode(p)
     out = [(f"**Linear analysis.** The linearised plant puts the limit at Gamma* = {gsn:.4f} for {PLANT_MODES} modes "
@@ -368,8 +441,7 @@ def _reading(gs1: float, rows: list[GammaRow], loop: list[LoopRun], p: Physical 
            f"(against {c['real'][0, k]:.2f} 1/s at Gamma = 0). Over [{lo}, {hi}] the {PLANT_MODES}-mode input gain "
            f"K_u falls from {c['K_u'][1]:.1f} to {c['K_u'][2]:.1f} rad/(s2 V) ({c['K_u'][0]:.1f} at Gamma = 0; "
            f"the one-mode model's from {om.K_u(lo):.1f} to {om.K_u(hi):.1f}).")]
-    by = {r.label: r.m for r in loop}
-    inside = [r for r in loop if lo <= r.gamma <= hi and not r.param]
+    inside = [r for r in loop if lo <= r.gamma <= hi and r.variant.plain]
     txt = "**Closed loop.** "
     if inside and not any(_unstable(r.m) for r in inside):
         a, b = inside[0].m, inside[-1].m
@@ -384,14 +456,13 @@ def _reading(gs1: float, rows: list[GammaRow], loop: list[LoopRun], p: Physical 
     else:
         txt += "Not every Gamma of the paper's range gives a stable loop: " + ", ".join(
             f"{r.label}: {_result(r.m)}" for r in inside) + ". "
-    g0, g0_off = by.get("0"), by.get("0 (fast_on=0)")
+    g0, g0_off, g0_frozen = (getattr(find(loop, 0.0, v), "m", None) for v in (PLAIN, FAST_OFF, ADAPT_OFF))
     if g0 is not None:
         w1 = om.omega1
         if _unstable(g0):
             txt += (f"Without output redefinition (Gamma = 0) the fast loop destabilises the controller (u at its "
                     f"limit {100 * g0.sat_frac:.0f} % of the run, from t = {g0.t_first_sat:.2f} s)" +
-                    (", with or without adaptation" if by.get("0 (adapt_on=0)") is not None
-                     and _unstable(by["0 (adapt_on=0)"]) else "") + "; consistent with the two-time-scale design, whose fast subsystem (the zero dynamics, "
+                    (", with or without adaptation" if g0_frozen is not None and _unstable(g0_frozen) else "") + "; consistent with the two-time-scale design, whose fast subsystem (the zero dynamics, "
                     f"{w1:.1f} rad/s at Gamma = 0) is then no faster than the slow loop (k1 = {Gains().k1:g} 1/s)")
         else:
             txt += (f"At Gamma = 0 the loop is stable, with residual vibration {g0.residual_vibration:.2e} rad")
@@ -401,7 +472,7 @@ def _reading(gs1: float, rows: list[GammaRow], loop: list[LoopRun], p: Physical 
                     f"{g0_off.residual_vibration:.2e} rad, tip {g0_off.tip_free_rms:.2e} rad)")
         txt += ". "
     for r in loop:
-        if r.param or not (hi < r.gamma < gs1):
+        if not r.variant.plain or not (hi < r.gamma < gs1):
             continue
         m = r.m
         where = f"just below the {PLANT_MODES}-mode Gamma*" if r.gamma < gsn else \
@@ -410,7 +481,7 @@ def _reading(gs1: float, rows: list[GammaRow], loop: list[LoopRun], p: Physical 
             txt += (f"At Gamma = {r.label} ({where}) the loop is {_result(m).replace('**', '')}, "
                     f"abs alpha up to {m.max_alpha:.2f} rad in free motion. ")
         else:
-            ref = by.get(f"{hi:g}")
+            ref = getattr(find(loop, hi), "m", None)
             cmp = (f" (against {ref.residual_vibration:.2e} rad at {hi:g})" if ref is not None else "")
             txt += (f"At Gamma = {r.label} ({where}) the loop is still stable, residual vibration "
                     f"{m.residual_vibration:.2e} rad{cmp}. ")
@@ -418,7 +489,7 @@ def _reading(gs1: float, rows: list[GammaRow], loop: list[LoopRun], p: Physical 
     for r in beyond:
         txt += f"Gamma = {r.label} is {_result(r.m).replace('**', '')} by TTARC (one-mode Gamma* {gs1:.4f}). "
     out.append(txt.strip())
-    out.append(_conclusion(gs1, gsn, c, by, inside))
+    out.append(_conclusion(gs1, gsn, c, loop, inside, traj))
     return out
 
 
@@ -426,9 +497,7 @@ def _and(items: list[str]) -> str:
     return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1] if items else ""
 
 
-def _conclusion(gs1: float, gsn: float, c: dict, by: dict, inside: list) -> str:
-    from components.trajectory.model import TrajectoryModel
-
+def _conclusion(gs1: float, gsn: float, c: dict, loop: list[LoopRun], inside: list, traj) -> str:
     lo, hi = PAPER_RANGE
     txt = ["**Reading.**"]
     if inside and not any(_unstable(r.m) for r in inside):
@@ -444,13 +513,13 @@ def _conclusion(gs1: float, gsn: float, c: dict, by: dict, inside: list) -> str:
     txt.append(f"{hi} is about as far as the output redefinition can go on the multi-mode link: its Gamma* "
                f"({gsn:.3f}) is {gs1 - gsn:.2f} below the one-mode bound {gs1:.3f} that the one-mode analysis (and "
                "TTARC's parameter check) gives.")
-    past = [m for label, m in by.items() if label.replace(".", "", 1).isdigit() and gsn < float(label) < gs1]
+    plain = [r for r in loop if r.variant.plain]
+    past = [r.m for r in plain if gsn < r.gamma < gs1]
     if past and all(_unstable(m) for m in past):
         txt.append("The one-mode bound is not a safe limit: a Gamma TTARC accepts is unstable on the "
                    f"{PLANT_MODES}-mode plant.")
-    near = [(float(label), m) for label, m in by.items()
-            if label.replace(".", "", 1).isdigit() and hi < float(label) < gsn and not _unstable(m)]
-    ref = by.get(f"{hi:g}")
+    near = [(r.gamma, r.m) for r in plain if hi < r.gamma < gsn and not _unstable(r.m)]
+    ref = getattr(find(loop, hi), "m", None)
     for g, m in near:
         if ref is not None:
             txt.append(f"Between {hi} and Gamma* (at {g:g}) the loop is no better than at {hi}: tip error "
@@ -459,9 +528,8 @@ def _conclusion(gs1: float, gsn: float, c: dict, by: dict, inside: list) -> str:
                        f"{100 * (m.tracking_rms / ref.tracking_rms - 1):+.0f} % against {hi}, with the crossing "
                        "zero pair nearly undamped there: the paper loses nothing by stopping at 0.7.")
             break
-    g0, g0_off = by.get("0"), by.get("0 (fast_on=0)")
+    g0, g0_off = (getattr(find(loop, 0.0, v), "m", None) for v in (PLAIN, FAST_OFF))
     if g0_off is not None and not _unstable(g0_off) and ref is not None:
-        traj = TrajectoryModel()
         t_a = traj.profile.t_a
         w0 = float(np.min(c["imag"][0]))           # the slowest zero pair at Gamma = 0
         period = 2 * math.pi / w0
@@ -486,42 +554,51 @@ def _conclusion(gs1: float, gsn: float, c: dict, by: dict, inside: list) -> str:
     return " ".join(txt)
 
 
-def reference_sensitivity(runs=SENS_RUNS, a_max_deg=REF_A_MAX_DEG, quiet: bool = True) -> list[tuple]:
-    """(label, gamma, {a_max_deg: RunMetrics}) on free_motion for each reference acceleration."""
+@dataclass
+class SensitivityRun:
+    """free_motion at one Gamma for each reference acceleration: ``by_a[a_max_deg]``."""
+
+    gamma: float
+    variant: Variant
+    by_a: dict[float, RunMetrics]
+
+    @property
+    def label(self) -> str:
+        return self.variant.label(self.gamma)
+
+
+def reference_sensitivity(runs=SENS_RUNS, a_max_deg=REF_A_MAX_DEG, quiet: bool = True) -> list[SensitivityRun]:
     out = []
-    for g, par, label in runs:
+    for g, variant in runs:
         by_a = {}
         for a in a_max_deg:
-            param = {"ttarc.Gamma": g, **par, "traj.a_max": math.radians(a)}
-            by_a[a] = _run("free_motion", param, label=f"Gamma={label}, a_max={a:g}", quiet=quiet)
-        out.append((label, g, by_a))
+            param = {"ttarc.Gamma": g, **variant.overrides(), "traj.a_max": math.radians(a)}
+            by_a[a] = _run("free_motion", param, label=f"Gamma={variant.label(g)}, a_max={a:g}", quiet=quiet)
+        out.append(SensitivityRun(g, variant, by_a))
     return out
 
 
-def _sensitivity_markdown(sens: list[tuple]) -> list[str]:
-    from components.trajectory.model import TrajectoryModel
-
-    v = TrajectoryModel().profile.v_peak   # the paper's move reaches v_max
-    heads = [f"a_max = {a:g} deg/s2 (t_a = {v / math.radians(a):.3f} s)" for a in sens[0][2]]
+def _sensitivity_markdown(sens: list[SensitivityRun], v_max: float) -> list[str]:
+    """``v_max``: the peak speed of the scenario's moves [rad/s]."""
+    heads = [f"a_max = {a:g} deg/s2 (t_a = {v_max / math.radians(a):.3f} s)" for a in sens[0].by_a]
     lines = ["## Sensitivity to the reference (free_motion.toml)", "",
              ("The same residual vibration and free-motion tip error with the paper's trajectory and with a faster "
              "acceleration (traj.a_max), v_max = 80 deg/s both."), "",
              "| Gamma | " + " | ".join(f"residual vib. [rad], {h} | RMS tip y-y_d [rad], {h}" for h in heads) + " |",
              "|---|" + "---|---|" * len(heads)]
-    for label, _g, by_a in sens:
-        lines.append(f"| {label} | " + " | ".join(
+    for r in sens:
+        lines.append(f"| {r.label} | " + " | ".join(
             f"{_f(m.residual_vibration)} | {_f(m.tip_free_rms)}" if not _unstable(m) else f"{_result(m)} | -"
-            for m in by_a.values()) + " |")
+            for m in r.by_a.values()) + " |")
     return lines
 
 
-def _sensitivity_reading(sens: list[tuple]) -> str:
-    inside = [(label, by_a) for label, g, by_a in sens if PAPER_RANGE[0] <= g <= PAPER_RANGE[1] and label[0].isdigit()
-              and "(" not in label]
+def _sensitivity_reading(sens: list[SensitivityRun]) -> str:
+    inside = [(r.label, r.by_a) for r in sens if PAPER_RANGE[0] <= r.gamma <= PAPER_RANGE[1] and r.variant.plain]
     if len(inside) < 2:
         return ""
     txt = []
-    for a in sens[0][2]:
+    for a in sens[0].by_a:
         rv = [by_a[a].residual_vibration for _l, by_a in inside]
         tip = [by_a[a].tip_free_rms for _l, by_a in inside]
         mono_rv = all(x > y for x, y in itertools.pairwise(rv))
@@ -531,7 +608,7 @@ def _sensitivity_reading(sens: list[tuple]) -> str:
                    + ", ".join(f"{x:.2e}" for x in rv) + " rad) and the tip error "
                    + ("falls" if mono_tip else "does not fall") + " (" + ", ".join(f"{x:.2e}" for x in tip) + " rad)")
     flags_rv, flags_tip = [], []
-    for a in sens[0][2]:
+    for a in sens[0].by_a:
         rv = [by_a[a].residual_vibration for _l, by_a in inside]
         tip = [by_a[a].tip_free_rms for _l, by_a in inside]
         flags_rv.append(all(x > y for x, y in itertools.pairwise(rv)))
@@ -545,20 +622,42 @@ def _sensitivity_reading(sens: list[tuple]) -> str:
     return "**Sensitivity to the reference.** " + "; ".join(txt).capitalize()[:1] + "; ".join(txt)[1:] + end
 
 
+@dataclass
+class GammaStudy:
+    """What gamma_study.md reports, computed (render_gamma_study only formats it)."""
+
+    gamma_star_one_mode: float
+    rows: list[GammaRow]
+    loop: list[LoopRun]
+    sensitivity: list[SensitivityRun]
+    figure: Path
+    range_curves: dict             # zero_curves at Gamma = 0 and the ends of PAPER_RANGE
+    trajectory: object             # the scenarios' reference (components.trajectory.model.TrajectoryModel)
+
+
+def compute_gamma_study(out_dir: Path, quiet: bool = True, gammas=LOOP_GAMMAS) -> GammaStudy:
+    gs1, rows = gamma_table()
+    png = gamma_figure(Path(out_dir) / "gamma.png")
+    loop = gamma_loop_rows(gammas, quiet=quiet)
+    sens = reference_sensitivity(quiet=quiet)
+    return GammaStudy(gs1, rows, loop, sens, png, zero_curves([0.0, *PAPER_RANGE], NOMINAL, PLANT_MODES),
+                      trajectory(_scenario("free_motion")))
+
+
+def render_gamma_study(st: GammaStudy) -> str:
+    lines = _gamma_markdown(st.gamma_star_one_mode, st.rows, st.loop, st.figure)
+    lines += ["", *_sensitivity_markdown(st.sensitivity, st.trajectory.profile.v_peak)]
+    lines += ["", "## What the numbers say about Gamma in [0.3, 0.7]", ""]
+    for para in [*_reading(st), _sensitivity_reading(st.sensitivity)]:
+        if para:
+            lines += [para, ""]
+    return "\n".join(lines)
+
+
 def gamma_study(out_dir: Path, quiet: bool = True, gammas=LOOP_GAMMAS) -> str:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    gs1, rows = gamma_table()
-    png = gamma_figure(out_dir / "gamma.png")
-    loop = gamma_loop_rows(gammas, quiet=quiet)
-    sens = reference_sensitivity(quiet=quiet)
-    lines = _gamma_markdown(gs1, rows, loop, png)
-    lines += ["", *_sensitivity_markdown(sens)]
-    lines += ["", "## What the numbers say about Gamma in [0.3, 0.7]", ""]
-    for para in [*_reading(gs1, rows, loop), _sensitivity_reading(sens)]:
-        if para:
-            lines += [para, ""]
-    text = "\n".join(lines)
+    text = render_gamma_study(compute_gamma_study(out_dir, quiet, gammas))
     (out_dir / "gamma_study.md").write_text(text)
     return text
 
@@ -567,44 +666,84 @@ def gamma_study(out_dir: Path, quiet: bool = True, gammas=LOOP_GAMMAS) -> str:
 # item 6: ablations
 # ---------------------------------------------------------------------------
 
-def ablations(out_dir: Path, quiet: bool = True) -> str:
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+@dataclass
+class ControlRun:
+    """free_motion with fast control or adaptation off, on the nominal or the off-nominal plant."""
+
+    variant: Variant
+    off_nominal: bool
+    m: RunMetrics
+
+
+@dataclass
+class EstimatorRun:
+    """A paper scenario at Gamma = 0.5 with one force in the loop: the EKF's estimate with the
+    environment estimator ``estimator`` (obs.env_estimator), or with ``ideal`` the true force."""
+
+    scenario: str
+    estimator: int
+    ideal: bool
+    m: RunMetrics
+
+    @property
+    def name(self) -> str:
+        return force_name(self.estimator, self.ideal)
+
+
+ESTIMATOR_NAMES = {0: "snapshot", 1: "RLSE"}
+
+
+def force_name(estimator: int, ideal: bool) -> str:
+    """How the tables name the force in the loop."""
+    return "ideal force sensing" if ideal else f"EKF + {ESTIMATOR_NAMES[estimator]} (env_estimator={estimator})"
+# the rows of the control table, in order, and how the table names them
+CONTROL_ROWS = {(PLAIN, False): "fast on, adapt on (baseline)", (FAST_OFF, False): "fast off (ttarc.fast_on=0)",
+                (ADAPT_OFF, False): "adapt off (ttarc.adapt_on=0)", (PLAIN, True): "adapt on",
+                (ADAPT_OFF, True): "adapt off (ttarc.adapt_on=0)"}
+
+
+@dataclass
+class Ablations:
+    """What ablations.md reports, computed (render_ablations only formats it)."""
+
+    gamma_star_off_nominal: float  # linearised PLANT_MODES-mode Gamma* of the off-nominal plant
+    control: list[ControlRun]
+    estimators: list[EstimatorRun]
+
+    def control_run(self, variant: Variant, off_nominal: bool) -> RunMetrics:
+        return next(r.m for r in self.control if r.variant == variant and r.off_nominal == off_nominal)
+
+
+def compute_ablations(quiet: bool = True) -> Ablations:
     p_off = Physical(m_p=OFF_NOMINAL["plant.m_p"], EI=OFF_NOMINAL["plant.EI"])
-    gs_off = G.gamma_star(p_off, PLANT_MODES)
-    fm = "free_motion"
-    runs = {
-        "fast on": _run(fm, {"ttarc.fast_on": 1}, label="fast on", quiet=quiet),
-        "fast off": _run(fm, {"ttarc.fast_on": 0}, label="fast off", quiet=quiet),
-        "adapt off nominal": _run(fm, {"ttarc.adapt_on": 0}, label="adapt off, nominal plant", quiet=quiet),
-        "adapt on off-nominal": _run(fm, {**OFF_NOMINAL, "ttarc.adapt_on": 1}, label="adapt on, off-nominal",
-                                     quiet=quiet),
-        "adapt off off-nominal": _run(fm, {**OFF_NOMINAL, "ttarc.adapt_on": 0}, label="adapt off, off-nominal",
-                                      quiet=quiet),
-    }
+    control = []
+    for variant, off in CONTROL_ROWS:
+        param = {**(OFF_NOMINAL if off else {}), **variant.overrides()}
+        label = f"{CONTROL_ROWS[variant, off]}, {'off-nominal' if off else 'nominal'} plant"
+        control.append(ControlRun(variant, off, _run("free_motion", param, label=label, quiet=quiet)))
     est = []
     for sc in ("paper_soft", "paper_stiff"):
-        # env_estimator = 0 is the default: that run is the Gamma study's Gamma = 0.5 run of paper_soft
-        for name, par, ideal in (("EKF + snapshot (env_estimator=0)", {}, False),
-                                 ("EKF + RLSE (env_estimator=1)", {"obs.env_estimator": 1}, False),
-                                 ("ideal force sensing", {}, True)):
-            est.append((sc, name, ideal, _run(sc, {"ttarc.Gamma": 0.5, **par}, ideal=ideal, label=name,
-                                              K_d=K_D[sc], quiet=quiet)))
+        for estimator, ideal in ((0, False), (1, False), (0, True)):
+            m = _run(sc, {"ttarc.Gamma": 0.5, "obs.env_estimator": estimator}, ideal=ideal,
+                     label=force_name(estimator, ideal), contacts=True, quiet=quiet)
+            est.append(EstimatorRun(sc, estimator, ideal, m))
+    return Ablations(G.gamma_star(p_off, PLANT_MODES), control, est)
+
+
+def render_ablations(ab: Ablations) -> str:
     L = ["# Ablations", "",
          "Gamma = 0.5 throughout, 3-mode plant, 1 ms step, 14 s runs. Definitions as in gamma_study.md.", "",
          "## Fast control and adaptation (free_motion.toml, no environment)", "",
          (f"Off-nominal plant: plant.m_p = {OFF_NOMINAL['plant.m_p']} kg and plant.EI = {OFF_NOMINAL['plant.EI']:.4f} "
-         "N m2 (the controller's and the observer's nominal EI 0.1036 is 20 % low, their m_p = 0). "
-         f"Its linearised {PLANT_MODES}-mode Gamma* is {gs_off:.4f}."), "",
+         f"N m2 (the controller's and the observer's nominal EI {NOMINAL.EI:g} is 20 % low, their m_p = 0). "
+         f"Its linearised {PLANT_MODES}-mode Gamma* is {ab.gamma_star_off_nominal:.4f}."), "",
          ("| variant | plant | result | RMS e_r [rad] | RMS tip y-y_d [rad] | residual vib. [rad] | max abs alpha [rad] | "
          "max abs u [V] |"),
          "|---|---|---|---|---|---|---|---|"]
-    for key, m in runs.items():
-        plant = "off-nominal" if "off-nominal" in key else "nominal"
-        var = {"fast on": "fast on, adapt on (baseline)", "fast off": "fast off (ttarc.fast_on=0)",
-               "adapt off nominal": "adapt off (ttarc.adapt_on=0)",
-               "adapt on off-nominal": "adapt on", "adapt off off-nominal": "adapt off (ttarc.adapt_on=0)"}[key]
-        L.append(f"| {var} | {plant} | {_result(m)} | {_f(m.tracking_rms)} | {_f(m.tip_free_rms)} | "
+    for r in ab.control:
+        m = r.m
+        L.append(f"| {CONTROL_ROWS[r.variant, r.off_nominal]} | {'off-nominal' if r.off_nominal else 'nominal'} | "
+                 f"{_result(m)} | {_f(m.tracking_rms)} | {_f(m.tip_free_rms)} | "
                  f"{_f(m.residual_vibration)} | {_f(m.max_alpha)} | {_f(m.max_u, '.2f')} |")
     L += ["", "## Environment estimation and force sensing (paper scenarios)", "",
           ("Steady f_e [N] (error vs the analytic steady force, DESIGN.md section 11); the environment "
@@ -612,7 +751,8 @@ def ablations(out_dir: Path, quiet: bool = True) -> str:
           ("| scenario | force in the loop / estimator | result | window [s] | y_e - y when the wall appears [deg] | "
           "steady f_e [N] | analytic [N] | error | K_e_hat [N/m] (true) | K_e_hat error | y_e_hat error [deg] |"),
           "|---|---|---|---|---|---|---|---|---|---|---|"]
-    for sc, name, ideal, m in est:
+    for r in ab.estimators:
+        sc, name, m = r.scenario, r.name, r.m
         if m.status != "ok" or not m.contacts:
             L.append(f"| {sc} | {name} | {_result(m)} | - | - | - | - | - | - | - | - |")
             continue
@@ -620,13 +760,19 @@ def ablations(out_dir: Path, quiet: bool = True) -> str:
             ke = f"{c['K_e_hat']:.3f} ({c['K_e']:g})"
             ke_err = f"{100 * (c['K_e_hat'] - c['K_e']) / c['K_e']:+.1f} %"
             ye_err = f"{(c['y_e_hat'] - c['y_e']) * DEG:+.3f}"
-            if ideal:  # the observer runs, unread: its estimates are shown for completeness only
+            if r.ideal:  # the observer runs, unread: its estimates are shown for completeness only
                 ke, ke_err, ye_err = f"({ke})", f"({ke_err})", f"({ye_err})"
             L.append(f"| {sc} | {name} | {_result(m)} | {c['window'][0]:.3f}-{c['window'][1]:.3f} | "
                      f"{c['penetration_0'] * DEG:.2f} | {c['f']:.4f} | "
                      f"{c['analytic']:.4f} | {c['error_pct']:+.2f} % | {ke} | {ke_err} | {ye_err} |")
-    L += ["", _ablation_reading(runs, est), "", NOTE_ESTIMATORS]
-    text = "\n".join(L) + "\n"
+    L += ["", _ablation_reading(ab), "", NOTE_ESTIMATORS]
+    return "\n".join(L) + "\n"
+
+
+def ablations(out_dir: Path, quiet: bool = True) -> str:
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    text = render_ablations(compute_ablations(quiet))
     (out_dir / "ablations.md").write_text(text)
     return text
 
@@ -639,10 +785,10 @@ def _sensing_clause(ekf: RunMetrics, ideal: RunMetrics) -> str:
     return f" (up to {diff:.2f} percentage points apart)"
 
 
-def _ablation_reading(runs: dict, est: list) -> str:
-    on, off = runs["fast on"], runs["fast off"]
-    a_on, a_off = runs["adapt on off-nominal"], runs["adapt off off-nominal"]
-    n_on, n_off = runs["fast on"], runs["adapt off nominal"]
+def _ablation_reading(ab: Ablations) -> str:
+    on, off = ab.control_run(PLAIN, False), ab.control_run(FAST_OFF, False)
+    a_on, a_off = ab.control_run(PLAIN, True), ab.control_run(ADAPT_OFF, True)
+    n_on, n_off = on, ab.control_run(ADAPT_OFF, False)
     txt = [(f"Fast control: with it the residual vibration is {on.residual_vibration:.2e} rad against "
            f"{off.residual_vibration:.2e} rad without (x{off.residual_vibration / on.residual_vibration:.1f}), "
            f"free-motion tip error {on.tip_free_rms:.2e} against {off.tip_free_rms:.2e} rad; the y_G tracking error "
@@ -655,9 +801,9 @@ def _ablation_reading(runs: dict, est: list) -> str:
            f"{a_off.tip_free_rms:.2e} rad; on the nominal plant {n_on.tracking_rms:.2e} against "
            f"{n_off.tracking_rms:.2e} rad.")]
     for sc in ("paper_soft", "paper_stiff"):
-        rows = {name: m for s, name, _i, m in est if s == sc and m.contacts}
+        rows = {(r.estimator, r.ideal): r.m for r in ab.estimators if r.scenario == sc and r.m.contacts}
         if len(rows) == 3:
-            ekf, rls, ideal = rows.values()
+            ekf, rls, ideal = rows[0, False], rows[1, False], rows[0, True]
             same = all(abs(a["f"] - b["f"]) < 1e-9 for a, b in zip(ekf.contacts, rls.contacts))
             txt.append(f"{sc}: steady force error " + ", ".join(f"{c['error_pct']:+.2f} %" for c in ekf.contacts) +
                        f" with the EKF estimate ({'identical' if same else 'NOT identical'} with the RLSE run), " +
