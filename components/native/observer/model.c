@@ -54,8 +54,8 @@
 #include <stdio.h>
 #include <string.h>
 
-#include "beam.h"
 #include "linalg.h"
+#include "onemode.h"
 #include "repr.h"
 
 /* Every a * b + c below is rounded twice, as in Python; only the explicit
@@ -80,27 +80,13 @@ static const double FRICTION_SLOPES[OB_N_SLOPES] = OB_FRICTION_SLOPES;
 #define OB_HOT static
 #endif
 
-/* ---- onemode.one_mode and model.corrected_model ---- */
+/* ---- model.corrected_model: onemode.one_mode (common/onemode.c), optionally stiffened ---- */
 int ob_corrected_model(const Physical *p, int static_correction, double z[13], double *omega1, double *scale)
 {
-    BeamModes md;
-    if (beam_modal_model(p, 1, &md) != 0) return -1;
-    double a0 = md.a0, a1 = md.a[0], phi1e = md.phi_e[0], w1 = md.omega[0];
-    double l = p->l, pb = phi1e / l, D = a0 - pow(a1, 2), kv = p->kappa_2 + p->b_v;
-    double w1sq = w1 * w1;
-    z[0] = 0.0;
-    z[1] = p->kappa_1 / D;
-    z[2] = a1 * w1sq / (pb * D);
-    z[3] = -kv / D;
-    z[4] = 2 * a1 * p->xi * w1 / (pb * D);
-    z[5] = -a1 * p->kappa_1 * pb / D;
-    z[6] = -a0 * w1sq / D;
-    z[7] = a1 * pb * kv / D;
-    z[8] = -2 * a0 * p->xi * w1 / D;
-    z[9] = -p->A_f / D;
-    z[10] = a1 * pb * p->A_f / D;
-    z[11] = (l - a1 * phi1e) / D;
-    z[12] = pb * (a0 * phi1e - a1 * l) / D;
+    OneMode m;
+    if (one_mode(p, &m) != 0) return -1;
+    double phi1e = m.phi1e, w1 = m.omega1, l = m.l;
+    memcpy(z, m.zeta, sizeof m.zeta);
     *omega1 = w1;
     *scale = 1.0;
     if (static_correction) {
