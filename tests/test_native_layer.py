@@ -116,6 +116,29 @@ def refused(call, *args):
     return info.value.status
 
 
+# -- the interface -------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("model", MODELS)
+def test_same_variables_as_the_python_fmu(model):
+    """vars.h and the modelDescription come from the Python facade: every attribute matches."""
+    from conftest import fmu_file
+
+    py, na = read_model_description(str(fmu_file(model))), read_model_description(str(native_fmu(model)))
+
+    def key(v):
+        return (v.name, v.valueReference, v.type, v.causality, v.variability, v.initial, v.start, v.unit,
+                v.description)
+
+    # beyond the Python FMU's: only a Model Exchange interface's locals (tests/test_model_exchange.py)
+    n = len(py.modelVariables)
+    assert [key(v) for v in na.modelVariables[:n]] == [key(v) for v in py.modelVariables]
+    assert all(v.causality == "local" for v in na.modelVariables[n:])
+    assert (len(na.modelVariables) > n) == (na.modelExchange is not None)
+    assert {u.name for u in py.unitDefinitions} <= {u.name for u in na.unitDefinitions}
+    assert na.guid != py.guid and na.coSimulation.modelIdentifier == model
+    assert na.coSimulation.canGetAndSetFMUstate and na.coSimulation.canSerializeFMUstate
+
+
 # -- instantiation -----------------------------------------------------------------------------
 
 @pytest.mark.parametrize("model", MODELS)
@@ -138,7 +161,11 @@ def test_wrong_guid_is_logged(model, unzipped):
     assert c is None
     ((st, cat, msg),) = seen
     assert st == 3 and cat == b"logStatusError" and b"{not-this-one}" in msg and md.guid.encode() in msg
-    assert lib.fmi2Instantiate(b"me", 0, md.guid.encode(), b"", ctypes.byref(cb), 0, 1) is None  # Model Exchange
+    me = lib.fmi2Instantiate(b"me", 0, md.guid.encode(), b"", ctypes.byref(cb), 0, 1)  # Model Exchange
+    if md.modelExchange is None:
+        assert me is None
+    else:  # the blocks that declare it (tests/test_model_exchange.py)
+        lib.fmi2FreeInstance(ctypes.c_void_p(me))
     assert lib.fmi2Instantiate(b"null", 1, None, None, None, 0, 0) is None  # NULL GUID, no callbacks: no crash
 
 
@@ -335,7 +362,7 @@ def _reseal(blob: bytes) -> bytes:
     return body + struct.pack("<Q", h)
 
 
-def _bad_states(blob: bytes, model: str) -> dict[str, bytes]:
+def _bad_states(blob: bytes, model: str, unzipped) -> dict[str, bytes]:
     flip = lambda i: blob[:i] + bytes([blob[i] ^ 0x01]) + blob[i + 1:]  # noqa: E731
     n = len(blob)
     bad = {
@@ -359,7 +386,7 @@ def _bad_states(blob: bytes, model: str) -> dict[str, bytes]:
     }
     for other in MODELS:
         if other != model:
-            o = Instance(other, extract(str(native_fmu(other))))
+            o = Instance(other, unzipped(other))
             try:
                 bad[f"state of {other}"] = bytes(o.fmu.serializeFMUState(o.fmu.getFMUState()))
             finally:
@@ -368,7 +395,7 @@ def _bad_states(blob: bytes, model: str) -> dict[str, bytes]:
 
 
 @pytest.mark.parametrize("model", MODELS)
-def test_foreign_truncated_or_altered_state_is_refused(model, make):
+def test_foreign_truncated_or_altered_state_is_refused(model, make, unzipped):
     a = make(model)
     a.init()
     _run(a, 0, 20)
@@ -376,7 +403,7 @@ def test_foreign_truncated_or_altered_state_is_refused(model, make):
     reference = make(model)
     reference.init()
     _run(reference, 0, 20)
-    for what, bad in _bad_states(blob, model).items():
+    for what, bad in _bad_states(blob, model, unzipped).items():
         a.log.clear()
         with pytest.raises(FMICallException):
             a.fmu.deSerializeFMUstate(bad)
@@ -384,3 +411,21 @@ def test_foreign_truncated_or_altered_state_is_refused(model, make):
         # the instance is as it was: not latched, and on the same trajectory
         assert bytes(a.fmu.serializeFMUState(a.fmu.getFMUState())) == blob, what
     assert np.array_equal(_run(a, 20, 20), _run(reference, 20, 20))
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_a_state_object_of_another_fmu_is_refused(model, make):
+    others = [m for m in MODELS if m != model]
+    if not others:
+        pytest.skip("one native FMU only")
+    a, b = make(model), make(others[0])
+    a.init()
+    b.init()
+    foreign = b.fmu.getFMUState()
+    with pytest.raises(FMICallException):
+        a.fmu.setFMUState(foreign)
+    assert "not an FMU state of this FMU" in a.text()
+    with pytest.raises(FMICallException):
+        a.fmu.serializeFMUState(foreign)
+    a.step(0)  # refused, not latched
+    b.fmu.freeFMUState(foreign)
