@@ -138,8 +138,11 @@ def test_kernel_has_one_multiply_add_per_mapped_value(tmp_path, fmus):
         write_scenario(tmp_path, fmus, LINEAR)))
     bus = Bus(w)
 
-    class _S:
+    from orchestrator.slave import Slave
+
+    class _S:  # an FMI 2.0 slave with no FMU: the kernel's text is all this test reads
         c = setReal = getReal = doStep = setInteger = getInteger = setBoolean = getBoolean = None
+        kernel_call, kernel_function, fmi_name = Slave.kernel_call, Slave.kernel_function, staticmethod(Slave.fmi_name)
 
     src = _compile(bus, {n: _S() for n in w.order}, w, type("R", (), {"slots": None, "rows": None, "steps": None,
                                                                      "decimation": 1})()).source
