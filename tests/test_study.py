@@ -152,3 +152,12 @@ def test_scenario_values_come_from_the_scenario_then_the_fmu():
     faster = S.trajectory(soft, {"traj.a_max": math.radians(300.0)})
     assert faster.profile.t_a == pytest.approx(TRAJ.v_max / math.radians(300.0))
     assert S.trajectory(soft).profile.t_a == pytest.approx(TRAJ.v_max / TRAJ.a_max)
+
+
+def test_the_linear_analysis_is_of_the_simulated_plant(monkeypatch):
+    for model in ("FlexibleLinkPlant",):
+        fmu_file(model)
+    S._check_plant_modes("paper_soft", "paper_stiff", "free_motion")
+    monkeypatch.setattr(S, "PLANT_MODES", 4)
+    with pytest.raises(ValueError, match=r"paper_soft.toml: plant.n_modes = 3"):
+        S._check_plant_modes("paper_soft")

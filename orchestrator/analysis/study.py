@@ -635,7 +635,17 @@ class GammaStudy:
     trajectory: object             # the scenarios' reference (components.trajectory.model.TrajectoryModel)
 
 
+def _check_plant_modes(*scenarios: str) -> None:
+    """The linear analysis is of the plant the runs simulate: PLANT_MODES modes."""
+    for name in scenarios:
+        n = scenario_value(_scenario(name), "plant.n_modes")
+        if n != PLANT_MODES:
+            raise ValueError(f"{SCENARIOS / (name + '.toml')}: plant.n_modes = {n!r}, but the study's linear "
+                             f"analysis is of the {PLANT_MODES}-mode plant (study.PLANT_MODES)")
+
+
 def compute_gamma_study(out_dir: Path, quiet: bool = True, gammas=LOOP_GAMMAS) -> GammaStudy:
+    _check_plant_modes("paper_soft", "free_motion")
     gs1, rows = gamma_table()
     png = gamma_figure(Path(out_dir) / "gamma.png")
     loop = gamma_loop_rows(gammas, quiet=quiet)
@@ -715,6 +725,7 @@ class Ablations:
 
 
 def compute_ablations(quiet: bool = True) -> Ablations:
+    _check_plant_modes("free_motion", "paper_soft", "paper_stiff")
     p_off = Physical(m_p=OFF_NOMINAL["plant.m_p"], EI=OFF_NOMINAL["plant.EI"])
     control = []
     for variant, off in CONTROL_ROWS:
