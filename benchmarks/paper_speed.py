@@ -12,11 +12,22 @@ in fmus/native/, as ``slfm run --native``) and the native plant alone, side by s
 and the native set closed in the compiled C host of tests/c/host.c (when every
 component is native), microseconds per step.
 
-    .venv/bin/python benchmarks/paper_speed.py [scenario] [--runs N] [--fmu comp=path ...]
+Issue 15's figures, each beside its "before-style" twin in the same run (the
+Python set with every FMI call through pythonfmu, SLFM_PYTHONFMU_CALLS=1, and
+each process unzipping its FMUs anew, SLFM_FMU_CACHE empty; the imports
+avoided since, scipy.stats by filterpy, cannot be switched back on):
+  - the whole ``slfm run`` process of a one-step version of the scenario;
+  - the stepping loop and the whole process of the scenario;
+  - our master (Jacobi) against ``fmpy.ssp.simulate_ssp`` on the exported
+    scenario (``--ssp``; whole calls, FMU loading included).
+
+    .venv/bin/python benchmarks/paper_speed.py [scenario] [--runs N] [--fmu comp=path ...] [--ssp]
 """
 from __future__ import annotations
 
 import argparse
+import os
+import re
 import shutil
 import subprocess
 import sys
@@ -64,27 +75,109 @@ def instrumented_run(scenario: Path, fmu: dict) -> tuple[dict[str, float], int]:
     return {k: v[0] for k, v in buckets.items()}, r.meta["experiment"]["n_steps"]
 
 
-def _loop_and_process(scenario: Path, fmu: dict, runs: int) -> dict:
-    """Best of ``runs``: the stepping loop in-process, and the whole ``slfm run`` process."""
-    loops, walls = [], []
-    for _ in range(runs):
-        r = run_scenario(scenario, fmu=fmu)
-        assert r.status == "ok", r.error
-        loops.append(r.meta["metrics"]["stepping_wall_time_s"])
-        walls.append(r.meta["wall_time_s"])
+# the before-style of issue 15: every FMI call through pythonfmu, every process unzipping anew
+BEFORE_STYLE = {"SLFM_PYTHONFMU_CALLS": "1", "SLFM_FMU_CACHE": ""}
+
+
+class _Env:
+    """os.environ with ``env`` added for the block (read by the loader at fmi2Instantiate)."""
+
+    def __init__(self, env: dict):
+        self.env, self.saved = env, {}
+
+    def __enter__(self):
+        self.saved = {k: os.environ.get(k) for k in self.env}
+        os.environ.update(self.env)
+
+    def __exit__(self, *exc):
+        for k, v in self.saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _process(scenario: Path, fmu: dict, env: dict) -> float:
     cmd = [str(ROOT / ".venv" / "bin" / "slfm"), "run", str(scenario), "--quiet", "--out", "/tmp/slfm_bench"]
     for comp, path in fmu.items():
         cmd += ["--fmu", f"{comp}={path}"]
-    procs = []
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True, env={**os.environ, **env})
+    return time.perf_counter() - t0
+
+
+def one_step_copy(scenario: Path, dest: Path) -> Path:
+    """The scenario with its stop time one step after its start, its FMU paths made absolute."""
+    from orchestrator.scenario import load_scenario
+
+    exp = load_scenario(scenario).experiment
+    text = scenario.read_text()
+
+    def absolute(m):
+        p = Path(m.group(2))
+        return m.group(1) + str(p if p.is_absolute() else (scenario.parent / p).resolve()) + '"'
+
+    text = re.sub(r'^(\s*fmu\s*=\s*")([^"]+)"', absolute, text, flags=re.M)
+    text, n = re.subn(r"^stop\s*=.*$", f"stop = {exp.start + exp.step!r}", text, count=1, flags=re.M)
+    if n != 1:
+        raise SystemExit(f"{scenario}: no 'stop =' line to shorten")
+    out = dest / f"{scenario.stem}_one_step.toml"
+    out.write_text(text)
+    return out
+
+
+def one_step_processes(scenario: Path, runs: int) -> dict[str, list[float]]:
+    """Whole ``slfm run`` processes of one step of the Python set, after- and before-style alternately."""
+    times: dict[str, list[float]] = {"after": [], "before-style": []}
+    with tempfile.TemporaryDirectory(prefix="slfm_one_step_") as td:
+        one = one_step_copy(scenario, Path(td))
+        _process(one, {}, {})  # the cache filled, as after any earlier run
+        for _ in range(runs):
+            times["after"].append(_process(one, {}, {}))
+            times["before-style"].append(_process(one, {}, BEFORE_STYLE))
+    return times
+
+
+def ssp_comparison(scenario: Path, runs: int) -> dict[str, list[float]]:
+    """Our master (Jacobi) and fmpy.ssp.simulate_ssp on the exported scenario, alternately."""
+    from orchestrator.ssp import export_ssp, fmpy_simulate, read_ssp
+
+    times: dict[str, list[float]] = {"ours": [], "fmpy": []}
+    with tempfile.TemporaryDirectory(prefix="slfm_ssp_") as td:
+        ssp = export_ssp(scenario, Path(td) / (scenario.stem + ".ssp"))
+        for _ in range(runs):
+            sc = read_ssp(ssp)
+            sc.experiment.ordering = "jacobi"
+            t0 = time.perf_counter()
+            assert run_scenario(sc).status == "ok"
+            times["ours"].append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            fmpy_simulate(ssp)
+            times["fmpy"].append(time.perf_counter() - t0)
+    return times
+
+
+def _spread(xs: list[float]) -> str:
+    return f"{min(xs):.3f} (median {sorted(xs)[len(xs) // 2]:.3f}, max {max(xs):.3f})"
+
+
+def _loop_and_process(scenario: Path, fmu: dict, runs: int, env: dict | None = None) -> dict:
+    """Best of ``runs``: the stepping loop in-process, and the whole ``slfm run`` process."""
+    env = env or {}
+    loops, walls = [], []
     for _ in range(runs):
-        t0 = time.perf_counter()
-        subprocess.run(cmd, check=True)
-        procs.append(time.perf_counter() - t0)
+        with _Env(env):
+            r = run_scenario(scenario, fmu=fmu)
+        assert r.status == "ok", r.error
+        loops.append(r.meta["metrics"]["stepping_wall_time_s"])
+        walls.append(r.meta["wall_time_s"])
+    procs = [_process(scenario, fmu, env) for _ in range(runs)]
     # per FMU the best of several instrumented runs: one run on a shared
     # machine scatters by 10-20 %, more than the master's own share
     inside: dict[str, float] = {}
     for _ in range(runs):
-        got, _n = instrumented_run(scenario, fmu)
+        with _Env(env):
+            got, _n = instrumented_run(scenario, fmu)
         for k, v in got.items():
             inside[k] = min(v, inside.get(k, v))
     exp = r.meta["experiment"]
@@ -166,15 +259,24 @@ def main() -> int:
     ap.add_argument("scenario", nargs="?", default=str(ROOT / "scenarios" / "paper_soft.toml"))
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--fmu", action="append", default=[], help="comp=path, as for slfm run (a fourth set)")
+    ap.add_argument("--ssp", action="store_true", help="also our master against fmpy.ssp.simulate_ssp")
     args = ap.parse_args()
     scenario = Path(args.scenario)
     sc = load_scenario(scenario)
-    sets = {"python": {}, "native": with_native({}, sc)["fmu"]}
+    one = one_step_processes(scenario, args.runs)
+    print(f"one-step slfm run of {scenario.name} (Python set), seconds, best of {args.runs}, alternated:")
+    for label, ts in one.items():
+        print(f"  {label:14s} {_spread(ts)}")
+    ratios = sorted(a / b for a, b in zip(one["after"], one["before-style"]))
+    print(f"  after / before-style, pair by pair: median {ratios[len(ratios) // 2]:.2f} "
+          f"(min {ratios[0]:.2f}, max {ratios[-1]:.2f})")
+    sets = {"python": {}, "python before": {}, "native": with_native({}, sc)["fmu"]}
     if "plant" in sets["native"]:
         sets["native plant"] = {"plant": sets["native"]["plant"]}
     if args.fmu:
         sets["--fmu"] = dict(a.split("=", 1) for a in args.fmu)
-    results = {label: _loop_and_process(scenario, fmu, args.runs) for label, fmu in sets.items()}
+    results = {label: _loop_and_process(scenario, fmu, args.runs, BEFORE_STYLE if label == "python before" else None)
+               for label, fmu in sets.items()}
     any_res = next(iter(results.values()))
     n, h = any_res["n"], any_res["h"]
     sim_time = n * h
@@ -188,9 +290,16 @@ def main() -> int:
               f"{sim_time / proc:7.1f}")
     for label, res in results.items():
         _print_split(label, res)
+    print("  (python before: every FMI call through pythonfmu and no FMU cache, the before-style of issue 15)")
     us, what = c_host_loop(scenario, sets["native"], n)
     print("  the native set in the C host of tests/c/host.c, closed loop: "
           + (f"{us:.2f} us per step ({what})" if us is not None else f"skipped: {what}"))
+    if args.ssp:
+        t = ssp_comparison(scenario, args.runs)
+        print(f"exported {scenario.stem}.ssp, whole calls, seconds, best of {args.runs}, alternated:")
+        print(f"  our master, jacobi       {_spread(t['ours'])}")
+        print(f"  fmpy.ssp.simulate_ssp    {_spread(t['fmpy'])}")
+        print(f"  fmpy / ours: {min(t['fmpy']) / min(t['ours']):.2f} (best against best)")
     return 0
 
 

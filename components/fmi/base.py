@@ -147,6 +147,9 @@ class SlfmSlave(Fmi2Slave):
                           for mode, kinds in _SETTABLE.items()}
         self._enter(INSTANTIATED)
         self.model: Any = None
+        if self._error_flag is not None:
+            # from now on the loader makes the per-step calls straight to this object (loader.c)
+            _register_with_loader(self.resources, type(self).__name__, self)
 
     def _enter(self, mode: str) -> None:
         self._fmi_mode = mode
@@ -594,11 +597,27 @@ def _claim_error_flag(resources: str | None, model: str):
     key = str(lib_path)
     claim = _CLAIMS.get(key)
     if claim is None:
-        claim = ctypes.CDLL(key).slfm_claim_error_flag
+        lib = ctypes.CDLL(key)
+        claim = lib.slfm_claim_error_flag
         claim.restype = ctypes.POINTER(ctypes.c_int)
         _CLAIMS[key] = claim
+        register = getattr(lib, "slfm_register_instance", None)
+        if register is not None:
+            register.argtypes = [ctypes.py_object, ctypes.py_object]
+            register.restype = None
+        _REGISTER[key] = register
     ptr = claim()
     return ptr if ptr else None
+
+
+_REGISTER: dict[str, Any] = {}
+
+
+def _register_with_loader(resources: str, model: str, slave: SlfmSlave) -> None:
+    """Hand the loader this object and its log queue, borrowed: pythonfmu owns both."""
+    register = _REGISTER.get(str(Path(resources).parent / "binaries" / _platform() / f"{model}.so"))
+    if register is not None:
+        register(slave, slave.log_queue)
 
 
 def _platform() -> str:

@@ -112,7 +112,7 @@ def compile_loader(out: Path) -> Path:
     out.parent.mkdir(parents=True, exist_ok=True)
     cmd = [cc, "-shared", "-fPIC", "-O2", "-Wall", "-Wextra", "-Wno-unused-parameter",
            f"-I{_fmi_headers()}", str(NATIVE_DIR / "loader.c"), str(NATIVE_DIR / "python_boot.c"),
-           str(NATIVE_DIR / "interrupt_guard.c"),
+           str(NATIVE_DIR / "interrupt_guard.c"), str(NATIVE_DIR / "py_calls.c"),
            "-o", str(out), "-ldl", "-lpthread"]
     r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode != 0:

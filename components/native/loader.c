@@ -36,6 +36,20 @@
  *     call returns fmi2Error without reaching pythonfmu, and fmi2FreeInstance
  *     frees only our part (freeing pythonfmu's would release those objects
  *     a second time).
+ *
+ *  5. A shorter way for the calls of every communication step: fmi2GetReal,
+ *     fmi2SetReal and fmi2DoStep call the block's Python object directly
+ *     (py_calls.c), which registers itself through slfm_register_instance
+ *     while fmi2Instantiate or fmi2Reset builds it.  pythonfmu still creates,
+ *     resets and frees that object and carries every other call.  fmi2DoStep
+ *     keeps pythonfmu's results (fmi2Discard when the block declines the
+ *     step), so fmi2GetRealStatus(fmi2LastSuccessfulTime) and
+ *     fmi2GetBooleanStatus(fmi2Terminated) are answered here for an instance
+ *     stepped this way.  An exception that escapes the block on this path
+ *     (the base never lets one) fails the instance with fmi2Error and a log
+ *     line, where pythonfmu would have returned fmi2Fatal and lost it.
+ *     SLFM_PYTHONFMU_CALLS=1 in the environment keeps every call on
+ *     pythonfmu's way (benchmarks/paper_speed.py compares the two).
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
@@ -47,6 +61,7 @@
 
 #include "fmi2Functions.h"
 #include "interrupt_guard.h"
+#include "py_calls.h"
 
 int slfm_python_boot(const char *resources_dir, char *why, size_t why_len);
 void slfm_python_exit_late(void);
@@ -69,6 +84,9 @@ typedef struct {
     int debug_logging;
     size_t n_categories;
     char *categories[MAX_CATEGORIES];
+    void *py, *py_log_queue; /* the block's object and its log queue, borrowed from pythonfmu; or NULL */
+    double last_time;        /* for the status inquiries, as pythonfmu keeps them */
+    int stop_wanted;
 } Instance;
 
 static void *inner_lib;
@@ -78,6 +96,17 @@ static Instance *pending; /* the instance whose Python object is being built */
 __attribute__((visibility("default"))) int *slfm_claim_error_flag(void)
 {
     return pending ? &pending->error : NULL;
+}
+
+/* called by the block's object while it is built (components/fmi/base.py): the per-step calls go to it */
+__attribute__((visibility("default"))) void slfm_register_instance(void *self, void *log_queue)
+{
+    const char *off = getenv("SLFM_PYTHONFMU_CALLS"); /* "1": every call through pythonfmu, as before */
+    if (off && strcmp(off, "1") == 0) return;
+    if (pending && self && log_queue && slfm_py_available()) {
+        pending->py = self;
+        pending->py_log_queue = log_queue;
+    }
 }
 
 #define INNER(name) static fmi2##name##TYPE *p_##name;
@@ -340,6 +369,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     w->env = env;
     w->name = strdup(instanceName ? instanceName : "");
     w->debug_logging = loggingOn;
+    w->last_time = 0.0 / 0.0; /* pythonfmu's NaN before the first step */
     if (functions) w->inner_callbacks = *functions;
     w->inner_callbacks.logger = forward_log;
     w->inner_callbacks.componentEnvironment = w;
@@ -480,6 +510,7 @@ fmi2Status fmi2Reset(fmi2Component c)
     pthread_mutex_lock(&lock);
     pending = W; /* pythonfmu builds a new Python object, which claims the flag again */
     W->error = 0;
+    W->py = W->py_log_queue = NULL; /* the old object goes; the new one registers */
     fmi2Status s;
     GUARDED(s, p_Reset(W->inner));
     pending = NULL;
@@ -487,10 +518,52 @@ fmi2Status fmi2Reset(fmi2Component c)
     return finish(c, s, 1, 1);
 }
 
+/* the per-step calls straight into the block's object (point 5 above, py_calls.c) */
+static void py_log(void *ctx, int status, const char *category, const char *message)
+{
+    Instance *w = ctx;
+    forward_log(w, w->name, (fmi2Status)status, category, message);
+}
+
+static fmi2Status py_failed(fmi2Component c, const char *why)
+{
+    W->error |= FLAG_FAILED;
+    log_error(W->logger, W->env, W->name, why);
+    return fmi2Error;
+}
+
+static fmi2Status py_get_real(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[])
+{
+    char why[512];
+    if (slfm_py_get_real(W->py, W->py_log_queue, vr, n, v, py_log, W, why, sizeof why)) return py_failed(c, why);
+    return fmi2OK;
+}
+
+static fmi2Status py_set_real(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[])
+{
+    char why[512];
+    if (slfm_py_set_real(W->py, W->py_log_queue, vr, n, v, py_log, W, why, sizeof why)) return py_failed(c, why);
+    return fmi2OK;
+}
+
+static fmi2Status py_do_step(fmi2Component c, fmi2Real t, fmi2Real h)
+{
+    char why[512];
+    int ok = 0;
+    if (slfm_py_do_step(W->py, W->py_log_queue, t, h, &ok, py_log, W, why, sizeof why)) return py_failed(c, why);
+    if (ok) {
+        W->last_time = t + h;
+        return fmi2OK;
+    }
+    W->last_time = t; /* what pythonfmu answers after a declined step */
+    W->stop_wanted = 1;
+    return fmi2Discard;
+}
+
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[])
 {
     ARRAYS(n, vr, v);
-    UNCHECKED(p_GetReal(W->inner, vr, n, v));
+    UNCHECKED(W->py ? py_get_real(c, vr, n, v) : p_GetReal(W->inner, vr, n, v));
 }
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[])
 {
@@ -510,7 +583,7 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[])
 {
     ARRAYS(n, vr, v);
-    CHECKED(p_SetReal(W->inner, vr, n, v));
+    CHECKED(W->py ? py_set_real(c, vr, n, v) : p_SetReal(W->inner, vr, n, v));
 }
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[])
 {
@@ -652,7 +725,7 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
 }
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior)
 {
-    CHECKED(p_DoStep(W->inner, t, h, noSetPrior));
+    CHECKED(W->py ? py_do_step(c, t, h) : p_DoStep(W->inner, t, h, noSetPrior));
 }
 fmi2Status fmi2CancelStep(fmi2Component c) { UNCHECKED(p_CancelStep(W->inner)); }
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind k, fmi2Status *v)
@@ -663,6 +736,10 @@ fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind k, fmi2Status *v)
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v)
 {
     ARRAYS(1, v, v);
+    if (c && !W->lost && W->py && k == fmi2LastSuccessfulTime) {
+        *v = W->last_time;
+        return fmi2OK;
+    }
     UNCHECKED(p_GetRealStatus(W->inner, k, v));
 }
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind k, fmi2Integer *v)
@@ -673,6 +750,10 @@ fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind k, fmi2Int
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v)
 {
     ARRAYS(1, v, v);
+    if (c && !W->lost && W->py && k == fmi2Terminated) {
+        *v = W->stop_wanted ? fmi2True : fmi2False;
+        return fmi2OK;
+    }
     UNCHECKED(p_GetBooleanStatus(W->inner, k, v));
 }
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k, fmi2String *v)
