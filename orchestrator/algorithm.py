@@ -27,12 +27,15 @@ Stepping, on the grid t_k = t0 + k*h (k an integer, never ``t += h``)
 For speed, the per-step loop is generated as Python source once per run, with
 every function pointer, ctypes array and index bound as a local and each
 connection a scalar copy between two ctypes views of the value buffers (see
-connections.py).  The master checks each returned status and, once per step,
-every Real output it reads for NaN/inf (a dot product with zeros: NaN and
-inf turn it into NaN).
+connections.py); fmi2SetReal and fmi2GetReal are called without ctypes'
+argument conversion (Slave.setRealRaw), with the counts as bound c_size_t.
+The master checks each returned status and, once per step, every Real
+output it reads for NaN/inf (a dot product with zeros: NaN and inf turn it
+into NaN).
 """
 from __future__ import annotations
 
+import ctypes
 from array import array
 from dataclasses import dataclass, field
 
@@ -225,8 +228,9 @@ def _compile(bus: Bus, slaves: dict[str, Slave], wiring: Wiring, rec: Recorder):
         g: list[str] = [_move(d, src, p.in_maps.get(d)) for d, src in p.moves]
         body: list[str] = []
         if p.in_n:
-            env.update({f"sr{i}": s.setReal, f"ivr{i}": p.in_vr, f"iv{i}": p.in_view})
-            body.append(f"if (st := sr{i}(c{i}, ivr{i}, {p.in_n}, iv{i})) > 1: raise Fail({i}, 'fmi2SetReal', k, r, st)")
+            env.update({f"sr{i}": s.setRealRaw, f"ivr{i}": p.in_vr, f"iv{i}": p.in_view,
+                        f"in{i}": ctypes.c_size_t(p.in_n)})
+            body.append(f"if (st := sr{i}(c{i}, ivr{i}, in{i}, iv{i})) > 1: raise Fail({i}, 'fmi2SetReal', k, r, st)")
         for attr, fn, what in (("int_in", s.setInteger, "SetInteger"), ("bool_in", s.setBoolean, "SetBoolean")):
             spec = getattr(p, attr)
             if spec:
@@ -239,8 +243,9 @@ def _compile(bus: Bus, slaves: dict[str, Slave], wiring: Wiring, rec: Recorder):
         env[f"ds{i}"] = s.doStep
         body.append(f"if (st := ds{i}(c{i}, t, h, 1)) > 1: raise Fail({i}, 'fmi2DoStep', k, r, st)")
         if p.out_n:
-            env.update({f"gr{i}": s.getReal, f"ovr{i}": p.out_vr, f"ov{i}": p.out_view})
-            body.append(f"if (st := gr{i}(c{i}, ovr{i}, {p.out_n}, ov{i})) > 1: raise Fail({i}, 'fmi2GetReal', k, r, st)")
+            env.update({f"gr{i}": s.getRealRaw, f"ovr{i}": p.out_vr, f"ov{i}": p.out_view,
+                        f"on{i}": ctypes.c_size_t(p.out_n)})
+            body.append(f"if (st := gr{i}(c{i}, ovr{i}, on{i}, ov{i})) > 1: raise Fail({i}, 'fmi2GetReal', k, r, st)")
             body += [f"O[{sl}] = O[{sl}] * {a!r}" + (f" + {b!r}" if b else "") for sl, a, b in p.out_maps]
         for attr, fn, what in (("int_out", s.getInteger, "GetInteger"), ("bool_out", s.getBoolean, "GetBoolean")):
             spec = getattr(p, attr)

@@ -176,6 +176,11 @@ def _route(env, instance, status, category, message):
 _LOGGER = fmi2CallbackLoggerTYPE(_route)
 
 
+def _unconverted(fn):
+    """``fn`` (an fmi2Status function) callable with ctypes objects only, unchecked."""
+    return ctypes.CFUNCTYPE(ctypes.c_int)(ctypes.cast(fn, ctypes.c_void_p).value)
+
+
 class Slave:
     """A co-simulation instance named after its component."""
 
@@ -191,6 +196,10 @@ class Slave:
         self.setInteger, self.getInteger = dll.fmi2SetInteger, dll.fmi2GetInteger
         self.setBoolean, self.getBoolean = dll.fmi2SetBoolean, dll.fmi2GetBoolean
         self.doStep = dll.fmi2DoStep
+        # the same two entry points without ctypes' per-argument conversion (about
+        # 0.9 us of a 1.5 us call): for the stepping kernel, which passes only
+        # ctypes objects of the C types (the instance, two arrays, a c_size_t)
+        self.setRealRaw, self.getRealRaw = _unconverted(self.setReal), _unconverted(self.getReal)
         self.c = None
 
     def instantiate(self) -> None:
