@@ -29,6 +29,9 @@ ESTIMATES = {
 assert tuple(ESTIMATES) == PARAM_NAMES
 
 
+_HAT_NAMES = tuple(f"{name}_hat" for name in PARAM_NAMES)  # the estimates' outputs, in order
+
+
 class TTARC(SlfmSlave):
     model_description = ("Two-time-scale adaptive robust inner controller (paper 3.1-3.3): redefined output "
                          "y_G = theta + Gamma alpha, projected parameter adaptation, smooth robust term, "
@@ -120,6 +123,7 @@ class TTARC(SlfmSlave):
         self.u_slow, self.u_fast, self.y_G = o.u_slow, o.u_fast, o.y_G
         self.s_adapt = o.s_adapt
         self.saturated = int(o.saturated)
-        for name, v in zip(PARAM_NAMES, o.estimates):
-            setattr(self, f"{name}_hat", float(v))
-        self.K_f1, self.K_f2, _ = self.model.fast_gains(float(o.estimates[0]))
+        estimates = o.estimates.tolist()  # float64 -> float: the values of float(v)
+        for name, v in zip(_HAT_NAMES, estimates):
+            setattr(self, name, v)
+        self.K_f1, self.K_f2, _ = self.model.fast_gains(estimates[0])
