@@ -11,8 +11,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq
 
+from .brent import brentq
 from .params import Physical
 
 _GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(96)

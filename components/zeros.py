@@ -14,9 +14,9 @@ import functools
 
 import numpy as np
 from scipy.linalg import eigvals
-from scipy.optimize import brentq
 
 from .beam import modal_model
+from .brent import brentq
 from .params import Physical
 from .plant.model import LinearPart
 
