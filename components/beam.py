@@ -11,8 +11,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq
 
+from .brent import brentq
 from .params import Physical
 
 GAUSS_ORDER = 96  # Gauss-Legendre nodes of the modal integrals (the native beam.c uses as many)

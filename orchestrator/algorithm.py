@@ -27,9 +27,11 @@ Stepping, on the grid t_k = t0 + k*h (k an integer, never ``t += h``)
 For speed, the per-step loop is generated as Python source once per run, with
 every function pointer, ctypes array and index bound as a local and each
 connection a scalar copy between two ctypes views of the value buffers (see
-connections.py).  The master checks each returned status and, once per step,
-every Real output it reads for NaN/inf (a dot product with zeros: NaN and
-inf turn it into NaN).
+connections.py); fmi2SetReal and fmi2GetReal are called without ctypes'
+argument conversion (Slave.setRealRaw), with the counts as bound c_size_t.
+The master checks each returned status and, once per step, every Real
+output it reads for NaN/inf (a dot product with zeros: NaN and inf turn it
+into NaN).
 """
 from __future__ import annotations
 

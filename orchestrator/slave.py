@@ -176,6 +176,11 @@ def _route(env, instance, status, category, message):
 _LOGGER = fmi2CallbackLoggerTYPE(_route)
 
 
+def _unconverted(fn):
+    """``fn`` (an fmi2Status function) callable with ctypes objects only, unchecked."""
+    return ctypes.CFUNCTYPE(ctypes.c_int)(ctypes.cast(fn, ctypes.c_void_p).value)
+
+
 class Slave:
     """A co-simulation instance named after its component (FMI 2.0; FMI 3.0: slave3.Slave3)."""
 
@@ -194,15 +199,17 @@ class Slave:
             f, c = args
             return f"{f}({c}, t, h, 1)", {}
         f, c, vr, n, buf = args
-        return f"{f}({c}, {vr}, {n}, {buf})", {}
+        # the raw entry points (kernel_function) convert nothing: the count goes as a size_t
+        return f"{f}({c}, {vr}, {f}_n, {buf})", {f"{f}_n": ctypes.c_size_t(int(n))}
 
     def _lifecycle(self, call: str):
         """Terminate, Reset, FreeInstance: one name in both FMI versions but for the prefix."""
         return getattr(self.fmu.dll, self.api + call)
 
     def kernel_function(self, call: str):
-        """The ctypes function the kernel calls for ``call`` ("SetReal", "GetReal")."""
-        return {"SetReal": self.setReal, "GetReal": self.getReal}[call]
+        """The ctypes function the kernel calls for ``call`` ("SetReal", "GetReal"): the entry
+        point without ctypes' argument conversion (kernel_call passes ctypes objects only)."""
+        return {"SetReal": self.setRealRaw, "GetReal": self.getRealRaw}[call]
 
     def __init__(self, name: str, info: FmuInfo, unzip_dir: str):
         self.name, self.info = name, info
@@ -219,6 +226,10 @@ class Slave:
         self.setInteger, self.getInteger = dll.fmi2SetInteger, dll.fmi2GetInteger
         self.setBoolean, self.getBoolean = dll.fmi2SetBoolean, dll.fmi2GetBoolean
         self.doStep = dll.fmi2DoStep
+        # the same two entry points without ctypes' per-argument conversion (about
+        # 0.9 us of a 1.5 us call): for the stepping kernel, which passes only
+        # ctypes objects of the C types (the instance, two arrays, a c_size_t)
+        self.setRealRaw, self.getRealRaw = _unconverted(self.setReal), _unconverted(self.getReal)
 
     def instantiate(self) -> None:
         from fmpy import calloc, free
