@@ -1,4 +1,4 @@
-"""The cheap parts of the Gamma study (orchestrator/analysis/study.py): the linear
+"""The cheap parts of the Gamma study (orchestrator/analysis/study_results.py, study_report.py): the linear
 analysis, the figure and the tables' formatting.  The closed-loop runs are not
 run here (about 16 runs of 14 s: `slfm study` runs them)."""
 from __future__ import annotations
@@ -11,7 +11,8 @@ from conftest import fmu_file
 
 from components.trajectory.model import DEFAULTS as TRAJ
 from components.trajectory.model import TrajectoryModel
-from orchestrator.analysis import study as S
+from orchestrator.analysis import study_report as T
+from orchestrator.analysis import study_results as S
 from orchestrator.analysis.gamma import gamma_star
 
 
@@ -71,13 +72,13 @@ CONTACT = {"window": (5.5, 7.4), "K_e": 2.0, "y_e": -0.436, "f": 0.19, "analytic
 
 
 def test_result_column_tells_unstable_from_failed_and_refused():
-    assert S._result(_fake("a")) == "stable"
-    assert "unstable" in S._result(_fake("a", sat_frac=0.9))
-    assert "limit 1.0 %" in S._result(_fake("a", sat_frac=0.01))
+    assert T._result(_fake("a")) == "stable"
+    assert "unstable" in T._result(_fake("a", sat_frac=0.9))
+    assert "limit 1.0 %" in T._result(_fake("a", sat_frac=0.01))
     refused = _fake("a", status="failed")
     refused.t_end = 0.0
-    assert "refused" in S._result(refused)
-    assert "failed" in S._result(_fake("a", status="failed"))
+    assert "refused" in T._result(refused)
+    assert "failed" in T._result(_fake("a", status="failed"))
 
 
 def test_gamma_markdown_and_reading_list_every_loop_run(table, tmp_path):
@@ -88,7 +89,7 @@ def test_gamma_markdown_and_reading_list_every_loop_run(table, tmp_path):
             S.LoopRun(0.7, S.PLAIN, _fake("b", contacts=[CONTACT, CONTACT])),
             S.LoopRun(0.87, S.PLAIN, _fake("c", sat_frac=0.99)),
             S.LoopRun(0.9, S.PLAIN, _fake("d", status="failed"))]
-    lines = S._gamma_markdown(gs1, rows, loop, tmp_path / "gamma.png")
+    lines = T._gamma_markdown(gs1, rows, loop, tmp_path / "gamma.png")
     text = "\n".join(lines)
     assert sum(1 for ln in lines if ln.startswith("| ") and ln[2].isdigit()) == len(rows) + len(loop)
     assert "0.1900 (-5.00 %)" in text and "**failed** at t = 14.000 s" in text and "boom" in text
@@ -96,7 +97,7 @@ def test_gamma_markdown_and_reading_list_every_loop_run(table, tmp_path):
     traj = TrajectoryModel()
     st = S.GammaStudy(gs1, rows, loop, [], tmp_path / "gamma.png",
                       S.zero_curves([0.0, *S.PAPER_RANGE]), traj)
-    reading = " ".join(S._reading(st))
+    reading = " ".join(T._reading(st))
     assert "0.7228" in reading and "Every Gamma of the paper's range gives a stable loop" in reading
     assert "At Gamma = 0.87" in reading and "unstable" in reading
 
@@ -110,10 +111,10 @@ def test_sensitivity_table_and_reading():
     sens = [S.SensitivityRun(0.0, S.FAST_OFF, {240.0: fm(1e-3, 1e-2), 300.0: fm(1e-2, 2e-2)}),
             S.SensitivityRun(0.3, S.PLAIN, {240.0: fm(5e-3, 8e-3), 300.0: fm(2e-3, 8e-3)}),
             S.SensitivityRun(0.7, S.PLAIN, {240.0: fm(3e-3, 3e-3), 300.0: fm(5e-3, 4e-3)})]
-    lines = S._sensitivity_markdown(sens, TrajectoryModel().profile.v_peak)
+    lines = T._sensitivity_markdown(sens, TrajectoryModel().profile.v_peak)
     assert sum(1 for ln in lines if ln.startswith("| 0")) == 3
     assert "t_a = 0.333 s" in lines[4]
-    text = S._sensitivity_reading(sens)
+    text = T._sensitivity_reading(sens)
     assert "does not fall" in text and "depends on the timing" in text
 
 
@@ -123,7 +124,7 @@ def test_ablation_reading_formats():
                                     for sc in ("paper_soft", "paper_stiff") for e, ideal in ((0, False), (1, False),
                                                                                              (0, True))])
     ab.control_run(S.FAST_OFF, False).residual_vibration = 9e-4
-    text = S._ablation_reading(ab)
+    text = T._ablation_reading(ab)
     assert "x3.0" in text and "identical with the RLSE run" in text and "within 0.00 percentage points" in text
 
 
