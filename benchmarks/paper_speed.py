@@ -63,8 +63,8 @@ def instrumented_run(scenario: Path, fmu: dict) -> tuple[dict[str, float], int]:
     def compile_timed(bus, slaves, wiring, rec):
         for name, s in slaves.items():
             b = buckets.setdefault(name, [0.0])
-            for attr in ("setReal", "setRealRaw", "doStep", "getReal", "getRealRaw", "setInteger", "getInteger",
-                         "setBoolean", "getBoolean"):
+            for attr in ("setReal", "setRealRaw", "doStep", "doStepRaw", "getReal", "getRealRaw", "setInteger",
+                         "getInteger", "setBoolean", "getBoolean"):
                 setattr(s, attr, _Timed(getattr(s, attr), b))
         return original(bus, slaves, wiring, rec)
 

@@ -28,7 +28,8 @@ For speed, the per-step loop is generated as Python source once per run, with
 every function pointer, ctypes array and index bound as a local and each
 connection a scalar copy between two ctypes views of the value buffers (see
 connections.py); fmi2SetReal and fmi2GetReal are called without ctypes'
-argument conversion (Slave.setRealRaw), with the counts as bound c_size_t.
+argument conversion (Slave.setRealRaw), with the counts as bound c_size_t;
+fmi2DoStep likewise, with t_k and h in two c_double objects.
 The master checks each returned status and, once per step, every Real
 output it reads for NaN/inf (a dot product with zeros: NaN and inf turn it
 into NaN).
@@ -240,8 +241,8 @@ def _compile(bus: Bus, slaves: dict[str, Slave], wiring: Wiring, rec: Recorder):
                 g += [f"{attr}_b{i}[{j}] = " + conv.format(s=sl) for j, sl in pairs]
                 body.append(f"if (st := {attr}_f{i}(c{i}, {attr}_vr{i}, {len(pairs)}, {attr}_b{i})) > 1: "
                             f"raise Fail({i}, 'fmi2{what}', k, r, st)")
-        env[f"ds{i}"] = s.doStep
-        body.append(f"if (st := ds{i}(c{i}, t, h, 1)) > 1: raise Fail({i}, 'fmi2DoStep', k, r, st)")
+        env[f"ds{i}"] = s.doStepRaw
+        body.append(f"if (st := ds{i}(c{i}, Tc, Hc, ONE)) > 1: raise Fail({i}, 'fmi2DoStep', k, r, st)")
         if p.out_n:
             env.update({f"gr{i}": s.getRealRaw, f"ovr{i}": p.out_vr, f"ov{i}": p.out_view,
                         f"on{i}": ctypes.c_size_t(p.out_n)})
@@ -257,7 +258,9 @@ def _compile(bus: Bus, slaves: dict[str, Slave], wiring: Wiring, rec: Recorder):
                 body += [f"O[{sl}] = {attr}_b{i}[{j}]" for j, sl in enumerate(slots)]
         gathers.append(g)
         calls.append(body)
-    lines = ["t = t0 + k * h"]
+    # the step's time and size as C doubles shared by every fmi2DoStep: the same doubles
+    env.update({"Tc": ctypes.c_double(), "Hc": ctypes.c_double(exp.step), "ONE": ctypes.c_int(1)})
+    lines = ["Tc.value = t0 + k * h"]
     if jacobi:
         for g in gathers:
             lines += g

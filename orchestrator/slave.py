@@ -196,10 +196,11 @@ class Slave:
         self.setInteger, self.getInteger = dll.fmi2SetInteger, dll.fmi2GetInteger
         self.setBoolean, self.getBoolean = dll.fmi2SetBoolean, dll.fmi2GetBoolean
         self.doStep = dll.fmi2DoStep
-        # the same two entry points without ctypes' per-argument conversion (about
+        # the same entry points without ctypes' per-argument conversion (about
         # 0.9 us of a 1.5 us call): for the stepping kernel, which passes only
         # ctypes objects of the C types (the instance, two arrays, a c_size_t)
         self.setRealRaw, self.getRealRaw = _unconverted(self.setReal), _unconverted(self.getReal)
+        self.doStepRaw = _unconverted(self.doStep)  # (instance, c_double, c_double, c_int)
         self.c = None
 
     def instantiate(self) -> None:
