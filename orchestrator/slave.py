@@ -195,9 +195,9 @@ class Slave:
     def kernel_call(self, kind: str, i: int, *args: str) -> tuple[str, dict]:
         """The per-step kernel's text for one call (``kind`` "step": args f, c;
         otherwise an array call: f, c, vr, n, buf) and the names it binds."""
-        if kind == "step":
+        if kind == "step":  # the raw fmi2DoStep: the kernel's shared C doubles Tc (t_k), Hc (h), ONE
             f, c = args
-            return f"{f}({c}, t, h, 1)", {}
+            return f"{f}({c}, Tc, Hc, ONE)", {}
         f, c, vr, n, buf = args
         # the raw entry points (kernel_function) convert nothing: the count goes as a size_t
         return f"{f}({c}, {vr}, {f}_n, {buf})", {f"{f}_n": ctypes.c_size_t(int(n))}
@@ -207,9 +207,9 @@ class Slave:
         return getattr(self.fmu.dll, self.api + call)
 
     def kernel_function(self, call: str):
-        """The ctypes function the kernel calls for ``call`` ("SetReal", "GetReal"): the entry
+        """The ctypes function the kernel calls for ``call`` ("SetReal", "GetReal", "DoStep"): the entry
         point without ctypes' argument conversion (kernel_call passes ctypes objects only)."""
-        return {"SetReal": self.setRealRaw, "GetReal": self.getRealRaw}[call]
+        return {"SetReal": self.setRealRaw, "GetReal": self.getRealRaw, "DoStep": self.doStepRaw}[call]
 
     def __init__(self, name: str, info: FmuInfo, unzip_dir: str):
         self.name, self.info = name, info
@@ -226,10 +226,11 @@ class Slave:
         self.setInteger, self.getInteger = dll.fmi2SetInteger, dll.fmi2GetInteger
         self.setBoolean, self.getBoolean = dll.fmi2SetBoolean, dll.fmi2GetBoolean
         self.doStep = dll.fmi2DoStep
-        # the same two entry points without ctypes' per-argument conversion (about
+        # the same entry points without ctypes' per-argument conversion (about
         # 0.9 us of a 1.5 us call): for the stepping kernel, which passes only
         # ctypes objects of the C types (the instance, two arrays, a c_size_t)
         self.setRealRaw, self.getRealRaw = _unconverted(self.setReal), _unconverted(self.getReal)
+        self.doStepRaw = _unconverted(self.doStep)  # (instance, c_double, c_double, c_int)
 
     def instantiate(self) -> None:
         from fmpy import calloc, free

@@ -74,7 +74,7 @@ class Slave3(Slave):
         return f"{f}({c}, {vr}, {n}, {buf}, {n})", {}
 
     def kernel_function(self, call: str):
-        return {"SetReal": self._f64_set, "GetReal": self._f64_get}[call]
+        return {"SetReal": self._f64_set, "GetReal": self._f64_get, "DoStep": self.doStep}[call]
 
     def _log(self, env, status, category, message):
         try:
