@@ -103,22 +103,34 @@ def _gamma_markdown(gs1: float, rows: list[GammaRow], loop: list[LoopRun], png: 
 
 def _reading(st: GammaStudy, p: Physical = NOMINAL) -> list[str]:
     """The paragraph (d), its numbers and its wording's yes/no taken from this run."""
-    gs1, rows, loop, traj, c = st.gamma_star_one_mode, st.rows, st.loop, st.trajectory, st.range_curves
-    gsn = {r.n_modes: r.gamma_star for r in rows}[PLANT_MODES]
+    gsn = {r.n_modes: r.gamma_star for r in st.rows}[PLANT_MODES]
+    lo, hi = PAPER_RANGE
+    inside = [r for r in st.loop if lo <= r.gamma <= hi and r.variant.plain]
+    return [_linear_reading(st, gsn, p), _closed_loop_reading(st, gsn, inside, p),
+            _conclusion(st.gamma_star_one_mode, gsn, st.range_curves, st.loop, inside, st.trajectory)]
+
+
+def _linear_reading(st: GammaStudy, gsn: float, p: Physical) -> str:
+    gs1, rows, c = st.gamma_star_one_mode, st.rows, st.range_curves
     multi = [r.gamma_star for r in rows if r.n_modes >= 2]
     cross = {r.n_modes: r.omega_cross for r in rows}[PLANT_MODES]
     lo, hi = PAPER_RANGE
     k = int(np.argmax(c["real"][2]))                 # the pair that crosses later
     om = one_mode(p)
-    out = [(f"**Linear analysis.** The linearised plant puts the limit at Gamma* = {gsn:.4f} for {PLANT_MODES} modes "
+    return (f"**Linear analysis.** The linearised plant puts the limit at Gamma* = {gsn:.4f} for {PLANT_MODES} modes "
            f"({min(multi):.4f}-{max(multi):.4f} for N = 2..{max(r.n_modes for r in rows)}), not at the one-mode "
            f"{gs1:.4f}: the zero pair that crosses is the second one ({c['imag'][0, k]:.0f} rad/s at Gamma = 0, "
            f"{cross:.0f} rad/s at the crossing), which a one-mode model does not have. The paper's upper end {hi} "
            f"lies {100 * (gsn - hi) / gsn:.1f} % below Gamma*; there that pair's real part is {c['real'][2, k]:.2f} 1/s "
            f"(against {c['real'][0, k]:.2f} 1/s at Gamma = 0). Over [{lo}, {hi}] the {PLANT_MODES}-mode input gain "
            f"K_u falls from {c['K_u'][1]:.1f} to {c['K_u'][2]:.1f} rad/(s2 V) ({c['K_u'][0]:.1f} at Gamma = 0; "
-           f"the one-mode model's from {om.K_u(lo):.1f} to {om.K_u(hi):.1f}).")]
-    inside = [r for r in loop if lo <= r.gamma <= hi and r.variant.plain]
+           f"the one-mode model's from {om.K_u(lo):.1f} to {om.K_u(hi):.1f}).")
+
+
+def _closed_loop_reading(st: GammaStudy, gsn: float, inside: list[LoopRun], p: Physical) -> str:
+    gs1, loop = st.gamma_star_one_mode, st.loop
+    hi = PAPER_RANGE[1]
+    om = one_mode(p)
     txt = "**Closed loop.** "
     if inside and not any(_unstable(r.m) for r in inside):
         a, b = inside[0].m, inside[-1].m
@@ -165,9 +177,7 @@ def _reading(st: GammaStudy, p: Physical = NOMINAL) -> list[str]:
     beyond = [r for r in loop if r.gamma >= gs1]
     for r in beyond:
         txt += f"Gamma = {r.label} is {_result(r.m).replace('**', '')} by TTARC (one-mode Gamma* {gs1:.4f}). "
-    out.append(txt.strip())
-    out.append(_conclusion(gs1, gsn, c, loop, inside, traj))
-    return out
+    return txt.strip()
 
 
 def _and(items: list[str]) -> str:
