@@ -158,32 +158,42 @@ def ssp_comparison(scenario: Path, runs: int) -> dict[str, list[float]]:
     return times
 
 
+def _ratios(xs: list[float], ys: list[float]) -> str:
+    r = sorted(x / y for x, y in zip(xs, ys))
+    return f"median {r[len(r) // 2]:.2f} (min {r[0]:.2f}, max {r[-1]:.2f})"
+
+
 def _spread(xs: list[float]) -> str:
     return f"{min(xs):.3f} (median {sorted(xs)[len(xs) // 2]:.3f}, max {max(xs):.3f})"
 
 
-def _loop_and_process(scenario: Path, fmu: dict, runs: int, env: dict | None = None) -> dict:
-    """Best of ``runs``: the stepping loop in-process, and the whole ``slfm run`` process."""
-    env = env or {}
-    loops, walls = [], []
+def _loops_and_processes(scenario: Path, sets: dict[str, tuple[dict, dict]], runs: int) -> dict[str, dict]:
+    """For each set (label -> (fmu, env)), ``runs`` stepping loops in-process, whole ``slfm run``
+    processes and instrumented runs.  The sets take turns run by run (A B A B ...), so that a
+    change of the machine's load falls on all of them alike."""
+    res = {label: {"loops": [], "walls": [], "procs": [], "inside": {}} for label in sets}
     for _ in range(runs):
-        with _Env(env):
-            r = run_scenario(scenario, fmu=fmu)
-        assert r.status == "ok", r.error
-        loops.append(r.meta["metrics"]["stepping_wall_time_s"])
-        walls.append(r.meta["wall_time_s"])
-    procs = [_process(scenario, fmu, env) for _ in range(runs)]
+        for label, (fmu, env) in sets.items():
+            with _Env(env):
+                r = run_scenario(scenario, fmu=fmu)
+            assert r.status == "ok", r.error
+            res[label]["loops"].append(r.meta["metrics"]["stepping_wall_time_s"])
+            res[label]["walls"].append(r.meta["wall_time_s"])
+            exp = r.meta["experiment"]
+            res[label].update(n=exp["n_steps"], h=exp["step"])
+    for _ in range(runs):
+        for label, (fmu, env) in sets.items():
+            res[label]["procs"].append(_process(scenario, fmu, env))
     # per FMU the best of several instrumented runs: one run on a shared
     # machine scatters by 10-20 %, more than the master's own share
-    inside: dict[str, float] = {}
     for _ in range(runs):
-        with _Env(env):
-            got, _n = instrumented_run(scenario, fmu)
-        for k, v in got.items():
-            inside[k] = min(v, inside.get(k, v))
-    exp = r.meta["experiment"]
-    return {"n": exp["n_steps"], "h": exp["step"], "loops": loops, "procs": procs, "wall": min(walls),
-            "inside": inside}
+        for label, (fmu, env) in sets.items():
+            with _Env(env):
+                got, _n = instrumented_run(scenario, fmu)
+            inside = res[label]["inside"]
+            for k, v in got.items():
+                inside[k] = min(v, inside.get(k, v))
+    return res
 
 
 def c_host_loop(scenario: Path, fmu: dict, steps: int) -> tuple[float | None, str]:
@@ -268,16 +278,15 @@ def main() -> int:
     print(f"one-step slfm run of {scenario.name} (Python set), seconds, best of {args.runs}, alternated:")
     for label, ts in one.items():
         print(f"  {label:14s} {_spread(ts)}")
-    ratios = sorted(a / b for a, b in zip(one["after"], one["before-style"]))
-    print(f"  after / before-style, pair by pair: median {ratios[len(ratios) // 2]:.2f} "
-          f"(min {ratios[0]:.2f}, max {ratios[-1]:.2f})")
+    print(f"  after / before-style, pair by pair: {_ratios(one['after'], one['before-style'])}")
     sets = {"python": {}, "python before": {}, "native": with_native({}, sc)["fmu"]}
     if "plant" in sets["native"]:
         sets["native plant"] = {"plant": sets["native"]["plant"]}
     if args.fmu:
         sets["--fmu"] = dict(a.split("=", 1) for a in args.fmu)
-    results = {label: _loop_and_process(scenario, fmu, args.runs, BEFORE_STYLE if label == "python before" else None)
-               for label, fmu in sets.items()}
+    results = _loops_and_processes(
+        scenario, {label: (fmu, BEFORE_STYLE if label == "python before" else {}) for label, fmu in sets.items()},
+        args.runs)
     any_res = next(iter(results.values()))
     n, h = any_res["n"], any_res["h"]
     sim_time = n * h
@@ -289,6 +298,9 @@ def main() -> int:
         loop, proc = min(res["loops"]), min(res["procs"])
         print(f"  {label:14s} {loop:8.3f} {sim_time / loop:7.1f} {loop / n * 1e6:8.1f} {proc:10.3f} "
               f"{sim_time / proc:7.1f}")
+    a, b = results["python"], results["python before"]
+    for what, name in (("loops", "loop"), ("procs", "process")):
+        print(f"  python / python before, {name} pair by pair: {_ratios(a[what], b[what])}")
     for label, res in results.items():
         _print_split(label, res)
     print("  (python before: every FMI call through pythonfmu and no FMU cache, the before-style of issue 15)")
@@ -300,7 +312,8 @@ def main() -> int:
         print(f"exported {scenario.stem}.ssp, whole calls, seconds, best of {args.runs}, alternated:")
         print(f"  our master, jacobi       {_spread(t['ours'])}")
         print(f"  fmpy.ssp.simulate_ssp    {_spread(t['fmpy'])}")
-        print(f"  fmpy / ours: {min(t['fmpy']) / min(t['ours']):.2f} (best against best)")
+        print(f"  fmpy / ours: {min(t['fmpy']) / min(t['ours']):.2f} best against best; "
+              f"pair by pair {_ratios(t['fmpy'], t['ours'])}")
     return 0
 
 
