@@ -201,9 +201,11 @@ class PlantModel:
         """One step, halved recursively while the friction slope changes
         within it: the tanh switches over ~1/lambda_v rad/s, often in less
         than a step, and a fixed step through that loses the scheme's order."""
-        i = self._slope_index(float(x[self.lin.n]))
-        x_new, v_stages = self._substep(self._scheme(h, i), self.lins[i].friction_damping, x, self.u_applied)
-        if depth < MAX_REFINE and any(self._slope_index(v) != i for v in v_stages):
+        slope = self._slope_index
+        i = slope(float(x[self.lin.n]))
+        x_new, (v2, w2, r2) = self._substep(self._scheme(h, i), self.lins[i].friction_damping, x, self.u_applied)
+        # the three stage speeds in turn, as any() over them would (no generator: a third of the cost)
+        if depth < MAX_REFINE and (slope(v2) != i or slope(w2) != i or slope(r2) != i):
             x_mid = self._advance(x, h / 2, depth + 1)
             return self._advance(x_mid, h / 2, depth + 1)
         return x_new
