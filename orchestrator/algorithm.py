@@ -27,12 +27,16 @@ Stepping, on the grid t_k = t0 + k*h (k an integer, never ``t += h``)
 For speed, the per-step loop is generated as Python source once per run, with
 every function pointer, ctypes array and index bound as a local and each
 connection a scalar copy between two ctypes views of the value buffers (see
-connections.py).  The master checks each returned status and, once per step,
-every Real output it reads for NaN/inf (a dot product with zeros: NaN and
-inf turn it into NaN).
+connections.py); fmi2SetReal and fmi2GetReal are called without ctypes'
+argument conversion (Slave.setRealRaw), with the counts as bound c_size_t;
+fmi2DoStep likewise, with t_k and h in two c_double objects.
+The master checks each returned status and, once per step, every Real
+output it reads for NaN/inf (a dot product with zeros: NaN and inf turn it
+into NaN).
 """
 from __future__ import annotations
 
+import ctypes
 from array import array
 from dataclasses import dataclass, field
 
@@ -242,7 +246,7 @@ def _compile(bus: Bus, slaves: dict[str, Slave], wiring: Wiring, rec: Recorder):
                 # FMI 3.0: the 2.0-shaped adapters (Booleans are converted, Integers rare)
                 body.append(f"if (st := {attr}_f{i}(c{i}, {attr}_vr{i}, {len(pairs)}, {attr}_b{i})) > 1: "
                             f"raise Fail({i}, {s.fmi_name(what)!r}, k, r, st)")
-        env[f"ds{i}"] = s.doStep
+        env[f"ds{i}"] = s.kernel_function("DoStep")
         body.append(call("step", "DoStep", f"ds{i}", f"c{i}"))
         if p.out_n:
             env.update({f"gr{i}": s.kernel_function("GetReal"), f"ovr{i}": p.out_vr, f"ov{i}": p.out_view})
@@ -258,7 +262,9 @@ def _compile(bus: Bus, slaves: dict[str, Slave], wiring: Wiring, rec: Recorder):
                 body += [f"O[{sl}] = {attr}_b{i}[{j}]" for j, sl in enumerate(slots)]
         gathers.append(g)
         calls.append(body)
-    lines = ["t = t0 + k * h"]
+    # the step's time and size as C doubles shared by every fmi2DoStep: the same doubles
+    env.update({"Tc": ctypes.c_double(), "Hc": ctypes.c_double(exp.step), "ONE": ctypes.c_int(1)})
+    lines = ["t = t0 + k * h", "Tc.value = t"]  # t for the FMI 3.0 slaves' calls, which convert their arguments
     if jacobi:
         for g in gathers:
             lines += g

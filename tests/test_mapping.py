@@ -25,8 +25,9 @@ def build_vendor_fmus(dest: Path) -> dict[str, Path]:
     import sys
 
     models = ["Gain", "Integrator", "VendorGain"]
-    code = ("import sys; from pathlib import Path; from components.fmi.build import TEST_CATALOG, build_all; "
-            "build_all(Path(sys.argv[1]), sys.argv[2:], catalog=dict(TEST_CATALOG, VendorGain='testing.blocks'))")
+    code = ("import sys; from pathlib import Path; from components.fmi.build import build_all; "
+            "from components.testing import CATALOG; "
+            "build_all(Path(sys.argv[1]), sys.argv[2:], catalog=dict(CATALOG, VendorGain='testing.blocks'))")
     subprocess.run([sys.executable, "-c", code, str(dest), *models], cwd=ROOT, check=True)
     return {m: dest / f"{m}.fmu" for m in models}
 
@@ -137,8 +138,11 @@ def test_kernel_has_one_multiply_add_per_mapped_value(tmp_path, fmus):
         write_scenario(tmp_path, fmus, LINEAR)))
     bus = Bus(w)
 
-    class _S:
-        c = setReal = getReal = doStep = setInteger = getInteger = setBoolean = getBoolean = None
+    from orchestrator.slave import Slave
+
+    class _S:  # an FMI 2.0 slave with no FMU: the kernel's text is all this test reads
+        c = setReal = getReal = setRealRaw = getRealRaw = doStep = doStepRaw = setInteger = getInteger = setBoolean = getBoolean = None
+        kernel_call, kernel_function, fmi_name = Slave.kernel_call, Slave.kernel_function, staticmethod(Slave.fmi_name)
 
     src = _compile(bus, {n: _S() for n in w.order}, w, type("R", (), {"slots": None, "rows": None, "steps": None,
                                                                      "decimation": 1})()).source

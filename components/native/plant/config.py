@@ -7,6 +7,8 @@ event indicators) for the build; see docs/interop.md.
 """
 from __future__ import annotations
 
+from components.lawson import FRICTION_SLOPES
+from components.native.common.config import friction_slopes
 from components.plant import model
 
 # the Python plant accepts 1..5 modes (PlantModel); the C one, BEAM_MAX_MODES = 5
@@ -20,16 +22,10 @@ EVENT_INDICATORS = ("contact: penetration env_dir (y - env_y_e), 1 while env_K_e
 
 
 def defines() -> dict[str, str]:
-    slopes = [float(c) for c in model.FRICTION_SLOPES]
-    if slopes != sorted(slopes, reverse=True) or len(set(slopes)) != len(slopes):
-        raise ValueError("FRICTION_SLOPES must be strictly decreasing (both plants bisect its midpoints)")
-    if slopes[-1] != 0.0:
+    n, slopes = friction_slopes()
+    if FRICTION_SLOPES[-1] != 0.0:
         raise ValueError("FRICTION_SLOPES must end with 0.0 (the Model Exchange right-hand side uses it)")
-    return {
-        "PM_N_SLOPES": str(len(slopes)),
-        "PM_MAX_REFINE": str(int(model.MAX_REFINE)),
-        "PM_FRICTION_SLOPES": "{" + ", ".join(repr(c) for c in slopes) + "}",
-    }
+    return {"PM_N_SLOPES": str(n), "PM_MAX_REFINE": str(int(model.MAX_REFINE)), "PM_FRICTION_SLOPES": slopes}
 
 
 def model_exchange() -> dict:
