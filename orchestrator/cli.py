@@ -118,6 +118,24 @@ def _cmd_export_ssp(args) -> int:
     return 0
 
 
+def _cmd_export_fmu(args) -> int:
+    from orchestrator.api import load_scenario
+    from orchestrator.export_fmu import export_fmu, timing_changes
+    from orchestrator.interface import wire
+
+    src = Path(args.scenario)
+    sc = load_scenario(src, _native(args, src, _overrides(args)) or None)
+    members = [c.strip() for c in args.components.split(",") if c.strip()]
+    fmu, scenario, plan = export_fmu(sc, members, Path(args.out), model_name=Path(args.out).stem)
+    if not args.quiet:
+        print(f"{args.scenario}: {', '.join(members)} -> {fmu} ({len(plan.inputs)} inputs, {len(plan.outputs)} "
+              f"outputs, {len(plan.parameters)} parameters, {len(plan.inside)} connections inside); "
+              f"the rest with it: {scenario}")
+        for line in timing_changes(wire(sc), plan):
+            print(f"  timing: {line}")
+    return 0
+
+
 def _cmd_study(args) -> int:
     from orchestrator.analysis.study import main as study
 
@@ -231,7 +249,10 @@ def _cmd_info(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="slfm", description="SLFM compliance control as FMI 2.0 co-simulation")
+    ap = argparse.ArgumentParser(
+        prog="slfm", description="SLFM compliance control as FMI 2.0 co-simulation",
+        epilog="run, check, export-ssp, sweep and study take --native: every component whose FMU has a native "
+               "(C) twin in fmus/native/ uses it (docs/native.md); --fmu COMP=PATH still picks one component's FMU.")
     sub = ap.add_subparsers(dest="command", required=True)
     b = sub.add_parser("build", help="build every component's FMU into fmus/")
     b.add_argument("model", nargs="*", help="models to build (default: all)")
@@ -307,6 +328,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="set a parameter the FMU declares, or state one it does not (used by the oracles)")
     c.add_argument("--out", help="report directory (default: results/conform/<fmu stem>-<kind>/)")
     c.set_defaults(func=_cmd_conform)
+    ef = sub.add_parser("export-fmu", help="write some components of a scenario as one FMI 2.0 co-simulation FMU")
+    ef.add_argument("scenario", help="scenario TOML file")
+    ef.add_argument("--components", required=True, metavar="A,B,...", help="the components to put in the FMU")
+    ef.add_argument("-o", "--out", required=True, help="the .fmu to write (and beside it the scenario of the rest)")
+    ef.add_argument("--fmu", action="append", metavar="COMP=PATH", help="replace a component's FMU")
+    ef.add_argument("--native", action="store_true", help="use the native (C) twin of every component whose FMU has one")
+    ef.add_argument("--param", action="append", metavar="COMP.VAR=VALUE", help="set a parameter")
+    ef.add_argument("--quiet", action="store_true", help="no summary line")
+    ef.set_defaults(func=_cmd_export_fmu, map=None, start=None, scale=None, seed=None)
     i = sub.add_parser("info", help="list an FMU's variables: causality, type, unit, start, description")
     i.add_argument("fmu")
     i.set_defaults(func=_cmd_info)

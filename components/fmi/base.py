@@ -43,7 +43,7 @@ from pythonfmu.variables import Boolean, Integer, Real, String
 
 from ..params import PHYSICAL
 from . import state_format
-from .units import UNITS, check_unit
+from .units import check_unit, unit_definition
 
 _TYPES = {float: Real, int: Integer, bool: Boolean}
 
@@ -501,12 +501,7 @@ class SlfmSlave(Fmi2Slave):
                 typ.attrib.pop("start", None)
         units = Element("UnitDefinitions")
         for name in sorted(used):
-            exps, factor = UNITS[name]
-            u = SubElement(units, "Unit", name=name)
-            attrs = {k: str(e) for k, e in exps.items() if e}
-            if factor != 1.0:
-                attrs["factor"] = repr(factor)
-            SubElement(u, "BaseUnit", attrs)
+            units.append(unit_definition(name))
         cosim_index = list(root).index(root.find("CoSimulation"))
         root.insert(cosim_index + 1, units)
         start, stop, step = self.default_experiment_values

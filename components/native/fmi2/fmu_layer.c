@@ -39,13 +39,19 @@ typedef struct {
     fmi2CallbackLogger logger;
     fmi2ComponentEnvironment env;
     int mode;
+    int me;      /* a Model Exchange instance (BLOCK_ME): modes as co-simulation's, no fmi2DoStep */
+    double time; /* Model Exchange: fmi2SetTime's */
     Vars v;
     void *model; /* BLOCK_MODEL_SIZE bytes, zeroed or set up by block_setup */
     double start_time, last_time;
 } Instance;
 
-/* an fmi2FMUstate: the variables and a copy of the block's state bytes */
+/* an fmi2FMUstate: the variables and a copy of the block's state bytes; tag is
+ * &SNAPSHOT_TAG of this library, so that a state of another FMU is refused */
+static const char SNAPSHOT_TAG = 0;
+
 typedef struct {
+    const void *tag;
     Vars v;
     size_t state_size;
     unsigned char state[];
@@ -89,6 +95,13 @@ static fmi2Status report(Instance *in, fmi2Status st, const char *where, const c
     if (st >= fmi2Error) in->v.failed = 1;
     log_message(in, st, "%s '%s' %s: %s", MODEL_IDENTIFIER, in->name ? in->name : "", where, why);
     return st;
+}
+
+/* a refused FMU state or its bytes: logged, fmi2Error, the instance as it was (not latched) */
+static fmi2Status refuse_state(Instance *in, const char *call, const char *why)
+{
+    log_message(in, fmi2Error, "%s '%s' in %s: %s", MODEL_IDENTIFIER, in->name ? in->name : "", call, why);
+    return fmi2Error;
 }
 
 static fmi2Status from_block(Instance *in, BlockStatus bs, const char *where, const char *why)
@@ -158,7 +171,12 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     Instance probe = {.name = (char *)(instanceName ? instanceName : ""),
                       .logger = functions ? functions->logger : NULL,
                       .env = functions ? functions->componentEnvironment : NULL};
-    if (fmuType != fmi2CoSimulation) {
+#ifdef BLOCK_ME
+    int me_ok = fmuType == fmi2ModelExchange;
+#else
+    int me_ok = 0;
+#endif
+    if (fmuType != fmi2CoSimulation && !me_ok) {
         log_message(&probe, fmi2Error, "%s '%s': only co-simulation is supported", MODEL_IDENTIFIER, probe.name);
         return NULL;
     }
@@ -182,6 +200,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     in->logger = probe.logger;
     in->env = probe.env;
     in->model = model;
+    in->me = me_ok;
     defaults(in);
     return in;
 }
@@ -238,6 +257,13 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
     }
     in->v.have_model = 1;
     in->mode = M_STEP;
+#ifdef BLOCK_ME
+    if (in->me && bs == BLOCK_OK) {
+        in->time = in->start_time;
+        bs = block_me_setup(in->model, values(in), in->time, why, sizeof why);
+        if (bs == BLOCK_ERROR) drop_model(in);
+    }
+#endif
     return from_block(in, bs, "at fmi2ExitInitializationMode", why);
 }
 
@@ -265,6 +291,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
     if (!in->v.have_model && in->mode != M_TERMINATED)
         return report(in, fmi2Error, "in the call sequence", "fmi2DoStep before fmi2ExitInitializationMode");
     if (refused(in, "fmi2DoStep", M_STEP)) return fmi2Error;
+    if (in->me) return report(in, fmi2Error, "in fmi2DoStep", "this instance was instantiated for Model Exchange");
     char where[64], why[512] = "", rep[64], rep2[64];
     if (!isfinite(t) || !(h > 0) || !isfinite(h)) {
         repr_double(t, rep, sizeof rep);
@@ -329,11 +356,14 @@ static int bad_vr(Instance *in, fmi2ValueReference vr, char type, const char *ca
     do {                                                                                                          \
         NEED_INSTANCE(c);                                                                                         \
         if ((n) > 0 && (!(vr) || !(v))) {                                                                         \
-            log_message(IN, fmi2Error, "%s '%s' in %s: NULL array for %zu values", MODEL_IDENTIFIER, IN->name,   \
-                        call, (size_t)(n));                                                                       \
+            log_message(IN, fmi2Error, "%s '%s' in %s: NULL array for %lu values", MODEL_IDENTIFIER, IN->name,   \
+                        call, (unsigned long)(n));                                                                \
             return fmi2Error;                                                                                     \
         }                                                                                                         \
     } while (0)
+
+/* Model Exchange: the outputs follow the states, time and inputs last set (a no-op otherwise) */
+static fmi2Status me_refresh(Instance *in);
 
 /* fmi2Get<Type>/fmi2Set<Type>: one body each, over the store the type lives
  * in (Reals in r, Integers and Booleans in i); a bad value reference in a set
@@ -342,6 +372,7 @@ static int bad_vr(Instance *in, fmi2ValueReference vr, char type, const char *ca
     fmi2Status fmi2Get##Name(fmi2Component c, const fmi2ValueReference vr[], size_t n, T v[])                     \
     {                                                                                                             \
         NEED_ARRAYS(c, vr, v, n, "fmi2Get" #Name);                                                                \
+        if (me_refresh(IN) != fmi2OK) return fmi2Error;                                                           \
         for (size_t k = 0; k < n; k++) {                                                                          \
             if (bad_vr(IN, vr[k], code, "fmi2Get" #Name)) return fmi2Error;                                       \
             v[k] = convert(IN->v.store[vr[k]]);                                                                   \
@@ -401,6 +432,7 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state)
     const void *bytes = block_state(IN->model, &size);
     Snapshot *s = realloc(*state, sizeof *s + size); /* FMI: a given state is reused */
     if (!s) return report(IN, fmi2Error, "in fmi2GetFMUstate", "out of memory");
+    s->tag = &SNAPSHOT_TAG;
     s->v = IN->v;
     s->state_size = size;
     memcpy(s->state, bytes, size);
@@ -411,11 +443,12 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state)
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state)
 {
     NEED_INSTANCE(c);
-    if (!state) return report(IN, fmi2Error, "in fmi2SetFMUstate", "NULL state");
+    if (!state) return refuse_state(IN, "fmi2SetFMUstate", "NULL state");
     const Snapshot *s = state;
+    if (s->tag != &SNAPSHOT_TAG) return refuse_state(IN, "fmi2SetFMUstate", "not an FMU state of this FMU");
     size_t size = 0;
     void *bytes = block_state(IN->model, &size);
-    if (s->state_size != size) return report(IN, fmi2Error, "in fmi2SetFMUstate", "state of another model");
+    if (s->state_size != size) return refuse_state(IN, "fmi2SetFMUstate", "state of another model");
     int had_model = IN->v.have_model;
     IN->v = s->v;
     /* what block_setup derived from the parameters stays: like the Python
@@ -441,7 +474,9 @@ static size_t payload_size(size_t state_size) { return 16 + 12 * (size_t)NV + st
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size)
 {
     NEED_INSTANCE(c);
-    if (!state || !size) return report(IN, fmi2Error, "in fmi2SerializedFMUstateSize", "NULL argument");
+    if (!state || !size) return refuse_state(IN, "fmi2SerializedFMUstateSize", "NULL argument");
+    if (((const Snapshot *)state)->tag != &SNAPSHOT_TAG)
+        return refuse_state(IN, "fmi2SerializedFMUstateSize", "not an FMU state of this FMU");
     *size = sf_size(payload_size(((const Snapshot *)state)->state_size));
     return fmi2OK;
 }
@@ -449,11 +484,12 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size)
 {
     NEED_INSTANCE(c);
-    if (!state || !bytes) return report(IN, fmi2Error, "in fmi2SerializeFMUstate", "NULL argument");
+    if (!state || !bytes) return refuse_state(IN, "fmi2SerializeFMUstate", "NULL argument");
     const Snapshot *s = state;
+    if (s->tag != &SNAPSHOT_TAG) return refuse_state(IN, "fmi2SerializeFMUstate", "not an FMU state of this FMU");
     size_t n = payload_size(s->state_size);
     if (size < sf_size(n))
-        return report(IN, fmi2Error, "in fmi2SerializeFMUstate", "buffer smaller than fmi2SerializedFMUstateSize");
+        return refuse_state(IN, "fmi2SerializeFMUstate", "buffer smaller than fmi2SerializedFMUstateSize");
     unsigned char *p = (unsigned char *)bytes + SF_HEADER;
     sf_put_u32(p, (uint32_t)s->v.failed);
     sf_put_u32(p + 4, (uint32_t)s->v.have_model);
@@ -472,8 +508,8 @@ static int unpack(const unsigned char *p, size_t n, Snapshot *s, char *why, size
 {
     if (n < 16 || sf_get_u32(p + 8) != (uint32_t)NV || sf_get_u32(p + 12) != (uint32_t)s->state_size ||
         n != payload_size(s->state_size)) {
-        snprintf(why, why_len, "state payload of %zu bytes does not fit this model (%zu expected)", n,
-                 payload_size(s->state_size));
+        snprintf(why, why_len, "state payload of %lu bytes does not fit this model (%lu expected)",
+                 (unsigned long)n, (unsigned long)payload_size(s->state_size));
         return -1;
     }
     uint32_t failed = sf_get_u32(p), have_model = sf_get_u32(p + 4);
@@ -493,11 +529,12 @@ static int unpack(const unsigned char *p, size_t n, Snapshot *s, char *why, size
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *state)
 {
     NEED_INSTANCE(c);
-    if (!bytes || !state) return report(IN, fmi2Error, "in fmi2DeSerializeFMUstate", "NULL argument");
+    if (!bytes || !state) return refuse_state(IN, "fmi2DeSerializeFMUstate", "NULL argument");
     size_t state_size = 0;
     block_state(IN->model, &state_size);
     Snapshot *s = calloc(1, sizeof *s + state_size);
-    if (!s) return report(IN, fmi2Error, "in fmi2DeSerializeFMUstate", "out of memory");
+    if (!s) return refuse_state(IN, "fmi2DeSerializeFMUstate", "out of memory");
+    s->tag = &SNAPSHOT_TAG;
     s->state_size = state_size;
     char why[256] = "";
     const unsigned char *payload;
@@ -506,8 +543,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size
         unpack(payload, n, s, why, sizeof why) != 0) {
         free(s);
         /* refused bytes are no fault of the instance: it stays as it was, not latched */
-        log_message(IN, fmi2Error, "%s '%s' in fmi2DeSerializeFMUstate: %s", MODEL_IDENTIFIER, IN->name, why);
-        return fmi2Error;
+        return refuse_state(IN, "fmi2DeSerializeFMUstate", why);
     }
     free(*state); /* FMI: a given state is replaced */
     *state = s;
@@ -542,3 +578,145 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind k, fmi2Integer *v) { return fmi2Discard; }
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v) { return fmi2Discard; }
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k, fmi2String *v) { return fmi2Discard; }
+
+/* ---- Model Exchange (a block that declares it: BLOCK_ME in config.h) ----
+ * The instance's modes are co-simulation's: fmi2ExitInitializationMode leads
+ * to the step mode, which here stands for event and continuous-time mode
+ * alike (the blocks have no discrete states: an event needs no iteration).
+ * States and inputs are checked finite before the block sees them. */
+#ifdef BLOCK_ME
+static fmi2Status me_eval(Instance *in, double dx[], double z[], const char *call)
+{
+    char where[64], why[512] = "", rep[64];
+    snprintf(where, sizeof where, "in %s at t = %.6g s", call, in->time);
+    for (int k = 0; k < NV; k++)
+        if (VAR_CAUS[k] == 'i' && VAR_TYPE[k] == 'R' && !isfinite(in->v.r[k])) {
+            repr_double(in->v.r[k], rep, sizeof rep);
+            snprintf(why, sizeof why, "input %s = %s is not finite", VAR_NAME[k], rep);
+            return report(in, fmi2Error, where, why);
+        }
+    BlockStatus bs = block_me_eval(in->model, values(in), in->time, dx, z, why, sizeof why);
+    return from_block(in, bs, where, why);
+}
+
+static fmi2Status me_refresh(Instance *in)
+{
+    if (!in->me || !in->v.have_model || in->v.failed || in->mode != M_STEP) return fmi2OK;
+    return me_eval(in, NULL, NULL, "fmi2GetReal") > fmi2Warning ? fmi2Error : fmi2OK;
+}
+
+/* the instance is stepping (event or continuous-time mode) and n is what the FMU declares */
+static int me_refused(Instance *in, const char *call, size_t n, size_t want, const void *array)
+{
+    if (!in->me) {
+        char why[128];
+        snprintf(why, sizeof why, "%s: this instance was instantiated for co-simulation", call);
+        report(in, fmi2Error, "in the call sequence", why);
+        return 1;
+    }
+    if (refused(in, call, M_STEP)) return 1;
+    if (n != want || (n > 0 && !array)) {
+        char why[160];
+        snprintf(why, sizeof why, "%lu values given, the FMU has %lu%s", (unsigned long)n, (unsigned long)want,
+                 n > 0 && !array ? " (NULL array)" : "");
+        char where[64];
+        snprintf(where, sizeof where, "in %s", call);
+        report(in, fmi2Error, where, why);
+        return 1;
+    }
+    return 0;
+}
+
+fmi2Status fmi2SetTime(fmi2Component c, fmi2Real t)
+{
+    NEED_INSTANCE(c);
+    if (me_refused(IN, "fmi2SetTime", 0, 0, NULL)) return fmi2Error;
+    if (!isfinite(t)) return report(IN, fmi2Error, "in fmi2SetTime", "time is not finite");
+    IN->time = t;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx)
+{
+    NEED_INSTANCE(c);
+    if (me_refused(IN, "fmi2SetContinuousStates", nx, BLOCK_NX, x)) return fmi2Error;
+    for (size_t k = 0; k < nx; k++)
+        if (!isfinite(x[k])) {
+            char why[128], rep[64];
+            repr_double(x[k], rep, sizeof rep);
+            snprintf(why, sizeof why, "state x_%lu = %s is not finite", (unsigned long)(k + 1), rep);
+            return report(IN, fmi2Error, "in fmi2SetContinuousStates", why);
+        }
+    block_me_set_states(IN->model, x);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx)
+{
+    NEED_INSTANCE(c);
+    if (me_refused(IN, "fmi2GetContinuousStates", nx, BLOCK_NX, x)) return fmi2Error;
+    block_me_get_states(IN->model, x);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real dx[], size_t nx)
+{
+    NEED_INSTANCE(c);
+    if (me_refused(IN, "fmi2GetDerivatives", nx, BLOCK_NX, dx)) return fmi2Error;
+    return me_eval(IN, dx, NULL, "fmi2GetDerivatives");
+}
+
+fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real z[], size_t nz)
+{
+    NEED_INSTANCE(c);
+    if (me_refused(IN, "fmi2GetEventIndicators", nz, BLOCK_NZ, z)) return fmi2Error;
+    return me_eval(IN, NULL, z, "fmi2GetEventIndicators");
+}
+
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x[], size_t nx)
+{
+    NEED_INSTANCE(c);
+    if (me_refused(IN, "fmi2GetNominalsOfContinuousStates", nx, BLOCK_NX, x)) return fmi2Error;
+    for (size_t k = 0; k < nx; k++) x[k] = 1.0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterEventMode(fmi2Component c)
+{
+    NEED_INSTANCE(c);
+    return me_refused(IN, "fmi2EnterEventMode", 0, 0, NULL) ? fmi2Error : fmi2OK;
+}
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info)
+{
+    NEED_INSTANCE(c);
+    if (me_refused(IN, "fmi2NewDiscreteStates", 0, 0, NULL)) return fmi2Error;
+    if (!info) return report(IN, fmi2Error, "in fmi2NewDiscreteStates", "NULL event info");
+    /* no discrete states, no time events: an event changes nothing but the solver's restart */
+    info->newDiscreteStatesNeeded = fmi2False;
+    info->terminateSimulation = fmi2False;
+    info->nominalsOfContinuousStatesChanged = fmi2False;
+    info->valuesOfContinuousStatesChanged = fmi2False;
+    info->nextEventTimeDefined = fmi2False;
+    info->nextEventTime = 0.0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c)
+{
+    NEED_INSTANCE(c);
+    return me_refused(IN, "fmi2EnterContinuousTimeMode", 0, 0, NULL) ? fmi2Error : fmi2OK;
+}
+
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetPrior, fmi2Boolean *enterEventMode,
+                                       fmi2Boolean *terminate)
+{
+    NEED_INSTANCE(c);
+    if (me_refused(IN, "fmi2CompletedIntegratorStep", 0, 0, NULL)) return fmi2Error;
+    if (enterEventMode) *enterEventMode = fmi2False;
+    if (terminate) *terminate = fmi2False;
+    return fmi2OK;
+}
+#else
+static fmi2Status me_refresh(Instance *in) { return fmi2OK; }
+#endif
