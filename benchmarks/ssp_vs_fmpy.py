@@ -28,7 +28,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from orchestrator.api import run_scenario  # noqa: E402
-from orchestrator.ssp import export_ssp, fmpy_simulate, read_ssp  # noqa: E402
+from orchestrator.ssp import export_ssp, read_ssp  # noqa: E402
+
+sys.path.insert(0, str(ROOT / "tests"))
+from ssp_fmpy import fmpy_simulate  # noqa: E402  (the cross-check lives with the tests)
 
 
 def differences(fmpy_data, ours) -> dict[str, tuple[float, int]]:

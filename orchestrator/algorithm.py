@@ -40,7 +40,7 @@ import numpy as np
 
 from .connections import Bus
 from .interface import Wiring, to_contract, to_fmu
-from .observers import Observer, Recorder
+from .run_observers import Observer, Recorder
 from .signals import grid_time
 from .slave import Extracted, FmuCallError, FreshSlaves, Slave
 

@@ -27,8 +27,8 @@ from pathlib import Path
 from .algorithm import simulate
 from .files import OutputError, check_output_file
 from .interface import Wiring, wire
-from .observers import Observer, ProgressBar, StepTimer
 from .results import Result, structured, write
+from .run_observers import Observer, ProgressBar, StepTimer
 from .scenario import Scenario, ScenarioError, apply_overrides, load_scenario
 from .signals import time_grid
 

@@ -242,10 +242,29 @@ def _cmd_conform(args) -> int:
 
 
 def _cmd_info(args) -> int:
-    from orchestrator.interface import describe, read_fmu
+    from orchestrator.interface import read_fmu
 
-    print(describe(read_fmu(Path(args.fmu))))
+    print(_info_table(read_fmu(Path(args.fmu))))
     return 0
+
+
+def _info_table(info) -> str:
+    """The ``slfm info`` table of an :class:`~orchestrator.interface.FmuInfo`."""
+    rows = [("name", "causality", "type", "unit", "start", "description")]
+    order = {"parameter": 0, "calculatedParameter": 1, "input": 2, "output": 3, "local": 4, "independent": 5}
+    for v in sorted(info.vars.values(), key=lambda v: (order.get(v.causality, 9), v.vr)):
+        rows.append((v.name, v.causality, v.type, v.unit or "", "" if v.start is None else str(v.start), v.description))
+    widths = [max(len(r[i]) for r in rows) for i in range(5)]
+    kinds = "co-simulation" + (" and model exchange" if getattr(info.md, "modelExchange", None) is not None else "")
+    token = "instantiation token" if info.fmi_version.startswith("3.") else "GUID"
+    lines = [f"{info.path}: {info.model_name} (FMI {info.fmi_version} {kinds}, {token} {info.guid})"]
+    if info.description:
+        lines.append(info.description)
+    for i, r in enumerate(rows):
+        lines.append("  ".join(c.ljust(w) for c, w in zip(r[:5], widths)) + "  " + r[5])
+        if i == 0:
+            lines.append("  ".join("-" * w for w in widths) + "  " + "-" * 11)
+    return "\n".join(lines)
 
 
 def build_parser() -> argparse.ArgumentParser:

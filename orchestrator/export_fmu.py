@@ -32,6 +32,7 @@ import attrs
 
 from .interface import Wiring, to_fmu, wire
 from .scenario import Scenario, ScenarioError
+from .toml_text import toml_value
 
 
 @dataclass
@@ -233,16 +234,6 @@ def _model_structure(xml: bytes) -> bytes:
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="utf-8")
 
 
-def _toml_value(x) -> str:
-    if isinstance(x, bool):
-        return "true" if x else "false"
-    if isinstance(x, str):
-        return '"' + x.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(x, (list, tuple)):
-        return "[" + ", ".join(_toml_value(v) for v in x) + "]"
-    return repr(float(x)) if isinstance(x, float) else repr(x)
-
-
 def rest_scenario(sc: Scenario, p: Plan, fmu: Path, name: str) -> str:
     """The scenario with the members replaced by the container ``name`` (values in SI, as read)."""
     group = set(p.members)
@@ -258,38 +249,38 @@ def rest_scenario(sc: Scenario, p: Plan, fmu: Path, name: str) -> str:
             order.append(c)
     lines = [f"# {sc.name} with {', '.join(p.members)} as one FMU ({fmu.name}), written by slfm export-fmu",
              "[experiment]", f"start = {exp.start!r}", f"stop = {exp.stop!r}", f"step = {exp.step!r}",
-             f"ordering = {_toml_value(exp.ordering)}", f"order = {_toml_value(order)}"]
+             f"ordering = {toml_value(exp.ordering)}", f"order = {toml_value(order)}"]
     if exp.seed is not None:
         lines.append(f"seed = {exp.seed!r}")
-    lines += ["", f"[components.{name}]", f"fmu = {_toml_value(str(fmu.resolve()))}"]
+    lines += ["", f"[components.{name}]", f"fmu = {toml_value(str(fmu.resolve()))}"]
     for cname, c in sc.components.items():
         if cname in group:
             continue
-        lines += ["", f"[components.{cname}]", f"fmu = {_toml_value(str(Path(c.fmu).resolve()))}"]
+        lines += ["", f"[components.{cname}]", f"fmu = {toml_value(str(Path(c.fmu).resolve()))}"]
         if c.parameters:
             lines.append(f"[components.{cname}.parameters]")
-            lines += [f"{k} = {_toml_value(v.value if hasattr(v, 'value') else v)}" for k, v in c.parameters.items()]
+            lines += [f"{k} = {toml_value(v.value if hasattr(v, 'value') else v)}" for k, v in c.parameters.items()]
         if c.start:
             lines.append(f"[components.{cname}.start]")
-            lines += [f"{k} = {_toml_value(v.value if hasattr(v, 'value') else v)}" for k, v in c.start.items()]
+            lines += [f"{k} = {toml_value(v.value if hasattr(v, 'value') else v)}" for k, v in c.start.items()]
     for c in sc.connections:
         dsts = [ref(*d) for d in c.dst if not (c.src[0] in group and d[0] in group)]
         if dsts:
-            lines += ["", "[[connections]]", f"from = {_toml_value(ref(*c.src))}",
-                      f"to = {_toml_value(dsts if len(dsts) > 1 else dsts[0])}"]
+            lines += ["", "[[connections]]", f"from = {toml_value(ref(*c.src))}",
+                      f"to = {toml_value(dsts if len(dsts) > 1 else dsts[0])}"]
     lines += ["", "[sources]"]
     for s in sc.sources:
         lines.append(f'"{ref(*s.target)}" = ' + _source(s))
-    lines += ["", "[record]", f"variables = {_toml_value([ref(c, v) for c, v in sc.record.patterns])}",
+    lines += ["", "[record]", f"variables = {toml_value([ref(c, v) for c, v in sc.record.patterns])}",
               f"decimation = {sc.record.decimation}", ""]
     return "\n".join(lines)
 
 
 def _source(s) -> str:
     if s.type == "constant":
-        return _toml_value(s.value)
+        return toml_value(s.value)
     if s.type == "table":
-        return (f'{{ type = "table", times = {_toml_value(list(s.times))}, values = {_toml_value(list(s.values))}, '
+        return (f'{{ type = "table", times = {toml_value(list(s.times))}, values = {toml_value(list(s.values))}, '
                 f'interpolation = "{s.interpolation}" }}')
     if s.type == "step":
         return f'{{ type = "step", time = {s.time!r}, before = {s.before!r}, after = {s.after!r} }}'

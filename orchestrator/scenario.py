@@ -283,10 +283,19 @@ def decode_toml(text: str, path) -> dict:
 
 
 def parse_scenario(text: str, path, overrides: dict | None = None, *, confine=None) -> Scenario:
-    """``confine``: a directory every file the scenario names must lie in (an unpacked archive)."""
+    """A scenario file's text (read from ``path``) as a checked Scenario
+    (``confine`` as for :func:`build_scenario`)."""
+    path = Path(path)
+    return build_scenario(decode_toml(text, path), path, text, overrides, confine=confine)
+
+
+def build_scenario(doc: dict, path, text: str, overrides: dict | None = None, *, confine=None) -> Scenario:
+    """A scenario document (the tables of a scenario file, as tomllib decodes them)
+    as a checked Scenario; every front end's document passes the same checks.
+    ``text`` is what the run's metadata keeps as the scenario's content;
+    ``confine``: a directory every file the scenario names must lie in (an unpacked archive)."""
     path = Path(path)
     r = _Reader(path, confine)
-    doc = decode_toml(text, path)
     # [sweep] is read by `slfm sweep` (orchestrator/sweep/design.py); a run ignores it
     r.keys(doc, "", ("experiment", "components", "connections", "sources", "record", "sweep"),
            required=("experiment", "components"))

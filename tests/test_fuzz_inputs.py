@@ -104,7 +104,7 @@ def test_random_documents_are_refused_cleanly_or_valid(base, doc):
 
 
 def _toml_doc(doc: dict) -> str:
-    from orchestrator.ssp import _toml
+    from orchestrator.toml_text import toml_value as _toml
 
     out = []
     for table, body in doc.items():

@@ -117,7 +117,7 @@ def test_a_later_run_in_the_same_process_is_clean(tmp_path, test_fmus):
 
 
 def test_ctrl_c_writes_what_was_recorded(tmp_path, test_fmus, closes):
-    from orchestrator.observers import Observer
+    from orchestrator.run_observers import Observer
 
     class Interrupt(Observer):
         def advanced(self, k, t):

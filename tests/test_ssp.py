@@ -11,10 +11,11 @@ import numpy as np
 import pytest
 from lxml import etree
 from orch_helpers import write_scenario
+from ssp_fmpy import fmpy_simulate
 
 from orchestrator.api import run_scenario
 from orchestrator.scenario import ScenarioError
-from orchestrator.ssp import ANNOTATION, NS, export_ssp, fmpy_simulate, read_ssp
+from orchestrator.ssp import ANNOTATION, NS, export_ssp, read_ssp
 
 ROOT = Path(__file__).resolve().parents[1]
 SCHEMA = Path(fmpy.__file__).parent / "ssp" / "schema"

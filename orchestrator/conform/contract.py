@@ -20,7 +20,7 @@ from components.params import PHYSICAL
 from orchestrator.api import check_scenario, run_scenario
 from orchestrator.interface import FmuInfo, read_fmu
 from orchestrator.scenario import ScenarioError, parse_cli_value
-from orchestrator.ssp import _toml  # the scenario writer's TOML values (one writer of them)
+from orchestrator.toml_text import toml_value as _toml
 from orchestrator.units import UnitError, parse_quantity
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -22,8 +22,8 @@ from pathlib import Path, PurePosixPath
 
 from lxml import etree
 
-from .limits import hint, limit
-from .scenario import ScenarioError
+from ..limits import hint, limit
+from ..scenario import ScenarioError
 
 _UNPACKED: dict[tuple[str, int, int], Path] = {}
 # what reading a damaged zip raises besides BadZipFile (a bad deflate stream, an
