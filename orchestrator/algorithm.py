@@ -24,22 +24,23 @@ Stepping, on the grid t_k = t0 + k*h (k an integer, never ``t += h``)
         before any component steps: every connection has a one-step delay.
     Sources are evaluated at t_k for the step [t_k, t_{k+1}] in both.
 
-For speed, the per-step loop is generated as Python source once per run, with
-every function pointer, ctypes array and index bound as a local and each
-connection a scalar copy between two ctypes views of the value buffers (see
-connections.py).  The master checks each returned status and, once per step,
-every Real output it reads for NaN/inf (a dot product with zeros: NaN and
-inf turn it into NaN).
+The algorithm only schedules: :class:`GaussSeidel` and :class:`Jacobi` are
+two strategies behind one interface (``arrange``), which order the
+components' stages of the per-step loop.  A stage's text comes from the bus
+(connections.py: every value move, every key) and the slave (slave.py: every
+FMI call, its ctypes functions); the algorithm binds neither.  For speed the
+loop is generated as Python source once per run, everything bound as a local.
+The master checks each returned status and, once per step, every Real output
+it reads for NaN/inf.
 """
 from __future__ import annotations
 
-from array import array
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .connections import Bus
-from .interface import Wiring, to_contract, to_fmu
+from .interface import Wiring, to_fmu
 from .run_observers import Observer, Recorder
 from .signals import grid_time
 from .slave import Extracted, FmuCallError, FreshSlaves, Slave
@@ -95,7 +96,7 @@ def simulate(wiring: Wiring, observers: list[Observer] | None = None, chunk: int
                     raise RunFailure(f"FMU {name} ({cw.info.path.name}): cannot load: {exc}") from None
                 slaves[name] = s
             _initialise(wiring, bus, slaves)
-            outcome.parameters = _parameters_used(wiring, slaves)
+            outcome.parameters = {name: s.reported_parameters() for name, s in slaves.items()}
             rec.take(bus.out, 0)
             info = {"n_steps": exp.n_steps, "t0": exp.start, "h": exp.step, "columns": columns, "recorder": rec}
             for ob in observers:
@@ -147,141 +148,57 @@ def _initialise(wiring: Wiring, bus: Bus, slaves: dict[str, Slave]) -> None:
     stop = max(exp.stop, grid_time(exp.start, exp.step, exp.n_steps))
     for port in bus.ports:
         s, cw = slaves[port.name], wiring.comps[port.name]
-        _set_grouped(s, [(v.type, v.vr, to_fmu(v, val)) for v, val, _ in cw.parameters])
+        s.set_grouped([(v.type, v.vr, to_fmu(v, val)) for v, val, _ in cw.parameters])
         s.setup(exp.start, stop)
         s.enter_init()
-        _set_grouped(s, port.constants)
-    out = bus.out
-    done: set[str] = set()
+        s.set_grouped(port.constants)
+    ready: set[str] = set()
     for port in bus.ports:
-        s, cw = slaves[port.name], wiring.comps[port.name]
-        values = []
-        for d in cw.inputs:
-            if d.source is not None and d.source.type == "constant":
-                continue
-            if d.src is not None and d.src[0] not in done:
-                continue  # closes a loop: keeps its start value at t0
-            slot = bus.slot[d.src] if d.src is not None else bus.slot[("src", f"{port.name}.{d.var.name}")]
-            values.append((d.var.type, d.var.vr, to_fmu(d.var, out[slot])))
-        _set_grouped(s, values)
+        s = slaves[port.name]
+        # an input that closes a loop (driven from later in the order) keeps its start value at t0
+        s.set_grouped(bus.initial_inputs(port, ready))
         s.exit_init()
-        done.add(port.name)
-        _read_outputs(s, port, bus)
+        ready.add(port.name)
+        bus.read_outputs(s, port)
 
 
-def _set_grouped(s: Slave, items) -> None:
-    by_type: dict[str, tuple[list, list]] = {}
-    for typ, vr, val in items:
-        vrs, vals = by_type.setdefault(typ, ([], []))
-        vrs.append(vr)
-        vals.append(int(val) if typ in ("Integer",) else (bool(val) if typ == "Boolean" else val))
-    for typ, (vrs, vals) in by_type.items():
-        s.set_values(typ, vrs, vals)
+class GaussSeidel:
+    """Each component takes its inputs just before its own step."""
+
+    @staticmethod
+    def arrange(stages: list[tuple[list[str], list[str]]]) -> list[str]:
+        return [line for gather, calls in stages for line in gather + calls]
 
 
-def _read_outputs(s: Slave, port, bus: Bus) -> None:
-    if port.out_n:
-        s.call("fmi2GetReal", s.getReal, port.out_vr, port.out_n, port.out_view)
-        for sl, a, b in port.out_maps:
-            bus.out[sl] = bus.out[sl] * a + b
-    for attr, fn, what in (("int_out", s.getInteger, "fmi2GetInteger"), ("bool_out", s.getBoolean, "fmi2GetBoolean")):
-        spec = getattr(port, attr)
-        if spec:
-            vr, buf, slots = spec
-            s.call(what, fn, vr, len(slots), buf)
-            for j, sl in enumerate(slots):
-                bus.out[sl] = buf[j]
+class Jacobi:
+    """Every component takes its inputs before any component steps."""
+
+    @staticmethod
+    def arrange(stages: list[tuple[list[str], list[str]]]) -> list[str]:
+        return [line for gather, _ in stages for line in gather] + [line for _, calls in stages for line in calls]
 
 
-def _parameters_used(wiring: Wiring, slaves: dict[str, Slave]) -> dict:
-    """Every parameter's value as the FMU reports it after initialisation."""
-    used = {}
-    for name, s in slaves.items():
-        vals = {}
-        params = [v for v in wiring.comps[name].info.vars.values() if v.causality == "parameter"]
-        for typ in ("Real", "Integer", "Boolean", "String"):
-            vs = [v for v in params if v.type == typ]
-            try:
-                got = s.get_values(typ, [v.vr for v in vs])
-            except FmuCallError:
-                got = [None] * len(vs)
-            vals.update({v.name: to_contract(v, g) for v, g in zip(vs, got)})
-        used[name] = vals
-    return used
+ALGORITHMS = {"gauss-seidel": GaussSeidel, "jacobi": Jacobi}
 
 
 def _compile(bus: Bus, slaves: dict[str, Slave], wiring: Wiring, rec: Recorder):
-    """The per-step loop as a Python function with everything bound to locals."""
+    """The per-step loop as a Python function with everything bound to locals:
+    per component the bus's moves into its inputs (the gather) and the
+    slave's calls with the bus's moves out of its outputs, in the order of the
+    scenario's algorithm; then the sources, the finite check and the record."""
     exp = wiring.scenario.experiment
-    jacobi = wiring.scenario.experiment.ordering == "jacobi"
-    env: dict = {"O": bus.out_c, "I": bus.inp_c, "t0": exp.start, "h": exp.step, "Fail": _Fail,
-                 "Onp": bus.out, "slots": rec.slots,
-                 "rows": rec.rows, "steps": rec.steps, "dec": rec.decimation}
-    gathers: list[list[str]] = []
-    calls: list[list[str]] = []
+    env: dict = {"O": bus.out_c, "I": bus.inp_c, "t0": exp.start, "h": exp.step, "Fail": _Fail}
+    stages = []
     for p in bus.ports:
-        i, s = p.index, slaves[p.name]
-        env[f"c{i}"] = s.c
-        g: list[str] = [_move(d, src, p.in_maps.get(d)) for d, src in p.moves]
-        body: list[str] = []
-        def call(kind, what, *args, i=i, s=s):
-            # the call's text is the slave's: FMI 2.0 and 3.0 differ in signatures
-            text, bound = s.kernel_call(kind, i, *args)
-            env.update(bound)
-            return f"if (st := {text}) > 1: raise Fail({i}, {s.fmi_name(what)!r}, k, r, st)"
-        if p.in_n:
-            env.update({f"sr{i}": s.kernel_function("SetReal"), f"ivr{i}": p.in_vr, f"iv{i}": p.in_view})
-            body.append(call("array", "SetReal", f"sr{i}", f"c{i}", f"ivr{i}", str(p.in_n), f"iv{i}"))
-        for attr, fn, what in (("int_in", s.setInteger, "SetInteger"), ("bool_in", s.setBoolean, "SetBoolean")):
-            spec = getattr(p, attr)
-            if spec:
-                vr, buf, pairs = spec
-                env.update({f"{attr}_f{i}": fn, f"{attr}_vr{i}": vr, f"{attr}_b{i}": buf})
-                conv = "int(O[{s}])" if attr == "int_in" else "int(O[{s}] != 0.0)"
-                g += [f"{attr}_b{i}[{j}] = " + conv.format(s=sl) for j, sl in pairs]
-                # FMI 3.0: the 2.0-shaped adapters (Booleans are converted, Integers rare)
-                body.append(f"if (st := {attr}_f{i}(c{i}, {attr}_vr{i}, {len(pairs)}, {attr}_b{i})) > 1: "
-                            f"raise Fail({i}, {s.fmi_name(what)!r}, k, r, st)")
-        env[f"ds{i}"] = s.doStep
-        body.append(call("step", "DoStep", f"ds{i}", f"c{i}"))
-        if p.out_n:
-            env.update({f"gr{i}": s.kernel_function("GetReal"), f"ovr{i}": p.out_vr, f"ov{i}": p.out_view})
-            body.append(call("array", "GetReal", f"gr{i}", f"c{i}", f"ovr{i}", str(p.out_n), f"ov{i}"))
-            body += [f"O[{sl}] = O[{sl}] * {a!r}" + (f" + {b!r}" if b else "") for sl, a, b in p.out_maps]
-        for attr, fn, what in (("int_out", s.getInteger, "GetInteger"), ("bool_out", s.getBoolean, "GetBoolean")):
-            spec = getattr(p, attr)
-            if spec:
-                vr, buf, slots = spec
-                env.update({f"{attr}_f{i}": fn, f"{attr}_vr{i}": vr, f"{attr}_b{i}": buf})
-                body.append(f"if (st := {attr}_f{i}(c{i}, {attr}_vr{i}, {len(slots)}, {attr}_b{i})) > 1: "
-                            f"raise Fail({i}, {s.fmi_name(what)!r}, k, r, st)")
-                body += [f"O[{sl}] = {attr}_b{i}[{j}]" for j, sl in enumerate(slots)]
-        gathers.append(g)
-        calls.append(body)
-    lines = ["t = t0 + k * h"]
-    if jacobi:
-        for g in gathers:
-            lines += g
-        for body in calls:
-            lines += body
-    else:
-        for g, body in zip(gathers, calls):
-            lines += g + body
-    lines.append("k1 = k + 1")
-    # a source is one scalar copy from a flat array (array indexing is several
-    # times cheaper per step than a numpy slice assignment)
-    for j in range(bus.src_hi - bus.src_lo):
-        env[f"S{j}"] = array("d", bus.series[:, j].tolist())
-        lines.append(f"O[{bus.src_lo + j}] = S{j}[k1]")
-    if bus.n_real_out:
-        env["chk"] = bus.out[:bus.n_real_out].dot
-        env["Z"] = np.zeros(bus.n_real_out)
-        lines.append("if chk(Z) != 0.0: raise Fail(-1, 'non-finite', k, r)")
-    lines += ["if k1 == nxt:",
-              "    rows[r] = Onp[slots]",
-              "    steps[r] = k1",
-              "    r += 1",
-              "    nxt += dec"]
+        sets, step, gets = slaves[p.name].kernel_lines(p, env)
+        scatter = bus.scatter_lines(p, env)
+        calls = sets + step
+        for typ in ("Real", "Integer", "Boolean"):
+            if typ in gets:
+                calls += [gets[typ]] + scatter[typ]
+        stages.append((bus.gather_lines(p, env), calls))
+    lines = ["t = t0 + k * h", *ALGORITHMS[exp.ordering].arrange(stages), "k1 = k + 1"]
+    lines += bus.source_lines(env) + bus.finite_check_lines(env) + rec.kernel_lines(bus.out, env)
     names = sorted(env)
     src = (f"def kernel(k_begin, k_end, r, {', '.join(f'{n}={n}' for n in names)}):\n"
            "    nxt = r * dec\n"
@@ -293,15 +210,6 @@ def _compile(bus: Bus, slaves: dict[str, Slave], wiring: Wiring, rec: Recorder):
     kernel = ns["kernel"]
     kernel.source = src
     return kernel
-
-
-def _move(d: int, src: int, conv) -> str:
-    """One connection move; a mapped input gets the inverse of its map (floats
-    as repr literals: exact, and no lookup per step)."""
-    if conv is None:
-        return f"I[{d}] = O[{src}]"
-    a, b = conv
-    return f"I[{d}] = (O[{src}] - {b!r}) / {a!r}" if b else f"I[{d}] = O[{src}] / {a!r}"
 
 
 def _explain(f: _Fail, bus: Bus, slaves: dict[str, Slave], wiring: Wiring, rec: Recorder) -> str:

@@ -23,10 +23,16 @@ A mapped variable (``components.<c>.map``) with a conversion costs one
 multiply-add in the generated kernel: an output is converted in place right
 after ``fmi2GetReal`` (``O[s] = O[s]*a + b``), so the buffer and every record
 column hold contract (SI) values; an input's move becomes ``I[i] = (O[s] - b)/a``.
+
+The bus is the one place that knows this layout: it builds every value's key
+(:func:`output_key`, :func:`source_key`), does the initial exchange's moves,
+and writes the per-step kernel's move lines; the FMI calls between them are
+the slave's (slave.py), their order the algorithm's (algorithm.py).
 """
 from __future__ import annotations
 
 import ctypes
+from array import array
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -64,8 +70,23 @@ class Port:
     bool_in: tuple | None = None
     # set once in initialisation: [(type, vr, value)]
     constants: list[tuple[str, int, object]] = field(default_factory=list)
-    # (input VarInfo, out slot, upstream component) of connected inputs, for the initial exchange
-    connected: list[tuple[VarInfo, int, str]] = field(default_factory=list)
+    # the driven (non-constant) inputs: (input, out slot of its driver, upstream component or None)
+    driven: list[tuple[VarInfo, int, str | None]] = field(default_factory=list)
+
+
+def output_key(comp: str, var: str) -> tuple[str, str]:
+    """The key of an output's slot."""
+    return comp, var
+
+
+def source_key(comp: str, var: str) -> tuple[str, str]:
+    """The key of the slot of the time-varying source that drives ``comp.var``."""
+    return "src", f"{comp}.{var}"
+
+
+def driver_key(comp: str, d: Driver) -> tuple[str, str]:
+    """The key of the slot that drives a (non-constant) input."""
+    return output_key(*d.src) if d.src is not None else source_key(comp, d.var.name)
 
 
 def _number(start) -> float:
@@ -87,69 +108,52 @@ class Bus:
     def __init__(self, wiring: Wiring):
         exp = wiring.scenario.experiment
         self.wiring = wiring
-        order = wiring.order
-        comps = wiring.comps
-        slot: dict[tuple[str, str], int] = {}
-        names: list[str] = []
+        order, comps = wiring.order, wiring.comps
+        self.slot: dict[tuple[str, str], int] = {}
+        self.names: list[str] = []
         # Real outputs first, component by component, so the finite check is one slice
-        n = 0
         for c in order:
             for v in comps[c].outputs:
                 if v.type == "Real":
-                    slot[(c, v.name)] = n
-                    names.append(f"{c}.{v.name}")
-                    n += 1
-        self.n_real_out = n
+                    self._add(output_key(c, v.name), f"{c}.{v.name}")
+        self.n_real_out = len(self.names)
         for c in order:
             for v in comps[c].outputs:
                 if v.type in ("Integer", "Boolean"):
-                    slot[(c, v.name)] = n
-                    names.append(f"{c}.{v.name}")
-                    n += 1
+                    self._add(output_key(c, v.name), f"{c}.{v.name}")
         # time-varying sources, then constants
-        self.src_lo = n
-        varying: list[tuple[str, Driver]] = []
-        for c in order:
-            for d in comps[c].inputs:
-                if d.source is not None and d.source.type != "constant":
-                    slot[("src", f"{c}.{d.var.name}")] = n
-                    varying.append((c, d))
-                    names.append(f"source->{c}.{d.var.name}")
-                    n += 1
-        self.src_hi = n
+        self.src_lo = len(self.names)
+        varying = [(c, d) for c in order for d in comps[c].inputs if d.varying]
+        for c, d in varying:
+            self._add(source_key(c, d.var.name), f"source->{c}.{d.var.name}")
+        self.src_hi = n = len(self.names)
         const_values: list[float] = []
-        const_slot: dict[tuple[str, str], int] = {}
+        self._const_slot: dict[tuple[str, str], int] = {}
         for c in order:
             cw = comps[c]
             driven = {d.var.name for d in cw.inputs}
             starts = {v.name: val for v, val, _ in cw.start}
             for d in cw.inputs:
-                if d.source is not None and d.source.type == "constant":
-                    const_slot[(c, d.var.name)] = n
+                if d.constant:
+                    self._const_slot[(c, d.var.name)] = n
                     const_values.append(float(d.source.value))
                     n += 1
             for v in cw.info.vars.values():
                 if v.causality == "input" and v.name not in driven and v.type != "String":
-                    const_slot[(c, v.name)] = n
-                    start = starts.get(v.name, v.start)
-                    const_values.append(_number(start))
+                    self._const_slot[(c, v.name)] = n
+                    const_values.append(_number(starts.get(v.name, v.start)))
                     n += 1
         self.n = n
         self.out = np.zeros(max(n, 1))
         self.out[self.src_hi:self.src_hi + len(const_values)] = const_values
-        self._const_slot = const_slot
-        self.slot, self.names = slot, names
         # sources on the whole grid: row k holds every varying source at t_k
         t = time_grid(exp.start, exp.step, exp.n_steps)
         self.series = np.empty((exp.n_steps + 1, self.src_hi - self.src_lo))
         for j, (_, d) in enumerate(varying):
             self.series[:, j] = sample(d.source, t, exp.step)
-        self.has_sources = self.src_hi > self.src_lo
-        if self.has_sources:
+        if self.src_hi > self.src_lo:
             self.out[self.src_lo:self.src_hi] = self.series[0]
-        # per-component ports
-        n_in = sum(1 for c in order for d in comps[c].inputs
-                   if d.var.type == "Real" and not (d.source is not None and d.source.type == "constant"))
+        n_in = sum(1 for c in order for d in comps[c].inputs if d.var.type == "Real" and not d.constant)
         self.inp = np.zeros(max(n_in, 1))
         self.ports: list[Port] = []
         lo = 0
@@ -161,15 +165,17 @@ class Bus:
         # record columns: an output's slot, or the slot of whatever drives an input
         self.record_slots = np.array([self.driver_slot(c, v) for c, v in wiring.record], dtype=np.intp)
 
+    def _add(self, key: tuple[str, str], name: str) -> None:
+        self.slot[key] = len(self.names)
+        self.names.append(name)
+
     def driver_slot(self, comp: str, v: VarInfo) -> int:
+        """The slot that holds ``comp.v``: its own (an output), its driver's, or its constant."""
         if v.causality == "output":
-            return self.slot[(comp, v.name)]
+            return self.slot[output_key(comp, v.name)]
         for d in self.wiring.comps[comp].inputs:
-            if d.var.name == v.name:
-                if d.src is not None:
-                    return self.slot[d.src]
-                if d.source.type != "constant":
-                    return self.slot[("src", f"{comp}.{v.name}")]
+            if d.var.name == v.name and not d.constant:
+                return self.slot[driver_key(comp, d)]
         return self._const_slot[(comp, v.name)]
 
     def _port(self, i: int, cw: CompWiring, lo: int) -> tuple[Port, int]:
@@ -177,9 +183,9 @@ class Bus:
         # start values first: a constant source on the same input overrides its start
         p.constants = [(v.type, v.vr, to_fmu(v, val)) for v, val, _ in cw.start]
         reals = [v for v in cw.outputs if v.type == "Real"]
-        p.out_maps = [(self.slot[(cw.name, v.name)], v.factor, v.offset) for v in reals if v.converts]
+        p.out_maps = [(self.slot[output_key(cw.name, v.name)], v.factor, v.offset) for v in reals if v.converts]
         if reals:
-            p.out_lo = self.slot[(cw.name, reals[0].name)]
+            p.out_lo = self.slot[output_key(cw.name, reals[0].name)]
             p.out_n = len(reals)
             p.out_vr = (ctypes.c_uint * p.out_n)(*[v.vr for v in reals])
             p.out_view = (ctypes.c_double * p.out_n).from_buffer(self.out, p.out_lo * 8)
@@ -187,16 +193,14 @@ class Bus:
             vs = [v for v in cw.outputs if v.type == typ]
             if vs:
                 setattr(p, attr, ((ctypes.c_uint * len(vs))(*[v.vr for v in vs]), (ctypes.c_int * len(vs))(),
-                                  [self.slot[(cw.name, v.name)] for v in vs]))
+                                  [self.slot[output_key(cw.name, v.name)] for v in vs]))
         real_in, int_in, bool_in = [], [], []
         for d in cw.inputs:
-            is_const = d.source is not None and d.source.type == "constant"
-            if is_const:
+            if d.constant:
                 p.constants.append((d.var.type, d.var.vr, to_fmu(d.var, d.source.value)))
                 continue
-            src_slot = self.slot[d.src] if d.src is not None else self.slot[("src", f"{cw.name}.{d.var.name}")]
-            if d.src is not None:
-                p.connected.append((d.var, src_slot, d.src[0]))
+            src_slot = self.slot[driver_key(cw.name, d)]
+            p.driven.append((d.var, src_slot, d.src[0] if d.src is not None else None))
             {"Real": real_in, "Integer": int_in, "Boolean": bool_in}[d.var.type].append((d.var, src_slot))
         if real_in:
             p.in_lo, p.in_n = lo, len(real_in)
@@ -213,3 +217,72 @@ class Bus:
 
     def real_output_names(self) -> list[str]:
         return self.names[: self.n_real_out]
+
+    # -- the initial exchange ------------------------------------------------------
+    def initial_inputs(self, p: Port, ready: set[str]) -> list[tuple[str, int, object]]:
+        """(type, vr, FMU value) of ``p``'s driven inputs whose driver has a value
+        at t0: a source, or an output of a component in ``ready``."""
+        return [(v.type, v.vr, to_fmu(v, self.out[slot])) for v, slot, up in p.driven
+                if up is None or up in ready]
+
+    def read_outputs(self, s, p: Port) -> None:
+        """Every output ``p`` reads, from slave ``s`` into its slots (converted to contract values)."""
+        if p.out_n:
+            s.read_into("Real", p.out_vr, p.out_n, p.out_view)
+            for sl, a, b in p.out_maps:
+                self.out[sl] = self.out[sl] * a + b
+        for typ, spec in (("Integer", p.int_out), ("Boolean", p.bool_out)):
+            if spec:
+                vr, buf, slots = spec
+                s.read_into(typ, vr, len(slots), buf)
+                for j, sl in enumerate(slots):
+                    self.out[sl] = buf[j]
+
+    # -- the per-step kernel's moves (names bound in ``env``) ------------------------
+    def gather_lines(self, p: Port, env: dict) -> list[str]:
+        """Into ``p``'s input buffers, from the slots that drive them."""
+        i = p.index
+        lines = [_move(d, src, p.in_maps.get(d)) for d, src in p.moves]
+        for name, spec, conv in (("int_in", p.int_in, "int(O[{s}])"), ("bool_in", p.bool_in, "int(O[{s}] != 0.0)")):
+            if spec:
+                env[f"{name}_b{i}"] = spec[1]
+                lines += [f"{name}_b{i}[{j}] = " + conv.format(s=sl) for j, sl in spec[2]]
+        return lines
+
+    def scatter_lines(self, p: Port, env: dict) -> dict[str, list[str]]:
+        """By type, the moves from ``p``'s output buffers into the slots, once
+        the slave read that type: Reals converted in place, Integers and
+        Booleans copied from their C int buffers."""
+        i = p.index
+        lines = {"Real": [f"O[{sl}] = O[{sl}] * {a!r}" + (f" + {b!r}" if b else "") for sl, a, b in p.out_maps]}
+        for typ, name, spec in (("Integer", "int_out", p.int_out), ("Boolean", "bool_out", p.bool_out)):
+            if spec:
+                env[f"{name}_b{i}"] = spec[1]
+                lines[typ] = [f"O[{sl}] = {name}_b{i}[{j}]" for j, sl in enumerate(spec[2])]
+        return lines
+
+    def source_lines(self, env: dict) -> list[str]:
+        """Every time-varying source at t_{k+1}: one scalar copy from a flat array
+        (array indexing is several times cheaper per step than a numpy slice assignment)."""
+        lines = []
+        for j in range(self.src_hi - self.src_lo):
+            env[f"S{j}"] = array("d", self.series[:, j].tolist())
+            lines.append(f"O[{self.src_lo + j}] = S{j}[k1]")
+        return lines
+
+    def finite_check_lines(self, env: dict) -> list[str]:
+        """Every Real output finite (a dot product with zeros: NaN and inf make it NaN)."""
+        if not self.n_real_out:
+            return []
+        env["chk"] = self.out[:self.n_real_out].dot
+        env["Z"] = np.zeros(self.n_real_out)
+        return ["if chk(Z) != 0.0: raise Fail(-1, 'non-finite', k, r)"]
+
+
+def _move(d: int, src: int, conv) -> str:
+    """One connection move; a mapped input gets the inverse of its map (floats
+    as repr literals: exact, and no lookup per step)."""
+    if conv is None:
+        return f"I[{d}] = O[{src}]"
+    a, b = conv
+    return f"I[{d}] = (O[{src}] - {b!r}) / {a!r}" if b else f"I[{d}] = O[{src}] / {a!r}"

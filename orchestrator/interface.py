@@ -147,6 +147,16 @@ class Driver:
     source: Source | None = None
     key: str = ""
 
+    @property
+    def constant(self) -> bool:
+        """Driven by a constant source: set in initialisation, never moved."""
+        return self.source is not None and self.source.constant
+
+    @property
+    def varying(self) -> bool:
+        """Driven by a time-varying source."""
+        return self.source is not None and not self.source.constant
+
 
 @dataclass
 class CompWiring:
@@ -263,7 +273,7 @@ def wire(sc: Scenario, infos: dict[str, FmuInfo] | None = None) -> Wiring:
             comps[d[0]].inputs.append(Driver(dst, src=conn.src, key=conn.key))
     for s in sc.sources:
         v = chk.var(s.target[0], s.target[1], s.key, ".".join(s.target), ("input",), "an input")
-        if v.type != "Real" and s.type != "constant":
+        if v.type != "Real" and not s.constant:
             raise ScenarioError(sc.path, s.key, s.type, f"{'.'.join(s.target)} is {v.type}: only a constant source can drive it")
         if v.type in ("Integer", "Boolean") and float(s.value) != int(s.value):
             raise ScenarioError(sc.path, s.key, s.value, f"{'.'.join(s.target)} is {v.type}: needs a whole number")
@@ -326,8 +336,7 @@ def check_sizes(w: Wiring) -> None:
     from .limits import hint, limit, run_memory_bytes
 
     sc, exp = w.scenario, w.scenario.experiment
-    varying = sum(1 for cw in w.comps.values() for d in cw.inputs
-                  if d.source is not None and d.source.type != "constant")
+    varying = sum(1 for cw in w.comps.values() for d in cw.inputs if d.varying)
     need = run_memory_bytes(exp.n_steps, sc.record.decimation, len(w.record), varying)
     if need > limit("memory_mb") * 2**20:
         raise ScenarioError(sc.path, "record", f"{exp.n_steps} steps x {len(w.record)} recorded variables",

@@ -41,6 +41,16 @@ class Recorder(Observer):
         self.steps = np.empty(self.n_rows_max, dtype=np.int64)  # grid index k of each row
         self.n = 0
 
+    def kernel_lines(self, out: np.ndarray, env: dict) -> list[str]:
+        """The per-step kernel's recording: a row of ``out`` at every
+        ``decimation``-th point (``nxt``, from ``r * dec``, is the next one)."""
+        env.update({"Onp": out, "slots": self.slots, "rows": self.rows, "steps": self.steps, "dec": self.decimation})
+        return ["if k1 == nxt:",
+                "    rows[r] = Onp[slots]",
+                "    steps[r] = k1",
+                "    r += 1",
+                "    nxt += dec"]
+
     def take(self, out: np.ndarray, k: int) -> None:
         """Record the current buffer as row ``n`` (outside the fast loop)."""
         if self.n < self.n_rows_max:

@@ -166,6 +166,11 @@ class Source:
     file: Path | None = None
     unit: str | None = None                # SI unit of the values, when written with one
 
+    @property
+    def constant(self) -> bool:
+        """Set once before the first step, never moved again."""
+        return self.type == "constant"
+
 
 @dataclass
 class Record:

@@ -301,6 +301,70 @@ class Slave:
         self.call("fmi2GetString", self.fmu.dll.fmi2GetString, vr, n, buf)
         return [b.decode() if b else "" for b in buf]
 
+    def set_grouped(self, items) -> None:
+        """(type, vr, value) items, one FMI call per type."""
+        by_type: dict[str, tuple[list, list]] = {}
+        for typ, vr, val in items:
+            vrs, vals = by_type.setdefault(typ, ([], []))
+            vrs.append(vr)
+            vals.append(int(val) if typ == "Integer" else (bool(val) if typ == "Boolean" else val))
+        for typ, (vrs, vals) in by_type.items():
+            self.set_values(typ, vrs, vals)
+
+    def read_into(self, typ: str, vr, n: int, buf) -> None:
+        """Real, Integer or Boolean values into the master's prepared buffer."""
+        fn = {"Real": self.getReal, "Integer": self.getInteger, "Boolean": self.getBoolean}[typ]
+        self.call(f"fmi2Get{typ}", fn, vr, n, buf)
+
+    def reported_parameters(self) -> dict:
+        """Every parameter's value as the FMU reports it (None where it will not say)."""
+        from .interface import to_contract
+
+        params = [v for v in self.info.vars.values() if v.causality == "parameter"]
+        vals = {}
+        for typ in ("Real", "Integer", "Boolean", "String"):
+            vs = [v for v in params if v.type == typ]
+            try:
+                got = self.get_values(typ, [v.vr for v in vs])
+            except FmuCallError:
+                got = [None] * len(vs)
+            vals.update({v.name: to_contract(v, g) for v, g in zip(vs, got)})
+        return vals
+
+    def kernel_lines(self, p, env: dict) -> tuple[list[str], list[str], dict[str, str]]:
+        """One step's FMI calls for the bus port ``p`` as kernel source, each
+        status checked: (the input calls, the step, {type: its output call});
+        the ctypes functions and arrays they use are bound in ``env``."""
+        i = p.index
+        env[f"c{i}"] = self.c
+
+        def checked(what: str, text: str, bound: dict) -> str:
+            env.update(bound)
+            return f"if (st := {text}) > 1: raise Fail({i}, {self.fmi_name(what)!r}, k, r, st)"
+
+        def array_call(what: str, fn, vr, n: int, buf, name: str) -> str:
+            env.update({f"{name}{i}": fn, f"{name}vr{i}": vr, f"{name}b{i}": buf})
+            return checked(what, *self.kernel_call("array", i, f"{name}{i}", f"c{i}", f"{name}vr{i}", str(n),
+                                                   f"{name}b{i}"))
+
+        sets, gets = [], {}
+        if p.in_n:
+            sets.append(array_call("SetReal", self.kernel_function("SetReal"), p.in_vr, p.in_n, p.in_view, "sr"))
+        for typ, spec, fn in (("Integer", p.int_in, self.setInteger), ("Boolean", p.bool_in, self.setBoolean)):
+            if spec:
+                # the 2.0-shaped call in either FMI version (Booleans are converted, Integers rare)
+                env.update({f"s{typ}{i}": fn, f"s{typ}vr{i}": spec[0], f"s{typ}b{i}": spec[1]})
+                sets.append(checked(f"Set{typ}", f"s{typ}{i}(c{i}, s{typ}vr{i}, {len(spec[2])}, s{typ}b{i})", {}))
+        env[f"ds{i}"] = self.doStep
+        step = [checked("DoStep", *self.kernel_call("step", i, f"ds{i}", f"c{i}"))]
+        if p.out_n:
+            gets["Real"] = array_call("GetReal", self.kernel_function("GetReal"), p.out_vr, p.out_n, p.out_view, "gr")
+        for typ, spec, fn in (("Integer", p.int_out, self.getInteger), ("Boolean", p.bool_out, self.getBoolean)):
+            if spec:
+                env.update({f"g{typ}{i}": fn, f"g{typ}vr{i}": spec[0], f"g{typ}b{i}": spec[1]})
+                gets[typ] = checked(f"Get{typ}", f"g{typ}{i}(c{i}, g{typ}vr{i}, {len(spec[2])}, g{typ}b{i})", {})
+        return sets, step, gets
+
     def recycle(self, how: str = "reset") -> bool:
         """Make the instance ready for another run, keeping its library loaded:
         fmi2Terminate (if initialised), then fmi2Reset (``how="reset"``) or

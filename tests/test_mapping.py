@@ -137,11 +137,16 @@ def test_kernel_has_one_multiply_add_per_mapped_value(tmp_path, fmus):
         write_scenario(tmp_path, fmus, LINEAR)))
     bus = Bus(w)
 
-    class _S:
-        c = setReal = getReal = doStep = setInteger = getInteger = setBoolean = getBoolean = None
+    from orchestrator.run_observers import Recorder
+    from orchestrator.slave import Slave
 
-    src = _compile(bus, {n: _S() for n in w.order}, w, type("R", (), {"slots": None, "rows": None, "steps": None,
-                                                                     "decimation": 1})()).source
+    class _S(Slave):
+        def __init__(self):  # no FMU: the kernel's text is all this test reads
+            self.c = self.setReal = self.getReal = self.doStep = None
+            self.setInteger = self.getInteger = self.setBoolean = self.getBoolean = None
+
+    rec = Recorder([], bus.record_slots, w.scenario.experiment.n_steps, 1)
+    src = _compile(bus, {n: _S() for n in w.order}, w, rec).source
     assert "/ 2.0" in src and "- 0.5" in src and "* 0.25 + -1.0" in src
     assert "map" not in src  # no lookups per step
 

@@ -94,8 +94,7 @@ def _ssd(sc: Scenario, w: Wiring, resources) -> etree._Element:
                          nsmap={k: v for k, v in NS.items() if k != "slfm"},
                          version="1.0", name=sc.name)
     system = etree.SubElement(root, q("ssd", "System"), name=sc.name)
-    varying = [(c, d) for c in w.order for d in w.comps[c].inputs
-               if d.source is not None and d.source.type != "constant"]
+    varying = [(c, d) for c in w.order for d in w.comps[c].inputs if d.varying]
     if varying:
         conns = etree.SubElement(system, q("ssd", "Connectors"))
         for c, d in varying:
@@ -109,7 +108,7 @@ def _ssd(sc: Scenario, w: Wiring, resources) -> etree._Element:
                                 type="application/x-fmu-sharedlibrary", source=f"resources/{resources[name][1]}")
         # connectors: what connections reference (SSP needs no others), plus the
         # recorded outputs, so a tool that records connectors records those
-        ports = [d.var for d in cw.inputs if d.src is not None or d.source.type != "constant"]
+        ports = [d.var for d in cw.inputs if not d.constant]
         ports += [v for v in cw.outputs if (name, v.name) in recorded_out or _is_connected(sc, name, v.name)]
         if ports:
             cs = etree.SubElement(comp, q("ssd", "Connectors"))
@@ -118,8 +117,7 @@ def _ssd(sc: Scenario, w: Wiring, resources) -> etree._Element:
                 etree.SubElement(con, q("ssc", v.type if v.type in ("Real", "Integer", "Boolean", "String") else "Real"))
         values = [(v, to_fmu(v, val)) for v, val, _ in cw.parameters]
         values += [(v, to_fmu(v, val)) for v, val, _ in cw.start]
-        values += [(d.var, to_fmu(d.var, d.source.value)) for d in cw.inputs
-                   if d.source is not None and d.source.type == "constant"]
+        values += [(d.var, to_fmu(d.var, d.source.value)) for d in cw.inputs if d.constant]
         if values:
             pb = etree.SubElement(etree.SubElement(comp, q("ssd", "ParameterBindings")), q("ssd", "ParameterBinding"))
             pv = etree.SubElement(pb, q("ssd", "ParameterValues"))
