@@ -160,7 +160,7 @@ def _print_split(label: str, res: dict) -> None:
 
 def main() -> int:
     from orchestrator.native import with_native
-    from orchestrator.scenario import load_scenario
+    from orchestrator.scenario_file import load_scenario
 
     ap = argparse.ArgumentParser()
     ap.add_argument("scenario", nargs="?", default=str(ROOT / "scenarios" / "paper_soft.toml"))
@@ -169,7 +169,7 @@ def main() -> int:
     args = ap.parse_args()
     scenario = Path(args.scenario)
     sc = load_scenario(scenario)
-    sets = {"python": {}, "native": with_native({}, sc)["fmu"]}
+    sets = {"python": {}, "native": with_native({}, sc).fmu}
     if "plant" in sets["native"]:
         sets["native plant"] = {"plant": sets["native"]["plant"]}
     if args.fmu:

@@ -27,23 +27,25 @@ from pathlib import Path
 from .algorithm import simulate
 from .files import OutputError, check_output_file
 from .interface import Wiring, wire
+from .overrides import apply_overrides
 from .results import Result, structured, write
 from .run_observers import Observer, ProgressBar, StepTimer
-from .scenario import Scenario, ScenarioError, apply_overrides, load_scenario
+from .scenario import Overrides, Scenario, ScenarioError
+from .scenario_file import load_scenario
 from .signals import time_grid
 
-__all__ = ["Result", "Scenario", "ScenarioError", "check_scenario", "load_scenario", "run_scenario"]
+__all__ = ["Overrides", "Result", "Scenario", "ScenarioError", "check_scenario", "load_scenario", "run_scenario"]
 
 
-def _merge(overrides, fmu, param, start) -> dict:
-    merged = {k: (v if k == "seed" else dict(v or {})) for k, v in (overrides or {}).items()}
-    for k, v in (("fmu", fmu), ("param", param), ("start", start)):
-        if v:
-            merged.setdefault(k, {}).update(v)
-    return merged
+def _overrides(path_or_scenario, overrides, fmu, param, start) -> Overrides:
+    """The API's overrides, typed: ``overrides`` (Overrides or a mapping of the same
+    names) with the keyword arguments added."""
+    where = path_or_scenario.path if isinstance(path_or_scenario, Scenario) else Path(path_or_scenario)
+    keywords = Overrides(fmu=dict(fmu or {}), param=dict(param or {}), start=dict(start or {}))
+    return Overrides.of(overrides, where).merged(keywords)
 
 
-def _scenario(path_or_scenario, overrides: dict) -> Scenario:
+def _scenario(path_or_scenario, overrides: Overrides) -> Scenario:
     if isinstance(path_or_scenario, Scenario):
         sc = copy.deepcopy(path_or_scenario)
         if overrides:
@@ -52,9 +54,10 @@ def _scenario(path_or_scenario, overrides: dict) -> Scenario:
     return load_scenario(path_or_scenario, overrides or None)
 
 
-def check_scenario(path_or_scenario, overrides: dict | None = None, *, fmu=None, param=None, start=None) -> Wiring:
+def check_scenario(path_or_scenario, overrides: Overrides | dict | None = None, *, fmu=None, param=None,
+                   start=None) -> Wiring:
     """Validate the scenario and every FMU interface it uses, without stepping."""
-    return wire(_scenario(path_or_scenario, _merge(overrides, fmu, param, start)))
+    return wire(_scenario(path_or_scenario, _overrides(path_or_scenario, overrides, fmu, param, start)))
 
 
 @functools.cache
@@ -75,25 +78,30 @@ def versions() -> dict:
     return dict(_versions())
 
 
+def _as_given(ov: Overrides) -> dict:
+    """The overrides as the metadata shows them: every value as text."""
+    return {k: (str(v) if k == "seed" else {kk: str(vv) for kk, vv in v.items()}) for k, v in ov.given().items()}
+
+
 def _sha256(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def run_scenario(path_or_scenario, overrides: dict | None = None, out_dir=None, quiet: bool = True, *,
+def run_scenario(path_or_scenario, overrides: Overrides | dict | None = None, out_dir=None, quiet: bool = True, *,
                  fmu: dict | None = None, param: dict | None = None, start: dict | None = None,
                  observers: list[Observer] | None = None, slaves_from=None) -> Result:
     """Run a scenario (a path or a :class:`Scenario`).
 
-    ``overrides`` = ``{"fmu": {comp: path}, "param": {"comp.var": value}, "start": {...}}``
-    (or the same as the keyword arguments ``fmu``, ``param``, ``start``).
+    ``overrides``: :class:`~orchestrator.scenario.Overrides`, or the same as a mapping
+    ``{"fmu": {comp: path}, "param": {"comp.var": value}, "start": {...}, ...}``
+    (``fmu``, ``param``, ``start`` also as keyword arguments).
     Files (``<stem>.csv``, ``<stem>.json``) are written to ``out_dir`` if given,
     also for a failed run.  ``quiet=False`` shows a progress bar on runs
     longer than about 2 s.  ``slaves_from`` lends the FMU instances (default:
     fresh ones, freed after the run; a sweep worker passes a ReusedSlaves)."""
     t_wall = time.perf_counter()
     started_at = datetime.now(UTC).isoformat(timespec="seconds")
-    merged = _merge(overrides, fmu, param, start)
-    sc = _scenario(path_or_scenario, merged)
+    sc = _scenario(path_or_scenario, _overrides(path_or_scenario, overrides, fmu, param, start))
     wiring = wire(sc)
     if out_dir is not None:
         for ext in ("csv", "json"):   # the directory, and no directory where a result file goes
@@ -110,7 +118,7 @@ def run_scenario(path_or_scenario, overrides: dict | None = None, out_dir=None, 
     meta = {
         "status": outcome.status,
         "error": outcome.error,
-        "scenario": {"path": str(sc.path.resolve()), "content": sc.text, "overrides": sc.overrides},
+        "scenario": {"path": str(sc.path.resolve()), "content": sc.text, "overrides": _as_given(sc.overrides)},
         "experiment": {"start": exp.start, "stop": exp.stop, "step": exp.step, "n_steps": exp.n_steps,
                        "steps_done": outcome.steps_done, "ordering": exp.ordering, "order": wiring.order,
                        "delayed_connections": ("all" if exp.ordering == "jacobi"

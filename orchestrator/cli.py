@@ -45,24 +45,26 @@ def _assignments(items, flag: str, ref: bool) -> dict:
     return out
 
 
-def _overrides(args) -> dict:
-    return {"fmu": _assignments(args.fmu, "--fmu", False),
-            "param": _assignments(args.param, "--param", True),
-            "start": _assignments(args.start, "--start", True),
-            "map": _assignments(args.map, "--map", False),
-            "scale": _assignments(args.scale, "--scale", True),
-            "seed": args.seed}
+def _overrides(args):
+    """The command line's overrides, typed (orchestrator.scenario.Overrides)."""
+    from orchestrator.scenario import Overrides
+
+    return Overrides(fmu=_assignments(args.fmu, "--fmu", False),
+                     param=_assignments(args.param, "--param", True),
+                     start=_assignments(args.start, "--start", True),
+                     map=_assignments(args.map, "--map", False),
+                     scale=_assignments(args.scale, "--scale", True),
+                     seed=args.seed)
 
 
-def _native(args, scenario, overrides: dict) -> dict:
+def _native(args, scenario, overrides):
     """With --native: every component whose FMU has a native twin uses it (--fmu still wins)."""
     if not getattr(args, "native", False):
         return overrides
     from orchestrator.api import _scenario
     from orchestrator.native import with_native
 
-    sc = _scenario(scenario, {k: v for k, v in overrides.items() if v})
-    return with_native(overrides, sc)
+    return with_native(overrides, _scenario(scenario, overrides))
 
 
 def _load(path: Path):
@@ -144,7 +146,8 @@ def _cmd_study(args) -> int:
 
 
 def _cmd_sweep(args) -> int:
-    from orchestrator.sweep import SweepProgress, load_design, reproduce, reproduce_command, run_sweep
+    from orchestrator.cli_text import run_line
+    from orchestrator.sweep import SweepProgress, load_design, reproduce, run_sweep
     from orchestrator.sweep.report import write_report
 
     given = [f for f, v in (("--workers", args.workers), ("--scheduler", args.scheduler),
@@ -185,7 +188,7 @@ def _cmd_sweep(args) -> int:
         if args.reproduce is not None:
             if not 0 <= args.reproduce < design.n_runs:
                 raise CliError(f"--reproduce {args.reproduce}: the sweep has runs 0 .. {design.n_runs - 1}")
-            print(reproduce_command(design, design.run(args.reproduce)))
+            print(run_line(design.scenario, design.base_overrides, design.run(args.reproduce).overrides))
             if args.run:
                 r = reproduce(design, args.reproduce, out_dir=out / "reproduced" / f"run_{args.reproduce:05d}")
                 print(f"run {args.reproduce}: {r.status}" + (f": {r.error}" if r.error else "")
@@ -242,29 +245,11 @@ def _cmd_conform(args) -> int:
 
 
 def _cmd_info(args) -> int:
+    from orchestrator.cli_text import info_table
     from orchestrator.interface import read_fmu
 
-    print(_info_table(read_fmu(Path(args.fmu))))
+    print(info_table(read_fmu(Path(args.fmu))))
     return 0
-
-
-def _info_table(info) -> str:
-    """The ``slfm info`` table of an :class:`~orchestrator.interface.FmuInfo`."""
-    rows = [("name", "causality", "type", "unit", "start", "description")]
-    order = {"parameter": 0, "calculatedParameter": 1, "input": 2, "output": 3, "local": 4, "independent": 5}
-    for v in sorted(info.vars.values(), key=lambda v: (order.get(v.causality, 9), v.vr)):
-        rows.append((v.name, v.causality, v.type, v.unit or "", "" if v.start is None else str(v.start), v.description))
-    widths = [max(len(r[i]) for r in rows) for i in range(5)]
-    kinds = "co-simulation" + (" and model exchange" if getattr(info.md, "modelExchange", None) is not None else "")
-    token = "instantiation token" if info.fmi_version.startswith("3.") else "GUID"
-    lines = [f"{info.path}: {info.model_name} (FMI {info.fmi_version} {kinds}, {token} {info.guid})"]
-    if info.description:
-        lines.append(info.description)
-    for i, r in enumerate(rows):
-        lines.append("  ".join(c.ljust(w) for c, w in zip(r[:5], widths)) + "  " + r[5])
-        if i == 0:
-            lines.append("  ".join("-" * w for w in widths) + "  " + "-" * 11)
-    return "\n".join(lines)
 
 
 def build_parser() -> argparse.ArgumentParser:

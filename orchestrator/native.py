@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 from pathlib import Path
 
-from .scenario import Scenario
+from .scenario import Overrides, Scenario
 
 
 def native_twin(fmu: Path) -> Path | None:
@@ -30,7 +30,7 @@ def native_fmus(sc: Scenario, keep: Iterable[str] = ()) -> dict[str, str]:
     return out
 
 
-def with_native(overrides: dict, sc: Scenario) -> dict:
+def with_native(overrides: Overrides | dict, sc: Scenario) -> Overrides:
     """``overrides`` with ``fmu`` extended by the native twins; its own ``fmu`` entries win."""
-    given = dict(overrides.get("fmu") or {})
-    return {**overrides, "fmu": {**native_fmus(sc, keep=given), **given}}
+    ov = Overrides.of(overrides, sc.path)
+    return Overrides.of({"fmu": native_fmus(sc, keep=ov.fmu)}).merged(ov)

@@ -100,7 +100,8 @@ def run_set(scenario: str, native: bool = False, param: tuple = ()):
     every input and output of every component; cached for the session."""
     from orchestrator.api import run_scenario
     from orchestrator.native import native_fmus
-    from orchestrator.scenario import Record, load_scenario
+    from orchestrator.scenario import Record
+    from orchestrator.scenario_file import load_scenario
 
     fmu_file("FlexibleLinkPlant")  # every FMU, built if stale
     sc = load_scenario(SCENARIOS / f"{scenario}.toml")

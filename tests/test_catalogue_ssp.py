@@ -267,7 +267,8 @@ def test_annotation_csv_source_is_not_read(work, good_ssp, capsys, spec):
 
 def test_confined_csv_in_the_parser(work, tmp_path):
     """The parser's own guard: a scenario read from an archive names no file outside it."""
-    from orchestrator.scenario import ScenarioError, parse_scenario
+    from orchestrator.scenario import ScenarioError
+    from orchestrator.scenario_file import parse_scenario
 
     text = ('[experiment]\nstop = 1.0\nstep = 0.5\n[components.a]\nfmu = "x.fmu"\n'
             '[sources]\n"a.u" = { type = "csv", file = "../secret.csv" }\n')

@@ -16,7 +16,8 @@ from hypothesis import strategies as st
 from orch_helpers import chain, write_scenario
 
 from orchestrator.interface import wire
-from orchestrator.scenario import ScenarioError, parse_scenario
+from orchestrator.scenario import ScenarioError
+from orchestrator.scenario_file import parse_scenario
 from orchestrator.sweep.design import parse_grid, parse_vary
 
 pytest_plugins = ("orch_support",)  # the test_fmus fixture

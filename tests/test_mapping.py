@@ -133,7 +133,7 @@ def test_kernel_has_one_multiply_add_per_mapped_value(tmp_path, fmus):
     from orchestrator.connections import Bus
     from orchestrator.interface import wire
 
-    w = wire(__import__("orchestrator.scenario", fromlist=["load_scenario"]).load_scenario(
+    w = wire(__import__("orchestrator.scenario_file", fromlist=["load_scenario"]).load_scenario(
         write_scenario(tmp_path, fmus, LINEAR)))
     bus = Bus(w)
 

@@ -12,7 +12,7 @@ from conftest import ROOT, fmu_file
 from native_support import NATIVE_DIR, native_models
 
 from orchestrator.native import native_fmus, native_twin, with_native
-from orchestrator.scenario import load_scenario
+from orchestrator.scenario_file import load_scenario
 
 SCENARIOS = ROOT / "scenarios"
 
@@ -36,7 +36,7 @@ def test_twins_of_the_paper_scenario():
     assert twins == expected and "plant" in twins and "imp" in twins
     assert native_twin(NATIVE_DIR / "Impedance.fmu") is None  # a native FMU has no twin of its own
     mixed = with_native({"fmu": {"plant": "fmus/FlexibleLinkPlant.fmu"}}, sc)
-    assert mixed["fmu"]["plant"] == "fmus/FlexibleLinkPlant.fmu" and mixed["fmu"]["imp"] == expected["imp"]
+    assert mixed.fmu["plant"] == "fmus/FlexibleLinkPlant.fmu" and mixed.fmu["imp"] == expected["imp"]
     assert "plant" not in native_fmus(sc, keep=["plant"])
 
 

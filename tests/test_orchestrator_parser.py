@@ -6,7 +6,9 @@ import json
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from orchestrator.scenario import ScenarioError, grid_steps, parse_cli_value, parse_scenario
+from orchestrator.scenario import ScenarioError
+from orchestrator.scenario_file import grid_steps, parse_scenario
+from orchestrator.scenario_values import parse_cli_value
 from orchestrator.toml_text import toml_value
 from orchestrator.units import SCENARIO_UNITS, parse_quantity
 

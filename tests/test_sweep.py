@@ -18,8 +18,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from orch_helpers import write_scenario
 
+from orchestrator.cli_text import run_line
 from orchestrator.scenario import ScenarioError
-from orchestrator.sweep import SweepObserver, load_design, reproduce, reproduce_command, run_seed, run_sweep
+from orchestrator.sweep import SweepObserver, load_design, reproduce, run_seed, run_sweep
 from orchestrator.sweep.design import parse_grid, parse_vary
 
 pytest_plugins = ("orch_support",)
@@ -79,12 +80,12 @@ def test_a_factor_multiplies_the_base_value(short_soft):
     runs = d.runs()
     assert [r.values["plant.EI"] for r in runs] == [0.1036 * 0.5, 0.1036 * 2]   # the FMU's default EI
     assert runs[0].values["imp.K_d"] == 10.0                                       # the scenario's "5 N/m"
-    assert runs[0].overrides["param"] == {"plant.EI": 0.1036 * 0.5, "imp.K_d": 10.0}
+    assert runs[0].overrides.param == {"plant.EI": 0.1036 * 0.5, "imp.K_d": 10.0}
 
 
 def test_a_source_driven_input_is_scaled(short_soft):
     d, _ = load_design(short_soft, grid=["plant.env_K_e*=1.5"])
-    assert d.runs()[0].overrides["scale"] == {"plant.env_K_e": 1.5}
+    assert d.runs()[0].overrides.scale == {"plant.env_K_e": 1.5}
     with pytest.raises(ScenarioError, match=r"plant.env_K_e is driven by a source.*plant.env_K_e\*="):
         load_design(short_soft, grid=["plant.env_K_e=3"])
 
@@ -257,8 +258,8 @@ def test_a_run_reproduced_alone_equals_its_row(short_soft, tmp_path):
         for k, v in got.items():
             assert cell(v) == row[k], (i, k)
         assert row["seed"] == str(d.runs()[i].seed)
-        assert f"--seed {row['seed']}" in reproduce_command(d, d.runs()[i])
-        assert f"--param plant.EI={row['plant.EI']}" in reproduce_command(d, d.runs()[i])
+        assert f"--seed {row['seed']}" in run_line(d.scenario, d.base_overrides, d.runs()[i].overrides)
+        assert f"--param plant.EI={row['plant.EI']}" in run_line(d.scenario, d.base_overrides, d.runs()[i].overrides)
 
 
 def test_reused_instances_give_the_runs_of_fresh_ones(short_soft):
@@ -324,12 +325,12 @@ def test_cli_run_reproduces_a_row(short_soft, tmp_path):
 
 
 def test_scale_and_seed_overrides(short_soft):
-    from orchestrator.scenario import load_scenario
+    from orchestrator.scenario_file import load_scenario
 
     sc = load_scenario(short_soft, {"scale": {"plant.env_K_e": 1.5}, "seed": 77})
     src = next(s for s in sc.sources if s.target == ("plant", "env_K_e"))
     assert src.values == [0.0, 3.0, 0.0, 3.0, 0.0]
-    assert sc.experiment.seed == 77 and sc.overrides["seed"] == "77"
+    assert sc.experiment.seed == 77 and sc.overrides.seed == 77
     with pytest.raises(ScenarioError, match=r"--scale plant.theta: .*no source drives plant.theta.*sources drive: "):
         load_scenario(short_soft, {"scale": {"plant.theta": 2}})
     with pytest.raises(ScenarioError, match=r"--seed: seed = -3: must be an integer in 0 .. 2\*\*31-1"):

@@ -4,7 +4,7 @@ map and the values given for it), the outcome of one property, and the runs.
 A run is an ordinary scenario (written as TOML into the report's folder, so a
 person can repeat it with ``slfm run``): the FMU under test is the component
 named after its kind (``plant``, ``ttarc``, ...), its map and parameters go
-through the scenario machinery (orchestrator.scenario / interface), and our
+through the scenario machinery (orchestrator.scenario_file / interface), and our
 reference blocks, where a property needs them, are further components.
 """
 from __future__ import annotations
@@ -19,7 +19,8 @@ import numpy as np
 from components.params import PHYSICAL
 from orchestrator.api import check_scenario, run_scenario
 from orchestrator.interface import FmuInfo, read_fmu
-from orchestrator.scenario import ScenarioError, parse_cli_value
+from orchestrator.scenario import Overrides, ScenarioError
+from orchestrator.scenario_values import parse_cli_value
 from orchestrator.toml_text import toml_value as _toml
 from orchestrator.units import UnitError, parse_quantity
 
@@ -131,11 +132,9 @@ class Dut:
         self.work_dir.mkdir(parents=True, exist_ok=True)
 
     # -- the interface ----------------------------------------------------------------
-    def _overrides(self, params: dict | None = None) -> dict:
-        out: dict = {"param": {f"{self.kind}.{k}": v for k, v in (params or {}).items()}}
-        if self.map_file is not None:
-            out["map"] = {self.kind: str(self.map_file)}
-        return out
+    def _overrides(self, params: dict | None = None) -> Overrides:
+        return Overrides(param={f"{self.kind}.{k}": v for k, v in (params or {}).items()},
+                         map={self.kind: str(self.map_file)} if self.map_file is not None else {})
 
     def _mapped_info(self) -> FmuInfo:
         """The FMU's variables under contract names: the map applied by the scenario

@@ -25,20 +25,21 @@ from pathlib import Path
 from lxml import etree
 
 from ..interface import Wiring, to_fmu, wire
-from ..scenario import Scenario, ScenarioError, load_scenario
+from ..scenario import Overrides, Scenario, ScenarioError
+from ..scenario_file import load_scenario
 from .names import ANNOTATION, NS, num, q, source_connector
 
 
-def export_ssp(scenario, out, overrides: dict | None = None) -> Path:
+def export_ssp(scenario, out, overrides: Overrides | None = None) -> Path:
     """Write ``out`` (.ssp) from a scenario path or :class:`Scenario`; returns the path."""
     if isinstance(scenario, Scenario):
         sc = scenario
         if overrides:
-            from ..scenario import apply_overrides
+            from ..overrides import apply_overrides
 
             apply_overrides(sc, overrides)
     else:
-        sc = load_scenario(scenario, {k: v for k, v in (overrides or {}).items() if v} or None)
+        sc = load_scenario(scenario, overrides or None)
     w = wire(sc)
     out = Path(out)
     if out.suffix.lower() != ".ssp":

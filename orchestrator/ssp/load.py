@@ -4,7 +4,7 @@ The .ssd's components, bindings, connections and experiment, plus our
 annotation when present (else: no sources, every output recorded, and the
 step must come from the annotation), become a scenario document: the tables a
 scenario file holds, as plain values.  That document passes the checks of
-every scenario (:func:`orchestrator.scenario.build_scenario`), so an archive
+every scenario (:func:`orchestrator.scenario_file.build_scenario`), so an archive
 is refused for the same reasons, in the same words, as a file.
 """
 from __future__ import annotations
@@ -13,7 +13,8 @@ from pathlib import Path
 
 from lxml import etree
 
-from ..scenario import _NOVALUE, Scenario, ScenarioError, build_scenario, component_name_problem
+from ..scenario import _NOVALUE, Scenario, ScenarioError, component_name_problem
+from ..scenario_file import build_scenario
 from . import archive
 from .names import ANNOTATION, NS
 

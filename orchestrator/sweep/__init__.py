@@ -10,7 +10,7 @@ pool, Dask), table.py (the CSV), driver.py (the loop), report.py (figures and
 the summary).  See docs/sweeps.md.
 """
 from .design import Design, Factor, Run, load_design, run_seed
-from .driver import SweepObserver, SweepProgress, SweepResult, reproduce, reproduce_command, run_sweep
+from .driver import SweepObserver, SweepProgress, SweepResult, reproduce, run_sweep
 
 __all__ = ["Design", "Factor", "Run", "SweepObserver", "SweepProgress", "SweepResult", "load_design",
-           "reproduce", "reproduce_command", "run_seed", "run_sweep"]
+           "reproduce", "run_seed", "run_sweep"]

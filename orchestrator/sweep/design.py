@@ -37,7 +37,9 @@ from pathlib import Path
 import numpy as np
 
 from ..limits import hint, limit
-from ..scenario import Scenario, ScenarioError, decode_toml, load_scenario, parse_cli_value, suggest
+from ..scenario import Overrides, Scenario, ScenarioError, suggest
+from ..scenario_file import load_scenario
+from ..scenario_values import decode_toml, parse_cli_value
 
 DISTRIBUTIONS = {"uniform": ("low", "high"), "loguniform": ("low", "high"), "normal": ("mean", "std")}
 SWEEP_KEYS = ("scenario", "seed", "samples", "grid", "vary", "metrics", "plot")
@@ -82,7 +84,7 @@ class Run:
     index: int                  # grid point index // samples, sample index % samples
     seed: int
     values: dict                # column -> value as the table records it
-    overrides: dict             # for run_scenario: param, scale, seed
+    overrides: Overrides        # for run_scenario: param, scale, seed
 
 
 @dataclass
@@ -93,7 +95,7 @@ class Design:
     grid: list[Factor]
     vary: list[Factor]
     metrics: str = "auto"
-    base_overrides: dict = field(default_factory=dict)
+    base_overrides: Overrides = field(default_factory=Overrides)
     source: str = ""            # where the design was read from (a file, or the command line)
     plots: list = field(default_factory=list)   # [[sweep.plot]] tables, checked (see report.py)
 
@@ -153,7 +155,7 @@ class Design:
             else:
                 param[f.ref] = v
         seed = run_seed(self.seed, i)
-        return Run(i, seed, values, {"param": param, "scale": scale, "seed": seed})
+        return Run(i, seed, values, Overrides(param=param, scale=scale, seed=seed))
 
     def _draws(self, j: int) -> tuple:
         rng = np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(1, j)))
@@ -165,7 +167,7 @@ class Design:
         overrides for every run, the seed, the samples, the factors, the metric set."""
         return {"scenario_sha256": hashlib.sha256(sc.text.encode()).hexdigest(),
                 "experiment": repr(sc.experiment),
-                "base_overrides": {k: v for k, v in sorted(self.base_overrides.items()) if v},
+                "base_overrides": dict(sorted(self.base_overrides.given().items())),
                 "seed": self.seed, "samples": self.samples,
                 "grid": [f.spec() for f in self.grid], "vary": [f.spec() for f in self.vary],
                 "metrics": self.metrics}
@@ -280,7 +282,7 @@ def _int(where, key, raw, lo: int) -> int:
 
 
 def load_design(path, *, grid=None, vary=None, samples: int | None = None, seed: int | None = None,
-                metrics: str | None = None, base_overrides: dict | None = None) -> tuple[Design, Scenario]:
+                metrics: str | None = None, base_overrides: Overrides | None = None) -> tuple[Design, Scenario]:
     """A design from a sweep file (or a scenario with a ``[sweep]`` table, or a plain
     scenario), with the command line's ``--grid``/``--vary`` (added, or replacing a
     factor of the same name), ``--samples``, ``--seed``; resolved against the scenario."""
@@ -315,7 +317,7 @@ def load_design(path, *, grid=None, vary=None, samples: int | None = None, seed:
                samples=(_int(path, "sweep.samples", sw.get("samples", 0), 0) if samples is None
                         else _int("--samples", "samples", samples, 0)),
                grid=factors_grid, vary=factors_vary,
-               metrics=metrics or sw.get("metrics", "auto"), base_overrides=dict(base_overrides or {}),
+               metrics=metrics or sw.get("metrics", "auto"), base_overrides=Overrides.of(base_overrides),
                source=str(path))
     d.plots = _plots(sw.get("plot", []), path, d)
     if d.metrics not in METRICS:
@@ -333,7 +335,7 @@ def load_design(path, *, grid=None, vary=None, samples: int | None = None, seed:
     twice = sorted({r for r in refs if refs.count(r) > 1})
     if twice:
         raise _err(path, "sweep", twice, "a variable is both a grid and a vary factor")
-    sc = load_scenario(scenario, {k: v for k, v in d.base_overrides.items() if v} or None)
+    sc = load_scenario(scenario, d.base_overrides or None)
     resolve(d, sc)
     return d, sc
 

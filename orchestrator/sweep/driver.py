@@ -21,12 +21,12 @@ goes up to the caller (``slfm sweep`` exits 130).
 from __future__ import annotations
 
 import json
-import shlex
 import time
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..cli_text import run_line
 from ..scenario import Scenario, ScenarioError
 from . import worker
 from .design import Design, Run, describe
@@ -155,7 +155,8 @@ def run_sweep(design: Design, sc: Scenario, out_dir, *, executor: str = "local",
     meta = json.dumps({"fingerprint": fp, "description": describe(design),
                        "scenario": str(design.scenario), "sweep_file": design.source,
                        "n_runs": design.n_runs, "columns": cols,
-                       "reproduce": reproduce_command(design, runs[0]) + "   # run 0"}, indent=2) + "\n"
+                       "reproduce": run_line(design.scenario, design.base_overrides, runs[0].overrides)
+                       + "   # run 0"}, indent=2) + "\n"
     try:
         out.mkdir(parents=True, exist_ok=True)
         atomic_write(meta_path, lambda f: f.write(meta.encode("utf-8")))
@@ -290,47 +291,12 @@ def _loop(holder: _Holder, todo: list[Run], base: worker.Job, table: Table, obse
     return computed
 
 
-def reproduce_command(design: Design, r: Run) -> str:
-    """The ``slfm run`` line that repeats run ``r`` alone."""
-    parts = ["slfm", "run", _rel(design.scenario)]
-    bo = design.base_overrides
-    for comp, path in (bo.get("fmu") or {}).items():
-        parts += ["--fmu", f"{comp}={path}"]
-    for comp, path in (bo.get("map") or {}).items():
-        parts += ["--map", f"{comp}={path}"]
-    for kind in ("param", "start"):
-        for ref, v in {**(bo.get(kind) or {}), **(r.overrides.get(kind) or {})}.items():
-            parts += [f"--{kind}", f"{ref}={_cli(v)}"]
-    scales = dict(bo.get("scale") or {})
-    for ref, v in (r.overrides.get("scale") or {}).items():   # a worker applies both: their product
-        scales[ref] = float(scales[ref]) * v if ref in scales else v
-    for ref, v in scales.items():
-        parts += ["--scale", f"{ref}={_cli(v)}"]
-    parts += ["--seed", str(r.seed)]
-    return " ".join(shlex.quote(p) for p in parts)
-
-
-def _rel(path: Path) -> str:
-    import os
-
-    rel = os.path.relpath(path)
-    return rel if not rel.startswith("..") else str(path)
-
-
-def _cli(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, float):
-        return repr(v)
-    return str(v)
-
-
 def reproduce(design: Design, index: int, out_dir=None):
     """Run ``index`` of the sweep alone (a plain ``run_scenario``, fresh FMUs); its Result."""
     from ..api import run_scenario
-    from ..scenario import load_scenario
+    from ..scenario_file import load_scenario
 
     if not 0 <= index < design.n_runs:
         raise ScenarioError("--reproduce", "run", index, f"the sweep has runs 0 .. {design.n_runs - 1}")
-    base = load_scenario(design.scenario, {k: v for k, v in design.base_overrides.items() if v} or None)
+    base = load_scenario(design.scenario, design.base_overrides or None)
     return run_scenario(base, design.run(index).overrides, out_dir=out_dir)   # as a worker applies them
