@@ -24,6 +24,15 @@ class OutputError(Exception):
     """A result could not be written; the message says what was kept and where."""
 
 
+def file_version(path) -> tuple[str, int, int]:
+    """The key under which the master keeps what it made of a file (an FMU's
+    interface, its unzipped directory, an unpacked archive): the resolved path,
+    modification time and size, so a rebuilt or replaced file is a new file."""
+    path = Path(path).resolve()
+    st = path.stat()
+    return str(path), st.st_mtime_ns, st.st_size
+
+
 def _culprit(path: Path, where, key, value):
     """(``fail(problem)``, the file as a problem shows it): the error names who pointed at
     the file (a scenario and its key), or the file itself."""

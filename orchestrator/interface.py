@@ -88,8 +88,9 @@ def read_fmu(path: Path, scenario_file=None, key: str | None = None) -> FmuInfo:
         raise ScenarioError(where, key, str(path), "the FMU is a directory, not a file")
     if not path.is_file():
         raise ScenarioError(where, key, str(path), "FMU file not found")
-    st = path.stat()
-    cache_key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+    from .files import file_version
+
+    cache_key = file_version(path)
     if cache_key not in _READ:
         _READ[cache_key] = _read_fmu(path, where, key)
     info = _READ[cache_key]

@@ -30,6 +30,7 @@ from fmpy.fmi2 import (
     fmi2CallbackLoggerTYPE,
 )
 
+from .files import file_version
 from .interface import FmuInfo
 
 STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
@@ -90,16 +91,14 @@ class Extracted:
     ``sys.modules`` with its ``__path__`` in a deleted directory, so a lazy
     import inside a block would fail from the second run on."""
 
-    _dirs: ClassVar[dict[tuple[Path, int, int], str]] = {}
+    _dirs: ClassVar[dict[tuple[str, int, int], str]] = {}
     _temporary: ClassVar[list[str]] = []
     _pruned: ClassVar[bool] = False
 
     def get(self, path: Path) -> str:
-        path = Path(path).resolve()
-        st = path.stat()
-        key = (path, st.st_mtime_ns, st.st_size)  # a rebuilt FMU is a new FMU
+        key = file_version(path)  # a rebuilt FMU is a new FMU
         if key not in Extracted._dirs:
-            Extracted._dirs[key] = self._unzip(path)
+            Extracted._dirs[key] = self._unzip(Path(key[0]))
         return Extracted._dirs[key]
 
     @staticmethod

@@ -22,6 +22,7 @@ from pathlib import Path, PurePosixPath
 
 from lxml import etree
 
+from ..files import file_version
 from ..limits import hint, limit
 from ..scenario import ScenarioError
 
@@ -48,8 +49,7 @@ def _entry_problem(info: zipfile.ZipInfo) -> str | None:
 
 def unpack(path: Path) -> Path:
     """The archive's files in a temporary directory, once per process and archive version."""
-    st = path.stat()
-    key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+    key = file_version(path)
     if key in _UNPACKED:
         return _UNPACKED[key]
     d = Path(tempfile.mkdtemp(prefix="slfm_ssp_"))
