@@ -175,6 +175,11 @@ def _route(env, instance, status, category, message):
 _LOGGER = fmi2CallbackLoggerTYPE(_route)
 
 
+def _unconverted(fn):
+    """``fn`` (an fmi2Status function) callable with ctypes objects only, unchecked."""
+    return ctypes.CFUNCTYPE(ctypes.c_int)(ctypes.cast(fn, ctypes.c_void_p).value)
+
+
 class Slave:
     """A co-simulation instance named after its component (FMI 2.0; FMI 3.0: slave3.Slave3)."""
 
@@ -200,8 +205,9 @@ class Slave:
         return getattr(self.fmu.dll, self.api + call)
 
     def kernel_function(self, call: str):
-        """The ctypes function the kernel calls for ``call`` ("SetReal", "GetReal")."""
-        return {"SetReal": self.setReal, "GetReal": self.getReal}[call]
+        """The ctypes function the kernel calls for ``call`` ("SetReal", "GetReal"):
+        without ctypes' argument conversion, its count a bound c_size_t."""
+        return {"SetReal": self.setRealRaw, "GetReal": self.getRealRaw}[call]
 
     def __init__(self, name: str, info: FmuInfo, unzip_dir: str):
         self.name, self.info = name, info
@@ -218,6 +224,10 @@ class Slave:
         self.setInteger, self.getInteger = dll.fmi2SetInteger, dll.fmi2GetInteger
         self.setBoolean, self.getBoolean = dll.fmi2SetBoolean, dll.fmi2GetBoolean
         self.doStep = dll.fmi2DoStep
+        # the same two entry points without ctypes' per-argument conversion (about
+        # 0.9 us of a 1.5 us call): for the stepping kernel, which passes only
+        # ctypes objects of the C types (the instance, two arrays, a c_size_t)
+        self.setRealRaw, self.getRealRaw = _unconverted(self.setReal), _unconverted(self.getReal)
 
     def instantiate(self) -> None:
         from fmpy import calloc, free
@@ -342,8 +352,9 @@ class Slave:
             return f"if (st := {text}) > 1: raise Fail({i}, {self.fmi_name(what)!r}, k, r, st)"
 
         def array_call(what: str, fn, vr, n: int, buf, name: str) -> str:
-            env.update({f"{name}{i}": fn, f"{name}vr{i}": vr, f"{name}b{i}": buf})
-            return checked(what, *self.kernel_call("array", i, f"{name}{i}", f"c{i}", f"{name}vr{i}", str(n),
+            # the count bound as a c_size_t: kernel_function's entry points convert no argument
+            env.update({f"{name}{i}": fn, f"{name}vr{i}": vr, f"{name}b{i}": buf, f"{name}n{i}": ctypes.c_size_t(n)})
+            return checked(what, *self.kernel_call("array", i, f"{name}{i}", f"c{i}", f"{name}vr{i}", f"{name}n{i}",
                                                    f"{name}b{i}"))
 
         sets, gets = [], {}
