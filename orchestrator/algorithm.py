@@ -86,15 +86,7 @@ def simulate(wiring: Wiring, observers: list[Observer] | None = None, chunk: int
     started = False
     try:
         try:
-            for name in wiring.order:
-                cw = wiring.comps[name]
-                try:
-                    s = pool.acquire(name, cw.info, extracted.get(cw.info.path))
-                except FmuCallError:
-                    raise
-                except Exception as exc:  # noqa: BLE001 - fmpy raises plain Exception for an unloadable library
-                    raise RunFailure(f"FMU {name} ({cw.info.path.name}): cannot load: {exc}") from None
-                slaves[name] = s
+            _acquire(pool, wiring, extracted, slaves)
             _initialise(wiring, bus, slaves)
             outcome.parameters = {name: s.reported_parameters() for name, s in slaves.items()}
             rec.take(bus.out, 0)
@@ -102,18 +94,7 @@ def simulate(wiring: Wiring, observers: list[Observer] | None = None, chunk: int
             for ob in observers:
                 ob.started(info)
             started = True
-            kernel = _compile(bus, slaves, wiring, rec)
-            k = 0
-            # inf * 0 in the finite check is expected to be NaN: no warning for it
-            with np.errstate(invalid="ignore", over="ignore"):
-                while k < exp.n_steps:
-                    k_end = min(k + chunk, exp.n_steps)
-                    rec.n = kernel(k, k_end, rec.n)
-                    k = k_end
-                    outcome.steps_done = k
-                    t = grid_time(exp.start, exp.step, k)
-                    for ob in observers:
-                        ob.advanced(k - 1, t)
+            _step(_compile(bus, slaves, wiring, rec), exp, rec, chunk, outcome, observers)
         except _Fail as f:
             rec.n = f.r
             outcome.steps_done = f.k
@@ -139,6 +120,33 @@ def simulate(wiring: Wiring, observers: list[Observer] | None = None, chunk: int
                 except Exception:  # noqa: BLE001 - an observer must not hide the run's own result
                     pass
     return outcome, rec, bus
+
+
+def _acquire(pool, wiring: Wiring, extracted: Extracted, slaves: dict[str, Slave]) -> None:
+    """An instance per component, in ``slaves`` as it comes (the caller gives back all it got)."""
+    for name in wiring.order:
+        cw = wiring.comps[name]
+        try:
+            slaves[name] = pool.acquire(name, cw.info, extracted.get(cw.info.path))
+        except FmuCallError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - fmpy raises plain Exception for an unloadable library
+            raise RunFailure(f"FMU {name} ({cw.info.path.name}): cannot load: {exc}") from None
+
+
+def _step(kernel, exp, rec: Recorder, chunk: int, outcome: Outcome, observers: list[Observer]) -> None:
+    """Every step, in chunks with the observers told between them."""
+    k = 0
+    # inf * 0 in the finite check is expected to be NaN: no warning for it
+    with np.errstate(invalid="ignore", over="ignore"):
+        while k < exp.n_steps:
+            k_end = min(k + chunk, exp.n_steps)
+            rec.n = kernel(k, k_end, rec.n)
+            k = k_end
+            outcome.steps_done = k
+            t = grid_time(exp.start, exp.step, k)
+            for ob in observers:
+                ob.advanced(k - 1, t)
 
 
 def _initialise(wiring: Wiring, bus: Bus, slaves: dict[str, Slave]) -> None:

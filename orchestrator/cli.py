@@ -157,29 +157,10 @@ def _cmd_study(args) -> int:
 
 
 def _cmd_sweep(args) -> int:
-    from orchestrator.cli_text import run_line
-    from orchestrator.sweep import SweepProgress, load_design, reproduce, run_sweep
+    from orchestrator.sweep import SweepProgress, load_design, run_sweep
     from orchestrator.sweep.report import write_report
 
-    given = [f for f, v in (("--workers", args.workers), ("--scheduler", args.scheduler),
-                            ("--dask-local", args.dask_local)) if v is not None]
-    if len(given) > 1:
-        raise CliError(f"{' and '.join(given)}: give one executor (local --workers N, --scheduler, or --dask-local N)")
-    from orchestrator.files import check_output_dir
-    from orchestrator.limits import hint, limit
-
-    for flag, v in (("--workers", args.workers), ("--dask-local", args.dask_local)):
-        if v is not None and v < 1:
-            raise CliError(f"{flag} {v}: needs at least 1 worker")
-        if v is not None and v > limit("workers"):
-            raise CliError(f"{flag} {v}: too many workers; {hint('workers')}")
-    if args.dry_run not in (None, "all"):
-        n = args.dry_run.strip()
-        if not n.isdigit():
-            raise CliError(f"--dry-run {args.dry_run}: give the number of runs to list (>= 0), or none for all")
-        args.dry_run = int(n)
-    if args.out:
-        check_output_dir(Path(args.out), "--out")
+    _check_sweep_args(args)
     base = _overrides(args)
     design, sc = load_design(Path(args.sweep), grid=args.grid, vary=args.vary, samples=args.samples,
                              seed=args.sweep_seed, metrics=args.metrics, base_overrides=base)
@@ -192,23 +173,7 @@ def _cmd_sweep(args) -> int:
     stem = Path(args.sweep).stem
     out = Path(args.out) if args.out else Path("results") / "sweeps" / stem
     if args.dry_run is not None or args.reproduce is not None:
-        from itertools import islice
-
-        from orchestrator.sweep.design import describe
-
-        if args.reproduce is not None:
-            if not 0 <= args.reproduce < design.n_runs:
-                raise CliError(f"--reproduce {args.reproduce}: the sweep has runs 0 .. {design.n_runs - 1}")
-            print(run_line(design.scenario, design.base_overrides, design.run(args.reproduce).overrides))
-            if args.run:
-                r = reproduce(design, args.reproduce, out_dir=out / "reproduced" / f"run_{args.reproduce:05d}")
-                print(f"run {args.reproduce}: {r.status}" + (f": {r.error}" if r.error else "")
-                      + f" -> {', '.join(str(f) for f in r.files.values())}")
-            return 0
-        print(describe(design))
-        for r in islice(design.iter_runs(), None if args.dry_run == "all" else args.dry_run):
-            print(f"  run {r.index}: seed {r.seed}, " + ", ".join(f"{k} = {v!r}" for k, v in r.values.items()))
-        return 0
+        return _list_sweep(args, design, out)
     executor = "dask" if (args.scheduler is not None or args.dask_local is not None) else "local"
     workers = args.dask_local if args.dask_local is not None else args.workers
     observers = [] if args.quiet else [SweepProgress()]
@@ -235,6 +200,52 @@ def _cmd_sweep(args) -> int:
               + (f"{res.runs_per_minute:.1f} runs/min; " if res.n_computed else "")
               + f"-> {', '.join(str(f) for f in [res.table, *files])}")
     return 1 if res.n_failed and args.strict else 0
+
+
+def _check_sweep_args(args) -> None:
+    """The executor flags and --dry-run, refused before anything is read."""
+    from orchestrator.files import check_output_dir
+    from orchestrator.limits import hint, limit
+
+    given = [f for f, v in (("--workers", args.workers), ("--scheduler", args.scheduler),
+                            ("--dask-local", args.dask_local)) if v is not None]
+    if len(given) > 1:
+        raise CliError(f"{' and '.join(given)}: give one executor (local --workers N, --scheduler, or --dask-local N)")
+    for flag, v in (("--workers", args.workers), ("--dask-local", args.dask_local)):
+        if v is not None and v < 1:
+            raise CliError(f"{flag} {v}: needs at least 1 worker")
+        if v is not None and v > limit("workers"):
+            raise CliError(f"{flag} {v}: too many workers; {hint('workers')}")
+    if args.dry_run not in (None, "all"):
+        n = args.dry_run.strip()
+        if not n.isdigit():
+            raise CliError(f"--dry-run {args.dry_run}: give the number of runs to list (>= 0), or none for all")
+        args.dry_run = int(n)
+    if args.out:
+        check_output_dir(Path(args.out), "--out")
+
+
+def _list_sweep(args, design, out: Path) -> int:
+    """--reproduce (the slfm run line of one run, with --run also its result) or --dry-run."""
+    from itertools import islice
+
+    from orchestrator.cli_text import run_line
+    from orchestrator.sweep import reproduce
+    from orchestrator.sweep.design import describe
+
+    if args.reproduce is not None:
+        if not 0 <= args.reproduce < design.n_runs:
+            raise CliError(f"--reproduce {args.reproduce}: the sweep has runs 0 .. {design.n_runs - 1}")
+        print(run_line(design.scenario, design.base_overrides, design.run(args.reproduce).overrides))
+        if args.run:
+            r = reproduce(design, args.reproduce, out_dir=out / "reproduced" / f"run_{args.reproduce:05d}")
+            print(f"run {args.reproduce}: {r.status}" + (f": {r.error}" if r.error else "")
+                  + f" -> {', '.join(str(f) for f in r.files.values())}")
+        return 0
+    print(describe(design))
+    for r in islice(design.iter_runs(), None if args.dry_run == "all" else args.dry_run):
+        print(f"  run {r.index}: seed {r.seed}, " + ", ".join(f"{k} = {v!r}" for k, v in r.values.items()))
+    return 0
 
 
 def _cmd_conform(args) -> int:

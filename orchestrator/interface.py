@@ -248,23 +248,48 @@ def _names_used(sc: Scenario, comp: str) -> list[str]:
 
 
 def wire(sc: Scenario, infos: dict[str, FmuInfo] | None = None) -> Wiring:
+    """Check the scenario against its FMUs and resolve it (see the module's text);
+    the checks run in the file's order: values, connections, sources, the record."""
     infos = infos or load_infos(sc)
     infos = {name: apply_map(sc, name, infos[name]) for name in sc.components}
     comps = {name: CompWiring(name, infos[name]) for name in sc.components}
     chk = _Checker(sc, infos)
+    _wire_values(sc, chk, comps)
+    needed: dict[str, dict[str, VarInfo]] = {n: {} for n in comps}
+    _wire_connections(sc, chk, comps, needed)
+    _wire_sources(sc, chk, comps)
+    record = _wire_record(sc, chk, comps, needed)
+    for name, cw in comps.items():
+        cw.outputs = list(needed[name].values())
+    order = gauss_seidel_order(sc, comps)
+    pos = {c: i for i, c in enumerate(order)}
+    delayed = []
+    for conn in sc.connections:
+        for d in conn.dst:
+            if pos[conn.src[0]] >= pos[d[0]]:
+                delayed.append((".".join(conn.src), ".".join(d)))
+    wiring = Wiring(sc, comps, record, order, delayed)
+    check_sizes(wiring)
+    return wiring
+
+
+def _wire_values(sc: Scenario, chk: _Checker, comps: dict[str, CompWiring]) -> None:
+    """Parameters (and the experiment's seed, where an FMU has one) and start values."""
     for name, c in sc.components.items():
         cw = comps[name]
         for var, val in c.parameters.items():
             v = chk.var(name, var, val.key, val.raw, ("parameter",), "a parameter")
             cw.parameters.append((v, chk.typed(v, val, name), val.key))
-        if sc.experiment.seed is not None and "seed" in infos[name].vars and "seed" not in c.parameters:
-            v = infos[name].vars["seed"]
+        if sc.experiment.seed is not None and "seed" in chk.infos[name].vars and "seed" not in c.parameters:
+            v = chk.infos[name].vars["seed"]
             if v.causality == "parameter" and v.type == "Integer":
                 cw.parameters.append((v, int(sc.experiment.seed), "experiment.seed"))
         for var, val in c.start.items():
             v = chk.var(name, var, val.key, val.raw, ("input",), "an input")
             cw.start.append((v, chk.typed(v, val, name), val.key))
-    needed: dict[str, dict[str, VarInfo]] = {n: {} for n in comps}
+
+
+def _wire_connections(sc: Scenario, chk: _Checker, comps: dict[str, CompWiring], needed: dict) -> None:
     for conn in sc.connections:
         src = chk.var(conn.src[0], conn.src[1], f"{conn.key}.from", ".".join(conn.src), ("output",), "an output")
         needed[conn.src[0]][src.name] = src
@@ -272,6 +297,9 @@ def wire(sc: Scenario, infos: dict[str, FmuInfo] | None = None) -> Wiring:
             dst = chk.var(d[0], d[1], f"{conn.key}.to", ".".join(d), ("input",), "an input")
             chk.compatible(conn, src, dst, d)
             comps[d[0]].inputs.append(Driver(dst, src=conn.src, key=conn.key))
+
+
+def _wire_sources(sc: Scenario, chk: _Checker, comps: dict[str, CompWiring]) -> None:
     for s in sc.sources:
         v = chk.var(s.target[0], s.target[1], s.key, ".".join(s.target), ("input",), "an input")
         if v.type != "Real" and not s.constant:
@@ -286,6 +314,11 @@ def wire(sc: Scenario, infos: dict[str, FmuInfo] | None = None) -> Wiring:
             raise ScenarioError(sc.path, s.key, s.unit,
                                 f"unit mismatch: the source's values are in {s.unit!r} but {'.'.join(s.target)} is in {v.unit!r}")
         comps[s.target[0]].inputs.append(Driver(v, source=s, key=s.key))
+
+
+def _wire_record(sc: Scenario, chk: _Checker, comps: dict[str, CompWiring], needed: dict) -> list:
+    """The record columns, (component, variable) in order; the outputs they need are added to ``needed``."""
+    infos = chk.infos
     record = []
     seen = set()
     for i, (comp, var) in enumerate(sc.record.patterns):
@@ -318,18 +351,7 @@ def wire(sc: Scenario, infos: dict[str, FmuInfo] | None = None) -> Wiring:
                 record.append((c, v))
                 if v.causality == "output":
                     needed[c][v.name] = v
-    for name, cw in comps.items():
-        cw.outputs = list(needed[name].values())
-    order = gauss_seidel_order(sc, comps)
-    pos = {c: i for i, c in enumerate(order)}
-    delayed = []
-    for conn in sc.connections:
-        for d in conn.dst:
-            if pos[conn.src[0]] >= pos[d[0]]:
-                delayed.append((".".join(conn.src), ".".join(d)))
-    wiring = Wiring(sc, comps, record, order, delayed)
-    check_sizes(wiring)
-    return wiring
+    return record
 
 
 def check_sizes(w: Wiring) -> None:

@@ -142,7 +142,7 @@ def test_kernel_has_one_multiply_add_per_mapped_value(tmp_path, fmus):
 
     class _S(Slave):
         def __init__(self):  # no FMU: the kernel's text is all this test reads
-            self.c = self.setReal = self.getReal = self.doStep = None
+            self.c = self.setReal = self.getReal = self.setRealRaw = self.getRealRaw = self.doStep = None
             self.setInteger = self.getInteger = self.setBoolean = self.getBoolean = None
 
     rec = Recorder([], bus.record_slots, w.scenario.experiment.n_steps, 1)
