@@ -109,7 +109,7 @@ def _process(scenario: Path, fmu: dict, env: dict) -> float:
 
 def one_step_copy(scenario: Path, dest: Path) -> Path:
     """The scenario with its stop time one step after its start, its FMU paths made absolute."""
-    from orchestrator.scenario import load_scenario
+    from orchestrator.scenario_file import load_scenario
 
     exp = load_scenario(scenario).experiment
     text = scenario.read_text()
@@ -141,7 +141,10 @@ def one_step_processes(scenario: Path, runs: int) -> dict[str, list[float]]:
 
 def ssp_comparison(scenario: Path, runs: int) -> dict[str, list[float]]:
     """Our master (Jacobi) and fmpy.ssp.simulate_ssp on the exported scenario, alternately."""
-    from orchestrator.ssp import export_ssp, fmpy_simulate, read_ssp
+    from orchestrator.ssp import export_ssp, read_ssp
+
+    sys.path.insert(0, str(ROOT / "tests"))
+    from ssp_fmpy import fmpy_simulate  # the cross-check lives with the tests
 
     times: dict[str, list[float]] = {"ours": [], "fmpy": []}
     with tempfile.TemporaryDirectory(prefix="slfm_ssp_") as td:

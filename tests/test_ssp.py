@@ -1,4 +1,4 @@
-"""SSP 1.0 export and import (orchestrator/ssp.py), and the cross-check with
+"""SSP 1.0 export and import (orchestrator/ssp/), and the cross-check with
 fmpy's own SSP master (docs/orchestrator.md, "SSP")."""
 from __future__ import annotations
 
