@@ -191,21 +191,12 @@ ALGORITHMS = {"gauss-seidel": GaussSeidel, "jacobi": Jacobi}
 
 def _compile(bus: Bus, slaves: dict[str, Slave], wiring: Wiring, rec: Recorder):
     """The per-step loop as a Python function with everything bound to locals:
-    per component the bus's moves into its inputs (the gather) and the
-    slave's calls with the bus's moves out of its outputs, in the order of the
+    the bus's stages (per component: the moves into its inputs, then the
+    slave's calls with the moves out of its outputs) in the order of the
     scenario's algorithm; then the sources, the finite check and the record."""
     exp = wiring.scenario.experiment
     env: dict = {"O": bus.out_c, "I": bus.inp_c, "t0": exp.start, "h": exp.step, "Fail": _Fail}
-    stages = []
-    for p in bus.ports:
-        sets, step, gets = slaves[p.name].kernel_lines(p, env)
-        scatter = bus.scatter_lines(p, env)
-        calls = sets + step
-        for typ in ("Real", "Integer", "Boolean"):
-            if typ in gets:
-                calls += [gets[typ]] + scatter[typ]
-        stages.append((bus.gather_lines(p, env), calls))
-    lines = ["t = t0 + k * h", *ALGORITHMS[exp.ordering].arrange(stages), "k1 = k + 1"]
+    lines = ["t = t0 + k * h", *ALGORITHMS[exp.ordering].arrange(bus.stages(slaves, env)), "k1 = k + 1"]
     lines += bus.source_lines(env) + bus.finite_check_lines(env) + rec.kernel_lines(bus.out, env)
     names = sorted(env)
     src = (f"def kernel(k_begin, k_end, r, {', '.join(f'{n}={n}' for n in names)}):\n"

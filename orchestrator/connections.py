@@ -239,6 +239,21 @@ class Bus:
                     self.out[sl] = buf[j]
 
     # -- the per-step kernel's moves (names bound in ``env``) ------------------------
+    def stages(self, slaves: dict, env: dict) -> list[tuple[list[str], list[str]]]:
+        """Per component in order, its stage of the kernel: (the moves into its
+        inputs, then its slave's calls with each type's moves out of its outputs
+        right after that type is read)."""
+        stages = []
+        for p in self.ports:
+            sets, step, gets = slaves[p.name].kernel_lines(p, env)
+            scatter = self.scatter_lines(p, env)
+            calls = sets + step
+            for typ in ("Real", "Integer", "Boolean"):
+                if typ in gets:
+                    calls += [gets[typ]] + scatter[typ]
+            stages.append((self.gather_lines(p, env), calls))
+        return stages
+
     def gather_lines(self, p: Port, env: dict) -> list[str]:
         """Into ``p``'s input buffers, from the slots that drive them."""
         i = p.index
