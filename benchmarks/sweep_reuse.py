@@ -28,7 +28,7 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 
 from orchestrator.api import load_scenario, run_scenario  # noqa: E402
-from orchestrator.slave import ReusedSlaves  # noqa: E402
+from orchestrator.slave_pool import ReusedSlaves  # noqa: E402
 
 
 def per_run(sc, pool, n: int) -> float:

@@ -43,7 +43,8 @@ from .connections import Bus
 from .interface import Wiring, to_fmu
 from .run_observers import Observer, Recorder
 from .signals import grid_time
-from .slave import Extracted, FmuCallError, FreshSlaves, Slave
+from .slave import Extracted, FmuCallError, Slave
+from .slave_pool import FreshSlaves
 
 CHUNK = 1000  # steps between observer calls
 

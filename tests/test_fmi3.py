@@ -226,7 +226,7 @@ def test_slfm_info_on_fmi3(built):
 
 
 def test_fmi3_instances_are_reused_between_runs(built):
-    from orchestrator.slave import ReusedSlaves
+    from orchestrator.slave_pool import ReusedSlaves
 
     pool = ReusedSlaves("reset")
     sc = _short(PULSE, 0.5)

@@ -264,7 +264,7 @@ def test_a_run_reproduced_alone_equals_its_row(short_soft, tmp_path):
 
 def test_reused_instances_give_the_runs_of_fresh_ones(short_soft):
     from orchestrator.api import run_scenario
-    from orchestrator.slave import ReusedSlaves
+    from orchestrator.slave_pool import ReusedSlaves
 
     ref = run_scenario(short_soft)
     for how in ("reset", "reinstantiate"):

@@ -3,7 +3,7 @@
 The base scenario travels with each run (a few kilobytes: the driver's parsed
 Scenario, so a remote worker needs no copy of the file, only the FMUs at the
 same paths).  A worker keeps, for its whole life, one loaded instance of each
-FMU (:class:`~orchestrator.slave.ReusedSlaves`): between runs an instance is
+FMU (:class:`~orchestrator.slave_pool.ReusedSlaves`): between runs an instance is
 recycled, not freed, so a run pays neither the library load nor the FMU's
 first-time imports (about 1.3 s for the five Python FMUs), only the
 recycling (see benchmarks/sweep_reuse.py for the figures behind ``REUSE``).
@@ -46,7 +46,7 @@ class Job:
 
 
 def _pool():
-    from ..slave import ReusedSlaves
+    from ..slave_pool import ReusedSlaves
 
     if "pool" not in _STATE:
         _STATE["pool"] = ReusedSlaves(REUSE)
