@@ -35,6 +35,7 @@ it reads for NaN/inf.
 """
 from __future__ import annotations
 
+import ctypes
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -196,8 +197,10 @@ def _compile(bus: Bus, slaves: dict[str, Slave], wiring: Wiring, rec: Recorder):
     slave's calls with the moves out of its outputs) in the order of the
     scenario's algorithm; then the sources, the finite check and the record."""
     exp = wiring.scenario.experiment
-    env: dict = {"O": bus.out_c, "I": bus.inp_c, "t0": exp.start, "h": exp.step, "Fail": _Fail}
-    lines = ["t = t0 + k * h", *ALGORITHMS[exp.ordering].arrange(bus.stages(slaves, env)), "k1 = k + 1"]
+    # the step's time and size as C doubles shared by every doStep (a raw call converts no argument)
+    env: dict = {"O": bus.out_c, "I": bus.inp_c, "t0": exp.start, "h": exp.step, "Fail": _Fail,
+                 "Tc": ctypes.c_double(), "Hc": ctypes.c_double(exp.step), "ONE": ctypes.c_int(1)}
+    lines = ["Tc.value = t0 + k * h", *ALGORITHMS[exp.ordering].arrange(bus.stages(slaves, env)), "k1 = k + 1"]
     lines += bus.source_lines(env) + bus.finite_check_lines(env) + rec.kernel_lines(bus.out, env)
     names = sorted(env)
     src = (f"def kernel(k_begin, k_end, r, {', '.join(f'{n}={n}' for n in names)}):\n"

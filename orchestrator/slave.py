@@ -193,10 +193,12 @@ class Slave:
 
     def kernel_call(self, kind: str, i: int, *args: str) -> tuple[str, dict]:
         """The per-step kernel's text for one call (``kind`` "step": args f, c;
-        otherwise an array call: f, c, vr, n, buf) and the names it binds."""
+        otherwise an array call: f, c, vr, n, buf) and the names it binds.
+        The step's time and size are the kernel's shared C doubles ``Tc`` and
+        ``Hc`` (algorithm.py), ``ONE`` a C int 1."""
         if kind == "step":
             f, c = args
-            return f"{f}({c}, t, h, 1)", {}
+            return f"{f}({c}, Tc, Hc, ONE)", {}
         f, c, vr, n, buf = args
         return f"{f}({c}, {vr}, {n}, {buf})", {}
 
@@ -205,9 +207,9 @@ class Slave:
         return getattr(self.fmu.dll, self.api + call)
 
     def kernel_function(self, call: str):
-        """The ctypes function the kernel calls for ``call`` ("SetReal", "GetReal"):
-        without ctypes' argument conversion, its count a bound c_size_t."""
-        return {"SetReal": self.setRealRaw, "GetReal": self.getRealRaw}[call]
+        """The ctypes function the kernel calls for ``call`` ("SetReal", "GetReal",
+        "DoStep"): without ctypes' argument conversion (counts bound as c_size_t)."""
+        return {"SetReal": self.setRealRaw, "GetReal": self.getRealRaw, "DoStep": self.doStepRaw}[call]
 
     def __init__(self, name: str, info: FmuInfo, unzip_dir: str):
         self.name, self.info = name, info
@@ -224,10 +226,11 @@ class Slave:
         self.setInteger, self.getInteger = dll.fmi2SetInteger, dll.fmi2GetInteger
         self.setBoolean, self.getBoolean = dll.fmi2SetBoolean, dll.fmi2GetBoolean
         self.doStep = dll.fmi2DoStep
-        # the same two entry points without ctypes' per-argument conversion (about
+        # the same entry points without ctypes' per-argument conversion (about
         # 0.9 us of a 1.5 us call): for the stepping kernel, which passes only
         # ctypes objects of the C types (the instance, two arrays, a c_size_t)
         self.setRealRaw, self.getRealRaw = _unconverted(self.setReal), _unconverted(self.getReal)
+        self.doStepRaw = _unconverted(self.doStep)  # (instance, c_double, c_double, c_int)
 
     def instantiate(self) -> None:
         from fmpy import calloc, free
@@ -365,7 +368,7 @@ class Slave:
                 # the 2.0-shaped call in either FMI version (Booleans are converted, Integers rare)
                 env.update({f"s{typ}{i}": fn, f"s{typ}vr{i}": spec[0], f"s{typ}b{i}": spec[1]})
                 sets.append(checked(f"Set{typ}", f"s{typ}{i}(c{i}, s{typ}vr{i}, {len(spec[2])}, s{typ}b{i})", {}))
-        env[f"ds{i}"] = self.doStep
+        env[f"ds{i}"] = self.kernel_function("DoStep")
         step = [checked("DoStep", *self.kernel_call("step", i, f"ds{i}", f"c{i}"))]
         if p.out_n:
             gets["Real"] = array_call("GetReal", self.kernel_function("GetReal"), p.out_vr, p.out_n, p.out_view, "gr")

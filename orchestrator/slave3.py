@@ -69,12 +69,12 @@ class Slave3(Slave):
             f, c = args
             names = [f"dsf{i}_{j}" for j in range(4)]
             env = dict(zip(names, self._flag_ptrs))
-            return f"{f}({c}, t, h, 1, {', '.join(names)})", env
+            return f"{f}({c}, Tc, Hc, True, {', '.join(names)})", env
         f, c, vr, n, buf = args
         return f"{f}({c}, {vr}, {n}, {buf}, {n})", {}
 
     def kernel_function(self, call: str):
-        return {"SetReal": self._f64_set, "GetReal": self._f64_get}[call]
+        return {"SetReal": self._f64_set, "GetReal": self._f64_get, "DoStep": self.doStep}[call]
 
     def _log(self, env, status, category, message):
         try:
