@@ -5,7 +5,9 @@ Each case of tests/fmi_cases.py makes one call that breaks an FMI 2.0 rule
 fixed parameter set after initialisation, foreign or crafted state bytes, a
 wrong GUID, ...) and must get fmi2Error (NULL from fmi2Instantiate), one log
 line that names the culprit, an instance that is unchanged and still usable
-(the rules are refusals, not failures), and no crash.  The cases run in one
+(the rules are refusals, not failures), and no crash.  The cases in FAILURES
+make a valid call the block cannot carry out: the instance must then be in
+FMI's error state as docs/fmi-rules.md describes it, and usable after fmi2Reset.  The cases run in one
 subprocess per FMU, started again after a case that kills it, so a crash is
 reported as that case's failure.  docs/fmi-rules.md lists the rules.
 """
@@ -15,15 +17,19 @@ import json
 import pickle
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
+from xml.etree import ElementTree
 
 import pytest
 from conftest import FMU_DIR, fmu_file
-from fmi_cases import CASE_NAMES, crafted_pickle
+from fmi_cases import CASE_NAMES, FAILURES, crafted_pickle
+from native_support import native_models
 
 from components.fmi.build import CATALOG
 
-MODELS = [f"{m}.fmu" for m in CATALOG] + ["native/FlexibleLinkPlant.fmu"]
+# every Python FMU and every native one: one set of rules (docs/fmi-rules.md)
+MODELS = [f"{m}.fmu" for m in CATALOG] + [f"native/{m}.fmu" for m in native_models()]
 RUNNER = Path(__file__).with_name("fmi_cases.py")
 
 
@@ -65,12 +71,21 @@ def catalogue(tmp_path_factory):
     return results
 
 
+def _declares_model_exchange(fmu: Path) -> bool:
+    with zipfile.ZipFile(fmu) as zf:
+        return ElementTree.fromstring(zf.read("modelDescription.xml")).find("ModelExchange") is not None
+
+
 @pytest.mark.parametrize("case", CASE_NAMES)
 @pytest.mark.parametrize("model", MODELS)
 def test_bad_call_is_refused_with_one_line_naming_the_culprit(catalogue, model, case):
     r = catalogue(model)[0][case]
     assert "crashed" not in r, f"{model}: {case} killed the host process (exit {r.get('crashed')}): {r.get('stderr')}"
     assert "setup_error" not in r, f"{model}: {case}: {r['setup_error']}"
+    if case == "instantiate_model_exchange" and _declares_model_exchange(FMU_DIR / model):
+        # the native plant also offers Model Exchange: there, that instantiation is a valid call
+        assert r["status"] != "null" and not r["lines"], f"{model}: Model Exchange refused: {r['lines']}"
+        return
     expected = "null" if case.startswith("instantiate_") else 3
     assert r["status"] == expected, f"{model}: {case} returned {r['status']}, expected {expected}; log: {r['lines']}"
     assert len(r["lines"]) == 1, f"{model}: {case}: expected one error line, got {r['lines']}"
@@ -79,7 +94,9 @@ def test_bad_call_is_refused_with_one_line_naming_the_culprit(catalogue, model, 
     assert any(c in line for c in r["culprit"]), f"{model}: {case}: {line!r} names none of {r['culprit']}"
     if r["unchanged"] is not None:
         assert r["unchanged"], f"{model}: {case}: the refused call changed the instance's values"
-    if r["usable"] is not None:
+    if case in FAILURES:
+        assert r["usable"], f"{model}: {case}: not failed as documented (silent refusals, gets, reset, a new run)"
+    elif r["usable"] is not None:
         assert r["usable"], f"{model}: {case}: the instance refused a valid call afterwards"
 
 

@@ -90,7 +90,7 @@ def test_fmi3_rules_and_messages(built):
     # types: Int32 is FMI 2.0's Integer, a Boolean is one byte, the other types have no variable
     assert s.getInt32([vr["n_modes"]]) == [3]
     assert dll.fmi3GetBoolean(c, vrs, 1, (ctypes.c_bool * 1)(), 1) == 3
-    assert f"value reference {vr['l']} is not a Boolean variable" in log.lines[-1][1]
+    assert f"no Boolean variable with value reference {vr['l']} (l is a Real)" in log.lines[-1][1]
     assert "fmi3GetBoolean" in log.lines[-1][1]
     assert dll.fmi3GetFloat32(c, vrs, 1, (ctypes.c_float * 1)(), 1) == 3
     assert "no variable has type Float32" in log.lines[-1][1]
@@ -103,7 +103,8 @@ def test_fmi3_rules_and_messages(built):
     # a fixed parameter after initialisation: the FMI 2.0 layer's rule, FMI 3.0's words
     assert dll.fmi3SetFloat64(c, vrs, 1, (ctypes.c_double * 1)(0.5), 1) == 3
     msg = log.lines[-1][1]
-    assert "variable l is a fixed parameter" in msg and "fmi3SetFloat64" in msg and "fmi3Reset" in msg
+    assert "l (value reference" in msg and "is a fixed parameter" in msg and "fmi3SetFloat64" in msg
+    assert "fmi3ExitInitializationMode" in msg
     assert "fmi2" not in msg
     s.reset()
     s.enterInitializationMode(startTime=0.0)
@@ -116,7 +117,7 @@ def test_fmi3_rules_and_messages(built):
     # h = 0: refused by the layer, named as FMI 3.0 calls it
     assert dll.fmi3DoStep(c, 1e-3, 0.0, True, ctypes.byref(eh), ctypes.byref(term), ctypes.byref(early),
                           ctypes.byref(last)) == 3
-    assert "in fmi3DoStep" in log.lines[-1][1] and "must be finite and > 0" in log.lines[-1][1]
+    assert "fmi3DoStep" in log.lines[-1][1] and "must be positive and finite" in log.lines[-1][1]
     s.terminate()
     s.freeInstance()
 
@@ -263,9 +264,8 @@ def test_fmi_sim_runs_the_native_fmus(built, model, version, tmp_path):
     if exe is None:
         pytest.skip("fmi-sim is not installed")
     path = built[model][version]
-    if version == 1 and "A" in _base_units(path):
-        # fmi-sim 0.7's FMI 3.0 reader refuses BaseUnit's A attribute (FMI 3.0 schema: kg m s A K mol cd rad)
-        pytest.xfail("fmi-sim 0.7 cannot read an FMI 3.0 unit in amperes (V, N.m/V)")
+    if version == 1:  # fmi-sim 0.7 refuses an ampere exponent: units in volts keep no BaseUnit in FMI 3.0
+        assert "A" not in _base_units(path)
     out = tmp_path / "out.csv"
     r = subprocess.run([exe, "--model", str(path), "-o", str(out), "co-simulation", "-f", "0.5", "--step", "0.001",
                         "-n", "0"], capture_output=True, text=True, timeout=120)
