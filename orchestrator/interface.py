@@ -88,8 +88,9 @@ def read_fmu(path: Path, scenario_file=None, key: str | None = None) -> FmuInfo:
         raise ScenarioError(where, key, str(path), "the FMU is a directory, not a file")
     if not path.is_file():
         raise ScenarioError(where, key, str(path), "FMU file not found")
-    st = path.stat()
-    cache_key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+    from .files import file_version
+
+    cache_key = file_version(path)
     if cache_key not in _READ:
         _READ[cache_key] = _read_fmu(path, where, key)
     info = _READ[cache_key]
@@ -146,6 +147,16 @@ class Driver:
     src: tuple[str, str] | None = None   # (component, output)
     source: Source | None = None
     key: str = ""
+
+    @property
+    def constant(self) -> bool:
+        """Driven by a constant source: set in initialisation, never moved."""
+        return self.source is not None and self.source.constant
+
+    @property
+    def varying(self) -> bool:
+        """Driven by a time-varying source."""
+        return self.source is not None and not self.source.constant
 
 
 @dataclass
@@ -237,23 +248,48 @@ def _names_used(sc: Scenario, comp: str) -> list[str]:
 
 
 def wire(sc: Scenario, infos: dict[str, FmuInfo] | None = None) -> Wiring:
+    """Check the scenario against its FMUs and resolve it (see the module's text);
+    the checks run in the file's order: values, connections, sources, the record."""
     infos = infos or load_infos(sc)
     infos = {name: apply_map(sc, name, infos[name]) for name in sc.components}
     comps = {name: CompWiring(name, infos[name]) for name in sc.components}
     chk = _Checker(sc, infos)
+    _wire_values(sc, chk, comps)
+    needed: dict[str, dict[str, VarInfo]] = {n: {} for n in comps}
+    _wire_connections(sc, chk, comps, needed)
+    _wire_sources(sc, chk, comps)
+    record = _wire_record(sc, chk, comps, needed)
+    for name, cw in comps.items():
+        cw.outputs = list(needed[name].values())
+    order = gauss_seidel_order(sc, comps)
+    pos = {c: i for i, c in enumerate(order)}
+    delayed = []
+    for conn in sc.connections:
+        for d in conn.dst:
+            if pos[conn.src[0]] >= pos[d[0]]:
+                delayed.append((".".join(conn.src), ".".join(d)))
+    wiring = Wiring(sc, comps, record, order, delayed)
+    check_sizes(wiring)
+    return wiring
+
+
+def _wire_values(sc: Scenario, chk: _Checker, comps: dict[str, CompWiring]) -> None:
+    """Parameters (and the experiment's seed, where an FMU has one) and start values."""
     for name, c in sc.components.items():
         cw = comps[name]
         for var, val in c.parameters.items():
             v = chk.var(name, var, val.key, val.raw, ("parameter",), "a parameter")
             cw.parameters.append((v, chk.typed(v, val, name), val.key))
-        if sc.experiment.seed is not None and "seed" in infos[name].vars and "seed" not in c.parameters:
-            v = infos[name].vars["seed"]
+        if sc.experiment.seed is not None and "seed" in chk.infos[name].vars and "seed" not in c.parameters:
+            v = chk.infos[name].vars["seed"]
             if v.causality == "parameter" and v.type == "Integer":
                 cw.parameters.append((v, int(sc.experiment.seed), "experiment.seed"))
         for var, val in c.start.items():
             v = chk.var(name, var, val.key, val.raw, ("input",), "an input")
             cw.start.append((v, chk.typed(v, val, name), val.key))
-    needed: dict[str, dict[str, VarInfo]] = {n: {} for n in comps}
+
+
+def _wire_connections(sc: Scenario, chk: _Checker, comps: dict[str, CompWiring], needed: dict) -> None:
     for conn in sc.connections:
         src = chk.var(conn.src[0], conn.src[1], f"{conn.key}.from", ".".join(conn.src), ("output",), "an output")
         needed[conn.src[0]][src.name] = src
@@ -261,9 +297,12 @@ def wire(sc: Scenario, infos: dict[str, FmuInfo] | None = None) -> Wiring:
             dst = chk.var(d[0], d[1], f"{conn.key}.to", ".".join(d), ("input",), "an input")
             chk.compatible(conn, src, dst, d)
             comps[d[0]].inputs.append(Driver(dst, src=conn.src, key=conn.key))
+
+
+def _wire_sources(sc: Scenario, chk: _Checker, comps: dict[str, CompWiring]) -> None:
     for s in sc.sources:
         v = chk.var(s.target[0], s.target[1], s.key, ".".join(s.target), ("input",), "an input")
-        if v.type != "Real" and s.type != "constant":
+        if v.type != "Real" and not s.constant:
             raise ScenarioError(sc.path, s.key, s.type, f"{'.'.join(s.target)} is {v.type}: only a constant source can drive it")
         if v.type in ("Integer", "Boolean") and float(s.value) != int(s.value):
             raise ScenarioError(sc.path, s.key, s.value, f"{'.'.join(s.target)} is {v.type}: needs a whole number")
@@ -275,6 +314,11 @@ def wire(sc: Scenario, infos: dict[str, FmuInfo] | None = None) -> Wiring:
             raise ScenarioError(sc.path, s.key, s.unit,
                                 f"unit mismatch: the source's values are in {s.unit!r} but {'.'.join(s.target)} is in {v.unit!r}")
         comps[s.target[0]].inputs.append(Driver(v, source=s, key=s.key))
+
+
+def _wire_record(sc: Scenario, chk: _Checker, comps: dict[str, CompWiring], needed: dict) -> list:
+    """The record columns, (component, variable) in order; the outputs they need are added to ``needed``."""
+    infos = chk.infos
     record = []
     seen = set()
     for i, (comp, var) in enumerate(sc.record.patterns):
@@ -307,18 +351,7 @@ def wire(sc: Scenario, infos: dict[str, FmuInfo] | None = None) -> Wiring:
                 record.append((c, v))
                 if v.causality == "output":
                     needed[c][v.name] = v
-    for name, cw in comps.items():
-        cw.outputs = list(needed[name].values())
-    order = gauss_seidel_order(sc, comps)
-    pos = {c: i for i, c in enumerate(order)}
-    delayed = []
-    for conn in sc.connections:
-        for d in conn.dst:
-            if pos[conn.src[0]] >= pos[d[0]]:
-                delayed.append((".".join(conn.src), ".".join(d)))
-    wiring = Wiring(sc, comps, record, order, delayed)
-    check_sizes(wiring)
-    return wiring
+    return record
 
 
 def check_sizes(w: Wiring) -> None:
@@ -326,8 +359,7 @@ def check_sizes(w: Wiring) -> None:
     from .limits import hint, limit, run_memory_bytes
 
     sc, exp = w.scenario, w.scenario.experiment
-    varying = sum(1 for cw in w.comps.values() for d in cw.inputs
-                  if d.source is not None and d.source.type != "constant")
+    varying = sum(1 for cw in w.comps.values() for d in cw.inputs if d.varying)
     need = run_memory_bytes(exp.n_steps, sc.record.decimation, len(w.record), varying)
     if need > limit("memory_mb") * 2**20:
         raise ScenarioError(sc.path, "record", f"{exp.n_steps} steps x {len(w.record)} recorded variables",
@@ -449,22 +481,3 @@ def _is_glob(text: str) -> bool:
 
 def _article(causality: str) -> str:
     return ("an " if causality[0] in "aeiou" else "a ") + causality
-
-
-def describe(info: FmuInfo) -> str:
-    """The ``slfm info`` table."""
-    rows = [("name", "causality", "type", "unit", "start", "description")]
-    order = {"parameter": 0, "calculatedParameter": 1, "input": 2, "output": 3, "local": 4, "independent": 5}
-    for v in sorted(info.vars.values(), key=lambda v: (order.get(v.causality, 9), v.vr)):
-        rows.append((v.name, v.causality, v.type, v.unit or "", "" if v.start is None else str(v.start), v.description))
-    widths = [max(len(r[i]) for r in rows) for i in range(5)]
-    kinds = "co-simulation" + (" and model exchange" if getattr(info.md, "modelExchange", None) is not None else "")
-    token = "instantiation token" if info.fmi_version.startswith("3.") else "GUID"
-    lines = [f"{info.path}: {info.model_name} (FMI {info.fmi_version} {kinds}, {token} {info.guid})"]
-    if info.description:
-        lines.append(info.description)
-    for i, r in enumerate(rows):
-        lines.append("  ".join(c.ljust(w) for c, w in zip(r[:5], widths)) + "  " + r[5])
-        if i == 0:
-            lines.append("  ".join("-" * w for w in widths) + "  " + "-" * 11)
-    return "\n".join(lines)

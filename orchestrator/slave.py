@@ -30,6 +30,7 @@ from fmpy.fmi2 import (
     fmi2CallbackLoggerTYPE,
 )
 
+from .files import file_version
 from .interface import FmuInfo
 
 STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
@@ -90,16 +91,14 @@ class Extracted:
     ``sys.modules`` with its ``__path__`` in a deleted directory, so a lazy
     import inside a block would fail from the second run on."""
 
-    _dirs: ClassVar[dict[tuple[Path, int, int], str]] = {}
+    _dirs: ClassVar[dict[tuple[str, int, int], str]] = {}
     _temporary: ClassVar[list[str]] = []
     _pruned: ClassVar[bool] = False
 
     def get(self, path: Path) -> str:
-        path = Path(path).resolve()
-        st = path.stat()
-        key = (path, st.st_mtime_ns, st.st_size)  # a rebuilt FMU is a new FMU
+        key = file_version(path)  # a rebuilt FMU is a new FMU
         if key not in Extracted._dirs:
-            Extracted._dirs[key] = self._unzip(path)
+            Extracted._dirs[key] = self._unzip(Path(key[0]))
         return Extracted._dirs[key]
 
     @staticmethod
@@ -194,21 +193,22 @@ class Slave:
 
     def kernel_call(self, kind: str, i: int, *args: str) -> tuple[str, dict]:
         """The per-step kernel's text for one call (``kind`` "step": args f, c;
-        otherwise an array call: f, c, vr, n, buf) and the names it binds."""
-        if kind == "step":  # the raw fmi2DoStep: the kernel's shared C doubles Tc (t_k), Hc (h), ONE
+        otherwise an array call: f, c, vr, n, buf) and the names it binds.
+        The step's time and size are the kernel's shared C doubles ``Tc`` and
+        ``Hc`` (algorithm.py), ``ONE`` a C int 1."""
+        if kind == "step":
             f, c = args
             return f"{f}({c}, Tc, Hc, ONE)", {}
         f, c, vr, n, buf = args
-        # the raw entry points (kernel_function) convert nothing: the count goes as a size_t
-        return f"{f}({c}, {vr}, {f}_n, {buf})", {f"{f}_n": ctypes.c_size_t(int(n))}
+        return f"{f}({c}, {vr}, {n}, {buf})", {}
 
     def _lifecycle(self, call: str):
         """Terminate, Reset, FreeInstance: one name in both FMI versions but for the prefix."""
         return getattr(self.fmu.dll, self.api + call)
 
     def kernel_function(self, call: str):
-        """The ctypes function the kernel calls for ``call`` ("SetReal", "GetReal", "DoStep"): the entry
-        point without ctypes' argument conversion (kernel_call passes ctypes objects only)."""
+        """The ctypes function the kernel calls for ``call`` ("SetReal", "GetReal",
+        "DoStep"): without ctypes' argument conversion (counts bound as c_size_t)."""
         return {"SetReal": self.setRealRaw, "GetReal": self.getRealRaw, "DoStep": self.doStepRaw}[call]
 
     def __init__(self, name: str, info: FmuInfo, unzip_dir: str):
@@ -313,6 +313,71 @@ class Slave:
         self.call("fmi2GetString", self.fmu.dll.fmi2GetString, vr, n, buf)
         return [b.decode() if b else "" for b in buf]
 
+    def set_grouped(self, items) -> None:
+        """(type, vr, value) items, one FMI call per type."""
+        by_type: dict[str, tuple[list, list]] = {}
+        for typ, vr, val in items:
+            vrs, vals = by_type.setdefault(typ, ([], []))
+            vrs.append(vr)
+            vals.append(int(val) if typ == "Integer" else (bool(val) if typ == "Boolean" else val))
+        for typ, (vrs, vals) in by_type.items():
+            self.set_values(typ, vrs, vals)
+
+    def read_into(self, typ: str, vr, n: int, buf) -> None:
+        """Real, Integer or Boolean values into the master's prepared buffer."""
+        fn = {"Real": self.getReal, "Integer": self.getInteger, "Boolean": self.getBoolean}[typ]
+        self.call(f"fmi2Get{typ}", fn, vr, n, buf)
+
+    def reported_parameters(self) -> dict:
+        """Every parameter's value as the FMU reports it (None where it will not say)."""
+        from .interface import to_contract
+
+        params = [v for v in self.info.vars.values() if v.causality == "parameter"]
+        vals = {}
+        for typ in ("Real", "Integer", "Boolean", "String"):
+            vs = [v for v in params if v.type == typ]
+            try:
+                got = self.get_values(typ, [v.vr for v in vs])
+            except FmuCallError:
+                got = [None] * len(vs)
+            vals.update({v.name: to_contract(v, g) for v, g in zip(vs, got)})
+        return vals
+
+    def kernel_lines(self, p, env: dict) -> tuple[list[str], list[str], dict[str, str]]:
+        """One step's FMI calls for the bus port ``p`` as kernel source, each
+        status checked: (the input calls, the step, {type: its output call});
+        the ctypes functions and arrays they use are bound in ``env``."""
+        i = p.index
+        env[f"c{i}"] = self.c
+
+        def checked(what: str, text: str, bound: dict) -> str:
+            env.update(bound)
+            return f"if (st := {text}) > 1: raise Fail({i}, {self.fmi_name(what)!r}, k, r, st)"
+
+        def array_call(what: str, fn, vr, n: int, buf, name: str) -> str:
+            # the count bound as a c_size_t: kernel_function's entry points convert no argument
+            env.update({f"{name}{i}": fn, f"{name}vr{i}": vr, f"{name}b{i}": buf, f"{name}n{i}": ctypes.c_size_t(n)})
+            return checked(what, *self.kernel_call("array", i, f"{name}{i}", f"c{i}", f"{name}vr{i}", f"{name}n{i}",
+                                                   f"{name}b{i}"))
+
+        sets, gets = [], {}
+        if p.in_n:
+            sets.append(array_call("SetReal", self.kernel_function("SetReal"), p.in_vr, p.in_n, p.in_view, "sr"))
+        for typ, spec, fn in (("Integer", p.int_in, self.setInteger), ("Boolean", p.bool_in, self.setBoolean)):
+            if spec:
+                # the 2.0-shaped call in either FMI version (Booleans are converted, Integers rare)
+                env.update({f"s{typ}{i}": fn, f"s{typ}vr{i}": spec[0], f"s{typ}b{i}": spec[1]})
+                sets.append(checked(f"Set{typ}", f"s{typ}{i}(c{i}, s{typ}vr{i}, {len(spec[2])}, s{typ}b{i})", {}))
+        env[f"ds{i}"] = self.kernel_function("DoStep")
+        step = [checked("DoStep", *self.kernel_call("step", i, f"ds{i}", f"c{i}"))]
+        if p.out_n:
+            gets["Real"] = array_call("GetReal", self.kernel_function("GetReal"), p.out_vr, p.out_n, p.out_view, "gr")
+        for typ, spec, fn in (("Integer", p.int_out, self.getInteger), ("Boolean", p.bool_out, self.getBoolean)):
+            if spec:
+                env.update({f"g{typ}{i}": fn, f"g{typ}vr{i}": spec[0], f"g{typ}b{i}": spec[1]})
+                gets[typ] = checked(f"Get{typ}", f"g{typ}{i}(c{i}, g{typ}vr{i}, {len(spec[2])}, g{typ}b{i})", {})
+        return sets, step, gets
+
     def recycle(self, how: str = "reset") -> bool:
         """Make the instance ready for another run, keeping its library loaded:
         fmi2Terminate (if initialised), then fmi2Reset (``how="reset"``) or
@@ -337,6 +402,12 @@ class Slave:
         self.log.clear()
         return True
 
+    def reclaim(self, info: FmuInfo) -> None:
+        """Taken again for another run (a reused instance): its interface as that run
+        sees it, and the FMU's messages routed to it again."""
+        self.info = info
+        _LIVE[self.name] = self
+
     def close(self) -> None:
         """Terminate (if initialised) and free; never raises, safe to call twice."""
         if self.state in ("init", "running", "failed"):
@@ -357,69 +428,3 @@ class Slave:
         self.state = "freed"
         if _LIVE.get(self.name) is self:
             del _LIVE[self.name]
-
-
-def slave_class(info: FmuInfo) -> type[Slave]:
-    if info.fmi_version.startswith("3."):
-        from .slave3 import Slave3
-
-        return Slave3
-    return Slave
-
-
-class FreshSlaves:
-    """One new instance per component and run, freed after it (``run_scenario``'s default)."""
-
-    def acquire(self, name: str, info: FmuInfo, unzip_dir: str) -> Slave:
-        s = slave_class(info)(name, info, unzip_dir)
-        try:
-            s.instantiate()
-        except BaseException:
-            s.close()
-            raise
-        return s
-
-    def release(self, s: Slave) -> None:
-        s.close()
-
-
-class ReusedSlaves(FreshSlaves):
-    """Instances kept loaded between the runs of one process (a sweep worker).
-
-    A run takes the idle instance of its component and FMU (same name, file and
-    GUID), and gives it back recycled (see :meth:`Slave.recycle`); one that an
-    FMU will not recycle is freed and replaced by a fresh one next time.  One
-    run at a time per pool: a pool is not shared between threads."""
-
-    def __init__(self, how: str = "reset"):
-        if how not in ("reset", "reinstantiate"):
-            raise ValueError(f"ReusedSlaves(how={how!r}): expected 'reset' or 'reinstantiate'")
-        self.how = how
-        self._idle: dict[tuple, Slave] = {}
-        self.created = self.reused = 0
-
-    @staticmethod
-    def _key(name: str, info: FmuInfo, unzip_dir: str) -> tuple:
-        return name, str(info.path), info.guid, unzip_dir
-
-    def acquire(self, name: str, info: FmuInfo, unzip_dir: str) -> Slave:
-        s = self._idle.pop(self._key(name, info, unzip_dir), None)
-        if s is None:
-            self.created += 1
-            return super().acquire(name, info, unzip_dir)
-        self.reused += 1
-        s.info = info
-        _LIVE[name] = s
-        return s
-
-    def release(self, s: Slave) -> None:
-        key = self._key(s.name, s.info, s.fmu.unzipDirectory)
-        if key in self._idle or not s.recycle(self.how):
-            s.close()
-        else:
-            self._idle[key] = s
-
-    def close(self) -> None:
-        for s in self._idle.values():
-            s.close()
-        self._idle.clear()

@@ -69,7 +69,7 @@ class Slave3(Slave):
             f, c = args
             names = [f"dsf{i}_{j}" for j in range(4)]
             env = dict(zip(names, self._flag_ptrs))
-            return f"{f}({c}, t, h, 1, {', '.join(names)})", env
+            return f"{f}({c}, Tc, Hc, True, {', '.join(names)})", env
         f, c, vr, n, buf = args
         return f"{f}({c}, {vr}, {n}, {buf}, {n})", {}
 

@@ -134,18 +134,21 @@ def test_kernel_has_one_multiply_add_per_mapped_value(tmp_path, fmus):
     from orchestrator.connections import Bus
     from orchestrator.interface import wire
 
-    w = wire(__import__("orchestrator.scenario", fromlist=["load_scenario"]).load_scenario(
+    w = wire(__import__("orchestrator.scenario_file", fromlist=["load_scenario"]).load_scenario(
         write_scenario(tmp_path, fmus, LINEAR)))
     bus = Bus(w)
 
+    from orchestrator.run_observers import Recorder
     from orchestrator.slave import Slave
 
-    class _S:  # an FMI 2.0 slave with no FMU: the kernel's text is all this test reads
-        c = setReal = getReal = setRealRaw = getRealRaw = doStep = doStepRaw = setInteger = getInteger = setBoolean = getBoolean = None
-        kernel_call, kernel_function, fmi_name = Slave.kernel_call, Slave.kernel_function, staticmethod(Slave.fmi_name)
+    class _S(Slave):
+        def __init__(self):  # no FMU: the kernel's text is all this test reads
+            self.c = self.setReal = self.getReal = self.setRealRaw = self.getRealRaw = None
+            self.doStep = self.doStepRaw = None
+            self.setInteger = self.getInteger = self.setBoolean = self.getBoolean = None
 
-    src = _compile(bus, {n: _S() for n in w.order}, w, type("R", (), {"slots": None, "rows": None, "steps": None,
-                                                                     "decimation": 1})()).source
+    rec = Recorder([], bus.record_slots, w.scenario.experiment.n_steps, 1)
+    src = _compile(bus, {n: _S() for n in w.order}, w, rec).source
     assert "/ 2.0" in src and "- 0.5" in src and "* 0.25 + -1.0" in src
     assert "map" not in src  # no lookups per step
 
