@@ -73,8 +73,10 @@ sweep-robust: fmus
 
 sweeps: sweep-gamma sweep-robust
 
+# one worker per core (pytest-xdist); a test file stays on one worker, so its
+# module fixtures (recorded runs, built FMUs) are made once
 test: fmus fmi-sim
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto --dist loadfile
 
 lint: $(STAMP)
 	$(BIN)/ruff check components orchestrator tests benchmarks

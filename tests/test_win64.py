@@ -13,6 +13,7 @@ bound is 1e-12 of each output's range, and never less than 1e-12 absolute.
 """
 from __future__ import annotations
 
+import os
 import re
 import shutil
 import subprocess
@@ -22,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from c_host import build_host
-from conftest import FMU_DIR, ROOT, fmu_file
+from conftest import FMU_DIR, fmu_file
 from fmpy.validation import validate_fmu
 from test_foreign_host import Unzipped
 
@@ -96,10 +97,12 @@ def test_fmu_without_declared_sources_is_refused(tmp_path):
 @pytest.fixture(scope="module")
 def wine(tmp_path_factory):
     """A Windows host under wine: (command prefix, environment).  The wine
-    prefix (a few seconds to create) is kept in build/; its wineserver exits
+    prefix (a few seconds to create) is kept in the user's cache, outside the
+    checkout: it links z: to /, and setuptools' package search (pip install -e)
+    would follow that link through the whole file system.  Its wineserver exits
     by itself when idle."""
-    prefix = ROOT / "build" / "wineprefix"
-    prefix.parent.mkdir(exist_ok=True)
+    prefix = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "slfm" / "wine" / "prefix"
+    prefix.parent.mkdir(parents=True, exist_ok=True)
     env = {"PATH": "/usr/bin:/bin", "HOME": str(prefix.parent), "WINEPREFIX": str(prefix), "WINEDEBUG": "-all",
            "WINEDLLOVERRIDES": "mscoree,mshtml="}  # no Mono/Gecko installer prompts
     exe = build_host(tmp_path_factory.mktemp("winhost") / "host.exe", windows=True)
@@ -168,3 +171,20 @@ def test_win64_under_wine_matches_linux64(native_fmus, wine, tmp_path):
                   f"({moving} not constant): max |diff| {diff.max():.3g} ({outputs[int(np.argmax(diff))]}), "
                   f"max |diff|/range {np.max(diff / scale):.3g}; {int(np.sum(a != b))} of {a.size} differ")
             assert np.all(diff <= TOL * scale), (f.id, h, dict(zip(outputs, diff)))
+
+
+def test_fmi3_fmus_carry_their_windows_binary_where_fmi3_hosts_look(tmp_path):
+    """FMI 3.0 names platforms by tuple: binaries/x86_64-windows/, not FMI 2.0's binaries/win64/."""
+    fmi3 = sorted((FMU_DIR / "native3").glob("*.fmu"))
+    assert fmi3, "no FMI 3.0 native FMU built"
+    for fmu in fmi3:
+        with zipfile.ZipFile(fmu) as zf:
+            names = zf.namelist()
+        assert f"binaries/x86_64-windows/{fmu.stem}.dll" in names, (fmu.name, names)
+        assert not any(n.startswith("binaries/win64/") for n in names), fmu.name
+        with zipfile.ZipFile(fmu) as zf:
+            dll = zf.read(f"binaries/x86_64-windows/{fmu.stem}.dll")
+        path = tmp_path / f"{fmu.stem}.dll"
+        path.write_bytes(dll)
+        imports, _ = _imports_exports(path)
+        assert {i.lower() for i in imports} <= SYSTEM_DLLS, (fmu.name, imports)

@@ -26,7 +26,8 @@ from fmpy.model_description import read_build_description
 from components.fmi.build import _ZIP_DATE, BuildError
 
 CROSS_CC = "x86_64-w64-mingw32-gcc"
-PLATFORM = "win64"
+PLATFORM = "win64"  # FMI 2.0's name of the platform; FMI 3.0 names it by its tuple
+PLATFORM_FMI3 = "x86_64-windows"
 # -ffp-contract=off as on linux64: no fused multiply-adds, the same rounding on both
 FLAGS = ("-shared", "-O2", "-ffp-contract=off", "-static", "-static-libgcc", "-s", "-Wl,--no-insert-timestamp",
          "-Wl,--disable-auto-image-base")  # ld derives an image base from the output path otherwise
@@ -91,10 +92,12 @@ def compile_win64(fmu: Path, out: Path) -> Path:
 
 
 def add_win64_binary(fmu: Path) -> Path:
-    """Rewrite ``fmu`` with ``binaries/win64/<id>.dll`` added (or replaced)."""
+    """Rewrite ``fmu`` with ``binaries/win64/<id>.dll`` added (or replaced); an FMI 3.0 FMU gets
+    ``binaries/x86_64-windows/<id>.dll``, where FMI 3.0 hosts look."""
     fmu = Path(fmu)
     model_id, _ = _build_configuration(fmu)
-    arcname = f"binaries/{PLATFORM}/{model_id}.dll"
+    fmi3 = read_model_description(str(fmu), validate=False).fmiVersion.startswith("3")
+    arcname = f"binaries/{PLATFORM_FMI3 if fmi3 else PLATFORM}/{model_id}.dll"
     tmp = fmu.with_name(f".{fmu.stem}.{os.getpid()}.win64.tmp")
     with tempfile.TemporaryDirectory(prefix="slfm_win64_") as td:
         dll = compile_win64(fmu, Path(td) / f"{model_id}.dll").read_bytes()
