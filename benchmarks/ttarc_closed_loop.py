@@ -48,7 +48,7 @@ CASES = [
     ("defaults", {}),
     ("fast_on=0", dict(gains=Gains(fast_on=0))),
     ("adapt_on=0", dict(gains=Gains(adapt_on=0))),
-    ("DESIGN prototype mu_f=0.3 p_fd=-30", dict(gains=Gains(mu_f=0.3, p_fd=-30.0))),
+    ("design-notes prototype mu_f=0.3 p_fd=-30", dict(gains=Gains(mu_f=0.3, p_fd=-30.0))),
     ("model error, defaults", dict(plant_phys=PLANT_MISMATCHED, ctrl_phys=CTRL_MISMATCHED)),
     ("model error, adapt_on=0", dict(gains=Gains(adapt_on=0), plant_phys=PLANT_MISMATCHED,
                                       ctrl_phys=CTRL_MISMATCHED)),

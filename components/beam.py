@@ -1,5 +1,5 @@
 """Clamped-free assumed modes of the Euler-Bernoulli link with a tip mass
-(DESIGN.md section 3).
+(docs/design.md section 3).
 
 Everything the plant, the controllers and the observer need from the beam
 comes from :func:`modal_model`: natural frequencies, tip mode values and the

@@ -1,8 +1,8 @@
-"""The one-mode control model (paper eq. 4-5, DESIGN.md section 4) shared by
+"""The one-mode control model (paper eq. 4-5, docs/design.md section 4) shared by
 the TTARC controller and the EKF observer.
 
 ``zeta[k]`` below is the paper's zeta_k (1-based, index 0 unused), with
-DESIGN.md's force sign: ``f_e`` positive in the direction of increasing y.
+docs/design.md's force sign: ``f_e`` positive in the direction of increasing y.
 """
 from __future__ import annotations
 

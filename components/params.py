@@ -1,5 +1,5 @@
 """Physical parameters shared by the plant and by the nominal models of the
-controllers and the observer (DESIGN.md sections 9 and 10).
+controllers and the observer (docs/design.md sections 9 and 10).
 
 One name per concept: the same names are FMU parameters of every block that
 needs them, so a scenario can give the controller a nominal value that differs

@@ -1,5 +1,5 @@
 """Zeros of ``u -> y_G = theta + Gamma*alpha`` of the linearised N-mode beam
-(DESIGN.md section 4, last paragraph).
+(docs/design.md section 4, last paragraph).
 
 The plant is linearised about rest without Coulomb friction (its tanh is a
 damper near zero speed and a constant torque elsewhere: neither moves the

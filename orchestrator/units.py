@@ -1,4 +1,4 @@
-"""Units a scenario file may use, converted to SI on read (DESIGN.md section 2).
+"""Units a scenario file may use, converted to SI on read (docs/design.md section 2).
 
 A quantity with a unit is written as a string ``"<number> <unit>"``, e.g.
 ``"-25 deg"``; a bare number is already SI.  Each unit maps to the SI unit

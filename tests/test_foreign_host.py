@@ -1,4 +1,4 @@
-"""Our FMUs in a host that is not Python (DESIGN.md section 12).
+"""Our FMUs in a host that is not Python (docs/design.md section 12).
 
 ``tests/c/host.c`` is a small FMI 2.0 master in C that dlopens each FMU's
 binary with RTLD_LOCAL, the way Modelica and Simulink tools do.  It runs with

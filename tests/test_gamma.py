@@ -11,7 +11,7 @@ from orchestrator.analysis.gamma import gamma_star, input_gain, max_zero_real_pa
 def test_one_mode_gamma_star_matches_the_closed_form():
     p = Physical()
     assert gamma_star(p, 1) == pytest.approx(one_mode(p).gamma_star, rel=1e-8)
-    assert one_mode(p).gamma_star == pytest.approx(0.879, abs=1e-3)  # DESIGN.md section 11
+    assert one_mode(p).gamma_star == pytest.approx(0.879, abs=1e-3)  # docs/design.md section 11
 
 
 def test_at_gamma_zero_the_zeros_are_the_clamped_frequencies():

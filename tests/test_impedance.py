@@ -1,4 +1,4 @@
-"""The Impedance FMU alone (DESIGN.md section 6): pass-through, exact step response, steady
+"""The Impedance FMU alone (docs/design.md section 6): pass-through, exact step response, steady
 offset, signs against the steady-contact oracle of section 11, bad parameters, FMU state."""
 from __future__ import annotations
 
@@ -105,7 +105,7 @@ def test_signs_agree_with_the_steady_contact_oracle(driver, path, K_e, K_d):
     """Impedance FMU in a loop with an exact inner loop (y_G = y_r) and a static beam:
     y = y_r + (1 - Gamma) C f_e / l and f_e = K_e l (y_e - y) while y < y_e, solved together
     (the static loop gain K_e l c is 1.8 for the stiff wall); it must settle on
-    f_ss = K_e l (y_e - y_d) / (1 + K_e/K_d + K_e l c) of DESIGN.md section 11."""
+    f_ss = K_e l (y_e - y_d) / (1 + K_e/K_d + K_e l c) of docs/design.md section 11."""
     gamma, y_e, y_d = 0.5, -25 * DEG, -40 * DEG
     c = (1 - gamma) * modal_model(Physical(), 3).static_tip_compliance() / L
     d = driver(path, K_d=K_d, B_d=2 * math.sqrt(K_d * 0.05))

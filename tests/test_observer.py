@@ -1,4 +1,4 @@
-"""The ForceObserver FMU driven by recorded plant-FMU outputs (DESIGN.md section 7).
+"""The ForceObserver FMU driven by recorded plant-FMU outputs (docs/design.md section 7).
 
 The plant FMU runs the paper's first contact window: the square wave's move from 0 to -40 deg
 starting at 5 s, a wall at y_e = -25 deg present from 5.5 to 7.4 s (the arm is then already

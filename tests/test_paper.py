@@ -1,5 +1,5 @@
 """Agreement with physics: the paper's scenarios, five FMUs under our master,
-against the analytic steady state of DESIGN.md section 11."""
+against the analytic steady state of docs/design.md section 11."""
 from __future__ import annotations
 
 from pathlib import Path

@@ -24,7 +24,7 @@ def pulse(t: float) -> float:
     return 5.0 if 0.1 <= t < 0.3 else 0.0
 
 
-# -- modal analysis (DESIGN.md section 11) ---------------------------------------------
+# -- modal analysis (docs/design.md section 11) ---------------------------------------------
 @pytest.mark.parametrize("mu, expected", [
     (0.0, [1.87510, 4.69409, 7.85476, 10.99554]),
     (1.0, [1.24792, 4.03114, 7.13413]),

@@ -1,4 +1,4 @@
-"""The Trajectory FMU alone (DESIGN.md section 8): levels, limits, consistency, the paper's timing."""
+"""The Trajectory FMU alone (docs/design.md section 8): levels, limits, consistency, the paper's timing."""
 from __future__ import annotations
 
 import math
@@ -106,7 +106,7 @@ def test_timing_of_the_paper_wave(paper_wave):
     assert dy[(t > 3.0) & (t < 3.8)].min() > 0
     ends = t[:-1][moving[:-1] & ~moving[1:]] + H
     assert np.array(ends) - np.array(starts) == pytest.approx(0.8333, abs=2 * H)
-    # DESIGN.md section 8: the arm passes -25 deg at about 5.48 s and -15 deg at about 9.35 s
+    # docs/design.md section 8: the arm passes -25 deg at about 5.48 s and -15 deg at about 9.35 s
     t25 = t[(t > 5) & (y <= -25 * DEG)][0]
     t15 = t[(t > 9) & (y <= -15 * DEG)][0]
     # analytic: accelerate 1/3 s to -13.33 deg, then coast at 80 deg/s

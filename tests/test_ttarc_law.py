@@ -29,7 +29,7 @@ INPUT_NAMES = ("y_r", "dy_r", "ddy_r", "theta", "dtheta", "alpha", "dalpha", "f_
 # -- Gamma* and the refusal of Gamma outside [0, Gamma*) ---------------------------------
 def test_gamma_star_one_mode_closed_form():
     c = TTARCModel(Physical(), Gains())
-    assert c.gamma_star == pytest.approx(0.879, abs=5e-4)  # DESIGN section 11
+    assert c.gamma_star == pytest.approx(0.879, abs=5e-4)  # docs/design.md section 11
 
 
 @pytest.mark.parametrize("gamma", [0.8791, 0.9, 1.0, -0.1])

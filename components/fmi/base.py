@@ -3,7 +3,7 @@
 A block declares its variables as a list of :class:`Var` and implements
 ``setup()`` (build the model from the parameters, at
 ``fmi2ExitInitializationMode``) and ``step(t, h)``.  This base adds what
-pythonfmu lacks (DESIGN.md section 12):
+pythonfmu lacks (docs/design.md section 12):
 
 - a modelDescription that passes ``fmpy.validation.validate_fmu`` with zero
   problems: units and ``UnitDefinitions``, descriptions, ``InitialUnknowns``,

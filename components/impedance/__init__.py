@@ -1,1 +1,1 @@
-"""Cartesian impedance outer controller (DESIGN.md section 6, paper eq. 31)."""
+"""Cartesian impedance outer controller (docs/design.md section 6, paper eq. 31)."""

@@ -1,4 +1,4 @@
-"""Cartesian impedance filter (DESIGN.md section 6, paper eq. 31).
+"""Cartesian impedance filter (docs/design.md section 6, paper eq. 31).
 
     M_d (x_r'' - x_d'') + B_d (x_r' - x_d') + K_d (x_r - x_d) = f_e,   x = l y
 
@@ -13,7 +13,7 @@ exactly with the matrix exponential of the 2x2 system under a zero-order-hold
 ``f_e`` (computed once per step size), so the step response is exact for any
 communication step and the filter is unconditionally stable.
 
-Sign (DESIGN.md section 2): ``f_e > 0`` pushes toward increasing ``y``, so a
+Sign (docs/design.md section 2): ``f_e > 0`` pushes toward increasing ``y``, so a
 wall below the arm (``f_e > 0``) moves ``y_r`` up by ``f_e/(K_d l)`` at steady
 state: the arm yields.
 """

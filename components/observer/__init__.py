@@ -1,1 +1,1 @@
-"""EKF force observer and environment estimator (DESIGN.md section 7, paper eq. 36)."""
+"""EKF force observer and environment estimator (docs/design.md section 7, paper eq. 36)."""

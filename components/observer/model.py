@@ -1,7 +1,7 @@
-"""EKF force observer and environment estimator (DESIGN.md section 7, paper eq. 36).
+"""EKF force observer and environment estimator (docs/design.md section 7, paper eq. 36).
 
 State ``v = [theta', theta, alpha', alpha, f_e]``.  The transition is the
-one-mode control model of DESIGN.md section 4 (``onemode.one_mode``) with
+one-mode control model of docs/design.md section 4 (``onemode.one_mode``) with
 ``f_e`` a random walk: ``v' = A v + b u + g tanh(lambda_v theta')``, linear but
 for the tanh friction, which acts along the fixed direction ``g`` and depends on
 the one coordinate ``theta'``.  It is integrated over the communication step (in

@@ -1,5 +1,5 @@
 """The flexible-link plant: DC motor, hub friction, N clamped-free assumed
-modes and a unilateral spring environment (DESIGN.md sections 2, 3 and 10).
+modes and a unilateral spring environment (docs/design.md sections 2, 3 and 10).
 
 State ``x = [theta, q_1..q_N, theta', q_1'..q_N']``.  The equations of motion
 

@@ -1,1 +1,1 @@
-"""Reference trajectory: square wave with trapezoidal-velocity transitions (DESIGN.md section 8)."""
+"""Reference trajectory: square wave with trapezoidal-velocity transitions (docs/design.md section 8)."""

@@ -1,5 +1,5 @@
 """Two-time-scale adaptive robust controller (TTARC), the inner loop of the
-compliance scheme (paper 3.1-3.3 as cleaned in DESIGN.md sections 4-5).
+compliance scheme (paper 3.1-3.3 as cleaned in docs/design.md sections 4-5).
 
 The law, in unscaled time, with the one-mode model of :mod:`..onemode`:
 

@@ -21,7 +21,7 @@ STEADY_WINDOW = 0.3
 
 def analytic_steady_force(K_e: float, K_d: float, y_e: float, y_d: float, gamma: float,
                           p: Physical = Physical(), n_modes: int = 3) -> float:
-    """DESIGN.md section 11: wall on the negative side, exact inner loop, f_e_hat = f_e.
+    """docs/design.md section 11: wall on the negative side, exact inner loop, f_e_hat = f_e.
 
     ``c = (1-Gamma) sum(phi_ie^2/omega_i^2)/l`` is the tip compliance seen through y_G.
     """

@@ -311,7 +311,7 @@ def render_ablations(ab: Ablations) -> str:
                  f"{_result(m)} | {_f(m.tracking_rms)} | {_f(m.tip_free_rms)} | "
                  f"{_f(m.residual_vibration)} | {_f(m.max_alpha)} | {_f(m.max_u, '.2f')} |")
     L += ["", "## Environment estimation and force sensing (paper scenarios)", "",
-          ("Steady f_e [N] (error vs the analytic steady force, DESIGN.md section 11); the environment "
+          ("Steady f_e [N] (error vs the analytic steady force, docs/design.md section 11); the environment "
           "estimates are read at the last sample of each steady window."), "",
           ("| scenario | force in the loop / estimator | result | window [s] | y_e - y when the wall appears [deg] | "
           "steady f_e [N] | analytic [N] | error | K_e_hat [N/m] (true) | K_e_hat error | y_e_hat error [deg] |"),

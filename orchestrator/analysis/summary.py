@@ -4,7 +4,7 @@ Two metric sets, chosen per sweep (``metrics`` in the sweep file):
 
 ``paper``  (the compliance-control scenarios: traj, imp, ttarc, plant, obs)
     tracking and tip errors, residual vibration, control effort, and per
-    contact window the steady force against the oracle of DESIGN.md section 11
+    contact window the steady force against the oracle of docs/design.md section 11
     evaluated for the plant the run actually simulated (its physical
     parameters read back from the plant FMU, the K_e and y_e it saw, the
     impedance's K_d and the TTARC's Gamma).

@@ -1,7 +1,7 @@
 /*
  * The flexible-link plant in C: the same model, integrator and noise as
  * components/plant/model.py, components/beam.py and components/plant/noise.py
- * (DESIGN.md section 3), so that both plants agree to rounding.
+ * (docs/design.md section 3), so that both plants agree to rounding.
  */
 #ifndef SLFM_PLANT_MODEL_H
 #define SLFM_PLANT_MODEL_H
