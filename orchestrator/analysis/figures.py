@@ -50,11 +50,7 @@ def fig4(data: np.ndarray, path: Path, title: str) -> Path:
     for ax in axes:
         _shade(ax, windows)
         ax.grid(alpha=0.3)
-    fig.suptitle(title, fontsize=10)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path, title)
 
 
 def plant_pulse(data: np.ndarray, path: Path, title: str = "plant pulse response") -> Path:
@@ -71,6 +67,10 @@ def plant_pulse(data: np.ndarray, path: Path, title: str = "plant pulse response
     axes[2].set_xlabel("time [s]")
     for ax in axes:
         ax.grid(alpha=0.3)
+    return _save(fig, path, title)
+
+
+def _save(fig, path: Path, title: str) -> Path:
     fig.suptitle(title, fontsize=10)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
