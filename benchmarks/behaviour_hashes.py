@@ -6,10 +6,12 @@ A refactoring of the master must leave every one of them unchanged:
 - ``slfm run`` of the four shipped scenarios, and of paper_soft with ``--native``;
 - ``slfm export-ssp`` of paper_soft, then ``slfm run`` of the archive;
 - a sweep of 4 runs of paper_soft cut to 2 s (its table without the
-  ``wall_time_s`` column, the one value that is a measurement).
+  ``wall_time_s`` column, the one value that is a measurement);
+- with ``--study`` (two more minutes), the deterministic files of ``slfm study``
+  (gamma_study.md, ablations.md, gamma.png: everything but its timing line).
 
-    .venv/bin/python benchmarks/behaviour_hashes.py            # compare; exit 1 on a difference
-    .venv/bin/python benchmarks/behaviour_hashes.py --record   # write the recorded values anew
+    .venv/bin/python benchmarks/behaviour_hashes.py [--study]            # compare; exit 1 on a difference
+    .venv/bin/python benchmarks/behaviour_hashes.py [--study] --record   # write the values of what ran anew
 
 Runs go under results/behaviour_hashes/ (a fixed place: the sweep table names
 its scenario's path).  About a minute on 2 cores.
@@ -31,6 +33,7 @@ RECORDED = Path(__file__).with_suffix(".json")
 WORK = ROOT / "results" / "behaviour_hashes"
 SLFM = str(Path(sys.executable).with_name("slfm"))
 SCENARIOS = ("paper_soft", "paper_stiff", "free_motion", "plant_pulse")
+STUDY_FILES = ("gamma_study.md", "ablations.md", "gamma.png")
 
 
 def _slfm(*args) -> None:
@@ -61,7 +64,7 @@ def _sweep_files(d: Path) -> Path:
     return sweep
 
 
-def compute() -> dict[str, str]:
+def compute(study: bool = False) -> dict[str, str]:
     shutil.rmtree(WORK, ignore_errors=True)
     WORK.mkdir(parents=True)
     got = {}
@@ -79,19 +82,24 @@ def compute() -> dict[str, str]:
     sweep_dir.mkdir()
     _slfm("sweep", _sweep_files(sweep_dir), "--workers", 1, "--out", sweep_dir / "out")
     got["sweep table (no wall_time_s)"] = _sha(_table_without_wall_time(sweep_dir / "out" / "table.csv"))
+    if study:
+        _slfm("study", "--out", WORK / "study")
+        got.update({f"study/{f}": _sha((WORK / "study" / f).read_bytes()) for f in STUDY_FILES})
     return got
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--study", action="store_true", help="also the files of `slfm study` (two more minutes)")
     ap.add_argument("--record", action="store_true", help="write the values to behaviour_hashes.json")
     args = ap.parse_args(argv)
-    got = compute()
-    if args.record:
-        RECORDED.write_text(json.dumps(got, indent=1) + "\n")
+    got = compute(study=args.study)
+    recorded = json.loads(RECORDED.read_text()) if RECORDED.is_file() else {}
+    if args.record:  # the values of what did not run are kept
+        RECORDED.write_text(json.dumps(recorded | got, indent=1) + "\n")
         print(f"recorded {len(got)} hashes in {RECORDED.name}")
         return 0
-    want = json.loads(RECORDED.read_text())
+    want = {k: v for k, v in recorded.items() if args.study or not k.startswith("study/")}
     bad = 0
     for key in sorted(set(want) | set(got)):
         same = want.get(key) == got.get(key)
