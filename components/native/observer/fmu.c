@@ -46,8 +46,7 @@ BlockStatus block_setup(void *model, BlockValues v, double t0, char *why, size_t
         }
     /* the filter starts at rest at the first readings */
     ObParams p = {
-        .p = {r[VR_l], r[VR_EI], r[VR_rho_A], r[VR_J_h], r[VR_m_p], r[VR_kappa_1], r[VR_kappa_2], r[VR_b_v],
-              r[VR_A_f], r[VR_lambda_v], r[VR_xi], r[VR_u_max]},
+        .p = PHYSICAL_OF(r),
         .static_correction = iv[VR_static_correction],
         .q_f = r[VR_q_f],
         .sigma_ddtheta = r[VR_sigma_ddtheta],

@@ -31,8 +31,7 @@ BlockStatus block_setup(void *model, BlockValues v, double t0, char *why, size_t
     const double *r = v.r;
     const int *iv = v.i;
     PmParams p = {
-        .p = {r[VR_l], r[VR_EI], r[VR_rho_A], r[VR_J_h], r[VR_m_p], r[VR_kappa_1], r[VR_kappa_2], r[VR_b_v],
-              r[VR_A_f], r[VR_lambda_v], r[VR_xi], r[VR_u_max]},
+        .p = PHYSICAL_OF(r),
         .n_modes = iv[VR_n_modes],
         .theta_0 = r[VR_theta_0],
         .env_dir = iv[VR_env_dir],

@@ -89,8 +89,7 @@ BlockStatus block_setup(void *model, BlockValues v, double t0, char *why, size_t
     TTARCModel *m = model;
     const double *r = v.r;
     const int *iv = v.i;
-    Physical p = {r[VR_l],   r[VR_EI],  r[VR_rho_A],    r[VR_J_h], r[VR_m_p], r[VR_kappa_1],
-                  r[VR_kappa_2], r[VR_b_v], r[VR_A_f], r[VR_lambda_v], r[VR_xi], r[VR_u_max]};
+    Physical p = PHYSICAL_OF(r);
     Gains g = {
         .Gamma = r[VR_Gamma],
         .k1 = r[VR_k1],
