@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 SOURCES := $(shell find components -name '*.py' -o -name '*.c' -o -name '*.h' | grep -v __pycache__)
 
-.PHONY: all venv fmus demo study sweeps sweep-gamma sweep-robust test lint bench bench-sweep clean
+.PHONY: all venv tools fmi-sim fmus demo study sweeps sweep-gamma sweep-robust test lint bench bench-sweep clean
 
 all: demo
 
@@ -18,9 +18,38 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
-# cmake: fmpy's source-FMU build, which tests/test_native_sources.py runs on every native FMU
-fmus/.built: $(STAMP) $(SOURCES)
-	command -v cmake >/dev/null || (apt-get update -q && apt-get install -y -q cmake)
+# Debian packages the build and the tests need where they are missing
+# (docs/interop.md): the mingw-w64 cross compiler for the win64 binaries of
+# the native FMUs, wine to run them in the tests, and cmake for fmpy's
+# source-FMU build (tests/test_native_sources.py).  A quick check when they
+# are there; about a minute of apt-get on a fresh machine.
+APT_TOOLS := x86_64-w64-mingw32-gcc:gcc-mingw-w64-x86-64 x86_64-w64-mingw32-objdump:binutils-mingw-w64-x86-64 \
+	wine:wine wine64:wine64 cmake:cmake
+SUDO := $(if $(filter 0,$(shell id -u)),,sudo)
+
+tools:
+	@missing=""; for t in $(APT_TOOLS); do \
+	  command -v $${t%%:*} >/dev/null 2>&1 || [ -x /usr/lib/wine/$${t%%:*} ] || missing="$$missing $${t#*:}"; \
+	done; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing:$$missing"; \
+	  $(SUDO) apt-get update -q && \
+	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -q --no-install-recommends $$missing; \
+	fi
+
+# fmi-sim, a Rust FMI host that tests/test_fmi_sim.py runs every FMU in
+# (docs/interop.md): built from crates.io once, about 12 minutes on a busy
+# 2-core machine; it needs libclang.  Quick when installed.
+FMI_SIM_VERSION := 0.7.0
+CARGO ?= $(or $(shell command -v cargo),$(HOME)/.cargo/bin/cargo)
+
+fmi-sim:
+	@command -v fmi-sim >/dev/null 2>&1 || [ -x $(HOME)/.cargo/bin/fmi-sim ] || { \
+	  dpkg -s libclang-dev >/dev/null 2>&1 || { $(SUDO) apt-get update -q && \
+	    DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -q --no-install-recommends libclang-dev; }; \
+	  nice $(CARGO) install fmi-sim --version $(FMI_SIM_VERSION); }
+
+fmus/.built: $(STAMP) $(SOURCES) | tools
 	$(BIN)/slfm build
 	touch $@
 
@@ -44,8 +73,10 @@ sweep-robust: fmus
 
 sweeps: sweep-gamma sweep-robust
 
-test: fmus
-	$(BIN)/python -m pytest -q
+# one worker per core (pytest-xdist); a test file stays on one worker, so its
+# module fixtures (recorded runs, built FMUs) are made once
+test: fmus fmi-sim
+	$(BIN)/python -m pytest -q -n auto --dist loadfile
 
 lint: $(STAMP)
 	$(BIN)/ruff check components orchestrator tests benchmarks
@@ -55,10 +86,11 @@ bench: fmus
 	$(BIN)/python benchmarks/master_overhead.py
 	$(BIN)/python benchmarks/block_steps.py
 	$(BIN)/python benchmarks/plant_step.py
+	$(BIN)/python benchmarks/fmi3_speed.py
 
 bench-sweep: fmus
 	$(BIN)/python benchmarks/sweep_reuse.py
 	$(BIN)/python benchmarks/sweep_throughput.py
 
 clean:
-	rm -rf fmus/*.fmu fmus/native fmus/.built results build *.egg-info
+	rm -rf fmus/*.fmu fmus/native fmus/native3 fmus/.built results build *.egg-info

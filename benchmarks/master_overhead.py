@@ -27,7 +27,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from components.fmi.build import TEST_CATALOG, build_all
+from components.fmi.build import build_all
+from components.testing import CATALOG as TEST_CATALOG
 from orchestrator.api import run_scenario
 from orchestrator.interface import read_fmu
 from orchestrator.slave import Extracted, Slave
@@ -84,6 +85,7 @@ def direct_us(n: int, steps: int) -> float:
     blocks = [Gain(instance_name=f"d{i}", resources=None) for i in range(n)]
     for b in blocks:
         b.k = 1.0
+        b.enter_initialization_mode()  # the base enforces FMI's call sequence
         b.exit_initialization_mode()
     h = 1e-3
     t0 = time.perf_counter()

@@ -1,5 +1,5 @@
 """Clamped-free assumed modes of the Euler-Bernoulli link with a tip mass
-(DESIGN.md section 3).
+(docs/design.md section 3).
 
 Everything the plant, the controllers and the observer need from the beam
 comes from :func:`modal_model`: natural frequencies, tip mode values and the
@@ -11,11 +11,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq
 
+from .brent import brentq
 from .params import Physical
 
-_GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(96)
+GAUSS_ORDER = 96  # Gauss-Legendre nodes of the modal integrals (the native beam.c uses as many)
+_GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(GAUSS_ORDER)
 
 
 def _freq_eq_scaled(b: float, mu: float) -> float:

@@ -45,24 +45,26 @@ def _assignments(items, flag: str, ref: bool) -> dict:
     return out
 
 
-def _overrides(args) -> dict:
-    return {"fmu": _assignments(args.fmu, "--fmu", False),
-            "param": _assignments(args.param, "--param", True),
-            "start": _assignments(args.start, "--start", True),
-            "map": _assignments(args.map, "--map", False),
-            "scale": _assignments(args.scale, "--scale", True),
-            "seed": args.seed}
+def _overrides(args):
+    """The command line's overrides, typed (orchestrator.scenario.Overrides)."""
+    from orchestrator.scenario import Overrides
+
+    return Overrides(fmu=_assignments(args.fmu, "--fmu", False),
+                     param=_assignments(args.param, "--param", True),
+                     start=_assignments(args.start, "--start", True),
+                     map=_assignments(args.map, "--map", False),
+                     scale=_assignments(args.scale, "--scale", True),
+                     seed=args.seed)
 
 
-def _native(args, scenario, overrides: dict) -> dict:
+def _native(args, scenario, overrides):
     """With --native: every component whose FMU has a native twin uses it (--fmu still wins)."""
     if not getattr(args, "native", False):
         return overrides
     from orchestrator.api import _scenario
     from orchestrator.native import with_native
 
-    sc = _scenario(scenario, {k: v for k, v in overrides.items() if v})
-    return with_native(overrides, sc)
+    return with_native(overrides, _scenario(scenario, overrides))
 
 
 def _load(path: Path):
@@ -76,9 +78,10 @@ def _load(path: Path):
 
 def _cmd_run(args) -> int:
     from orchestrator.api import run_scenario
+    from orchestrator.files import check_output_dir
 
     scenario = Path(args.scenario)
-    out = Path(args.out) if args.out else Path("results") / scenario.stem
+    out = check_output_dir(Path(args.out) if args.out else Path("results") / scenario.stem, "--out")
     src = _load(scenario)
     result = run_scenario(src, _native(args, src, _overrides(args)), out_dir=out, quiet=args.quiet)
     files = ", ".join(str(f) for f in result.files.values())
@@ -107,11 +110,42 @@ def _cmd_check(args) -> int:
 
 
 def _cmd_export_ssp(args) -> int:
+    from orchestrator.files import check_output_file
     from orchestrator.ssp import export_ssp
 
+    check_output_file(Path(args.out), "export-ssp out")
     path = export_ssp(Path(args.scenario), Path(args.out), _native(args, Path(args.scenario), _overrides(args)))
     if not args.quiet:
         print(f"{args.scenario} -> {path}")
+    return 0
+
+
+def _cmd_export_fmu(args) -> int:
+    from orchestrator.api import load_scenario
+    from orchestrator.export_fmu import export_fmu, timing_changes
+    from orchestrator.interface import wire
+
+    src = Path(args.scenario)
+    sc = load_scenario(src, _native(args, src, _overrides(args)) or None)
+    members = [c.strip() for c in args.components.split(",") if c.strip()]
+    from components.fmi.build import BuildError
+
+    if not Path(args.out).stem.isidentifier():
+        raise CliError(f"-o {args.out}: the file name (without .fmu) becomes the model identifier; "
+                       "use letters, digits and _")
+    try:
+        fmu, scenario, plan = export_fmu(sc, members, Path(args.out), model_name=Path(args.out).stem,
+                                         container=args.container)
+    except BuildError as exc:  # no C compiler, or it failed: one line, not a traceback
+        raise CliError(f"export-fmu: {str(exc).splitlines()[0]}") from None
+    if not args.quiet:
+        print(f"{args.scenario}: {', '.join(members)} -> {fmu} ({len(plan.inputs)} inputs, {len(plan.outputs)} "
+              f"outputs, {len(plan.parameters)} parameters, {len(plan.inside)} connections inside); "
+              f"the rest with it: {scenario}")
+        lines = timing_changes(wire(sc), plan, args.container)
+        print("  timing: " + ("as in the scenario" if not lines else f"{len(lines)} connections change their delay"))
+        for line in lines:
+            print(f"  timing: {line}")
     return 0
 
 
@@ -123,16 +157,10 @@ def _cmd_study(args) -> int:
 
 
 def _cmd_sweep(args) -> int:
-    from orchestrator.sweep import SweepProgress, load_design, reproduce, reproduce_command, run_sweep
+    from orchestrator.sweep import SweepProgress, load_design, run_sweep
     from orchestrator.sweep.report import write_report
 
-    given = [f for f, v in (("--workers", args.workers), ("--scheduler", args.scheduler),
-                            ("--dask-local", args.dask_local)) if v is not None]
-    if len(given) > 1:
-        raise CliError(f"{' and '.join(given)}: give one executor (local --workers N, --scheduler, or --dask-local N)")
-    for flag, v in (("--workers", args.workers), ("--dask-local", args.dask_local)):
-        if v is not None and v < 1:
-            raise CliError(f"{flag} {v}: needs at least 1 worker")
+    _check_sweep_args(args)
     base = _overrides(args)
     design, sc = load_design(Path(args.sweep), grid=args.grid, vary=args.vary, samples=args.samples,
                              seed=args.sweep_seed, metrics=args.metrics, base_overrides=base)
@@ -144,23 +172,8 @@ def _cmd_sweep(args) -> int:
                                  seed=args.sweep_seed, metrics=args.metrics, base_overrides=base)
     stem = Path(args.sweep).stem
     out = Path(args.out) if args.out else Path("results") / "sweeps" / stem
-    if args.dry_run or args.reproduce is not None:
-        from orchestrator.sweep.design import describe
-
-        runs = design.runs()
-        if args.reproduce is not None:
-            if not 0 <= args.reproduce < len(runs):
-                raise CliError(f"--reproduce {args.reproduce}: the sweep has runs 0 .. {len(runs) - 1}")
-            print(reproduce_command(design, runs[args.reproduce]))
-            if args.run:
-                r = reproduce(design, args.reproduce, out_dir=out / "reproduced" / f"run_{args.reproduce:05d}")
-                print(f"run {args.reproduce}: {r.status}" + (f": {r.error}" if r.error else "")
-                      + f" -> {', '.join(str(f) for f in r.files.values())}")
-            return 0
-        print(describe(design))
-        for r in runs[: args.dry_run or None]:
-            print(f"  run {r.index}: seed {r.seed}, " + ", ".join(f"{k} = {v!r}" for k, v in r.values.items()))
-        return 0
+    if args.dry_run is not None or args.reproduce is not None:
+        return _list_sweep(args, design, out)
     executor = "dask" if (args.scheduler is not None or args.dask_local is not None) else "local"
     workers = args.dask_local if args.dask_local is not None else args.workers
     observers = [] if args.quiet else [SweepProgress()]
@@ -174,13 +187,65 @@ def _cmd_sweep(args) -> int:
         print(f"slfm: sweep interrupted; the table keeps every finished run ({out / 'table.csv'}); "
               "run the same command again to resume", file=sys.stderr)
         return 130
-    files = write_report(design, res, out)
+    try:
+        files = write_report(design, res, out)
+    except OSError as exc:
+        from orchestrator.files import OutputError
+
+        raise OutputError(f"cannot write the sweep's report in {out}: {exc.strerror}; "
+                          f"the table keeps every run ({res.table})") from None
     if not args.quiet:
         print(f"{args.sweep}: {res.n_runs} runs ({res.n_computed} computed, {res.n_from_table} already in the "
               f"table, {res.n_failed} not ok) on {res.executor}; "
               + (f"{res.runs_per_minute:.1f} runs/min; " if res.n_computed else "")
               + f"-> {', '.join(str(f) for f in [res.table, *files])}")
     return 1 if res.n_failed and args.strict else 0
+
+
+def _check_sweep_args(args) -> None:
+    """The executor flags and --dry-run, refused before anything is read."""
+    from orchestrator.files import check_output_dir
+    from orchestrator.limits import hint, limit
+
+    given = [f for f, v in (("--workers", args.workers), ("--scheduler", args.scheduler),
+                            ("--dask-local", args.dask_local)) if v is not None]
+    if len(given) > 1:
+        raise CliError(f"{' and '.join(given)}: give one executor (local --workers N, --scheduler, or --dask-local N)")
+    for flag, v in (("--workers", args.workers), ("--dask-local", args.dask_local)):
+        if v is not None and v < 1:
+            raise CliError(f"{flag} {v}: needs at least 1 worker")
+        if v is not None and v > limit("workers"):
+            raise CliError(f"{flag} {v}: too many workers; {hint('workers')}")
+    if args.dry_run not in (None, "all"):
+        n = args.dry_run.strip()
+        if not n.isdigit():
+            raise CliError(f"--dry-run {args.dry_run}: give the number of runs to list (>= 0), or none for all")
+        args.dry_run = int(n)
+    if args.out:
+        check_output_dir(Path(args.out), "--out")
+
+
+def _list_sweep(args, design, out: Path) -> int:
+    """--reproduce (the slfm run line of one run, with --run also its result) or --dry-run."""
+    from itertools import islice
+
+    from orchestrator.cli_text import run_line
+    from orchestrator.sweep import reproduce
+    from orchestrator.sweep.design import describe
+
+    if args.reproduce is not None:
+        if not 0 <= args.reproduce < design.n_runs:
+            raise CliError(f"--reproduce {args.reproduce}: the sweep has runs 0 .. {design.n_runs - 1}")
+        print(run_line(design.scenario, design.base_overrides, design.run(args.reproduce).overrides))
+        if args.run:
+            r = reproduce(design, args.reproduce, out_dir=out / "reproduced" / f"run_{args.reproduce:05d}")
+            print(f"run {args.reproduce}: {r.status}" + (f": {r.error}" if r.error else "")
+                  + f" -> {', '.join(str(f) for f in r.files.values())}")
+        return 0
+    print(describe(design))
+    for r in islice(design.iter_runs(), None if args.dry_run == "all" else args.dry_run):
+        print(f"  run {r.index}: seed {r.seed}, " + ", ".join(f"{k} = {v!r}" for k, v in r.values.items()))
+    return 0
 
 
 def _cmd_conform(args) -> int:
@@ -202,9 +267,10 @@ def _cmd_conform(args) -> int:
 
 
 def _cmd_info(args) -> int:
-    from orchestrator.interface import describe, read_fmu
+    from orchestrator.cli_text import info_table
+    from orchestrator.interface import read_fmu
 
-    print(describe(read_fmu(Path(args.fmu))))
+    print(info_table(read_fmu(Path(args.fmu))))
     return 0
 
 
@@ -266,8 +332,8 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--retry-failed", action="store_true", help="on resume, run again the rows that are not ok")
     sw.add_argument("--fresh", action="store_true", help="discard the table in --out and start again")
     sw.add_argument("--strict", action="store_true", help="exit 1 if any run is not ok")
-    sw.add_argument("--dry-run", type=int, nargs="?", const=0, metavar="N",
-                    help="list the runs (the first N) without running them")
+    sw.add_argument("--dry-run", nargs="?", const="all", metavar="N",
+                    help="list the runs (all, or the first N) without running them")
     sw.add_argument("--reproduce", type=int, metavar="I", help="print the slfm run command that repeats run I")
     sw.add_argument("--run", action="store_true", help="with --reproduce: also run it, into <out>/reproduced/")
     sw.add_argument("--fmu", action="append", metavar="COMP=PATH", help="replace a component's FMU in every run")
@@ -288,6 +354,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="set a parameter the FMU declares, or state one it does not (used by the oracles)")
     c.add_argument("--out", help="report directory (default: results/conform/<fmu stem>-<kind>/)")
     c.set_defaults(func=_cmd_conform)
+    ef = sub.add_parser("export-fmu", help="write some components of a scenario as one FMI 2.0 co-simulation FMU")
+    ef.add_argument("scenario", help="scenario TOML file")
+    ef.add_argument("--components", required=True, metavar="A,B,...", help="the components to put in the FMU")
+    ef.add_argument("-o", "--out", required=True, help="the .fmu to write (and beside it the scenario of the rest)")
+    ef.add_argument("--container", choices=("slfm", "fmpy"), default="slfm",
+                    help="slfm: ours, the members stepped in the scenario's order (default); fmpy: fmpy's "
+                         "container FMU, every inside connection one step late")
+    ef.add_argument("--fmu", action="append", metavar="COMP=PATH", help="replace a component's FMU")
+    ef.add_argument("--native", action="store_true", help="use the native (C) twin of every component whose FMU has one")
+    ef.add_argument("--param", action="append", metavar="COMP.VAR=VALUE", help="set a parameter")
+    ef.add_argument("--quiet", action="store_true", help="no summary line")
+    ef.set_defaults(func=_cmd_export_fmu, map=None, start=None, scale=None, seed=None)
     i = sub.add_parser("info", help="list an FMU's variables: causality, type, unit, start, description")
     i.add_argument("fmu")
     i.set_defaults(func=_cmd_info)
@@ -295,17 +373,25 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from orchestrator.scenario import ScenarioError
+    from orchestrator.files import OutputError
+    from orchestrator.scenario import ScenarioError, one_line
 
     args = build_parser().parse_args(argv)
     try:
         rc = args.func(args)
     except (CliError, ScenarioError) as exc:
-        print(f"slfm: error: {exc}", file=sys.stderr)
+        print(f"slfm: error: {one_line(str(exc))}", file=sys.stderr)
         rc = 2
+    except OutputError as exc:
+        print(f"slfm: error: {one_line(str(exc))}", file=sys.stderr)
+        rc = 1
     except KeyboardInterrupt:
         print("slfm: interrupted", file=sys.stderr)
         rc = 130
+    finally:
+        ssp = sys.modules.get("orchestrator.ssp")
+        if ssp is not None:
+            ssp.remove_unpacked()   # an archive the command read: gone however it ended
     if argv is None and args.command in ("run", "sweep") and not os.environ.get("SLFM_FULL_EXIT"):
         _exit_now(rc)
     return rc

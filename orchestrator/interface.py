@@ -14,7 +14,16 @@ from fnmatch import fnmatchcase
 from pathlib import Path
 from typing import Any
 
-from .scenario import Connection, Scenario, ScenarioError, Source, Value, suggest
+from .scenario import (
+    Connection,
+    Scenario,
+    ScenarioError,
+    Source,
+    Value,
+    integer_problem,
+    suggest,
+    variable_name_problem,
+)
 from .units import SCENARIO_UNITS
 
 _NOVALUE = object()
@@ -59,6 +68,7 @@ class FmuInfo:
     description: str
     vars: dict[str, VarInfo]
     md: Any = None
+    fmi_version: str = "2.0"
 
     def outputs(self) -> list[str]:
         return [v.name for v in self.vars.values() if v.causality == "output"]
@@ -74,15 +84,18 @@ def read_fmu(path: Path, scenario_file=None, key: str | None = None) -> FmuInfo:
     rebuilt FMU is read again); callers never modify an FmuInfo."""
     where = scenario_file if scenario_file is not None else path
     path = Path(path)
+    if path.is_dir():
+        raise ScenarioError(where, key, str(path), "the FMU is a directory, not a file")
     if not path.is_file():
         raise ScenarioError(where, key, str(path), "FMU file not found")
-    st = path.stat()
-    cache_key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+    from .files import file_version
+
+    cache_key = file_version(path)
     if cache_key not in _READ:
         _READ[cache_key] = _read_fmu(path, where, key)
     info = _READ[cache_key]
     return info if info.path == path else FmuInfo(path, info.guid, info.model_name, info.model_identifier,
-                                                  info.description, info.vars, info.md)
+                                                  info.description, info.vars, info.md, info.fmi_version)
 
 
 def _read_fmu(path: Path, where, key) -> FmuInfo:
@@ -91,25 +104,35 @@ def _read_fmu(path: Path, where, key) -> FmuInfo:
         md = read_model_description(str(path), validate=False)
     except (zipfile.BadZipFile, KeyError, OSError, Exception) as exc:  # noqa: BLE001 - any unreadable FMU is bad input
         raise ScenarioError(where, key, str(path), f"not a readable FMU: {exc}") from None
-    if md.fmiVersion != "2.0" or md.coSimulation is None:
-        raise ScenarioError(where, key, str(path), f"not an FMI 2.0 co-simulation FMU (fmiVersion {md.fmiVersion})")
-    _check_binary(path, md.coSimulation.modelIdentifier, where, key)
+    if md.fmiVersion not in ("2.0", "3.0") or md.coSimulation is None:
+        raise ScenarioError(where, key, str(path),
+                            f"not an FMI 2.0 or 3.0 co-simulation FMU (fmiVersion {md.fmiVersion})")
+    _check_binary(path, md.coSimulation.modelIdentifier, where, key, md.fmiVersion)
     vars_ = {}
     for v in md.modelVariables:
+        if v.causality == "independent":
+            continue  # FMI 3.0's time: the master's own clock, never wired
         unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None)
-        typ = "Integer" if v.type == "Enumeration" else v.type
+        typ = "Integer" if v.type == "Enumeration" else FMI3_TYPES.get(v.type, v.type)
         vars_[v.name] = VarInfo(v.name, v.valueReference, typ, v.causality, v.variability, unit or None,
                                 v.start, v.description or "")
-    return FmuInfo(path, md.guid, md.modelName, md.coSimulation.modelIdentifier, md.description or "", vars_, md)
+    return FmuInfo(path, md.guid, md.modelName, md.coSimulation.modelIdentifier, md.description or "", vars_, md,
+                   md.fmiVersion)
 
 
-def _check_binary(path: Path, model_identifier: str, where, key) -> None:
+# FMI 3.0 types the master moves, under their FMI 2.0 names; any other type
+# keeps its FMI 3.0 name, which no check accepts (an FMI 3.0 Float32 cannot be wired)
+FMI3_TYPES = {"Float64": "Real", "Int32": "Integer"}
+
+
+def _check_binary(path: Path, model_identifier: str, where, key, fmi_version: str = "2.0") -> None:
     """The FMU must carry a binary this master can load (a vendor FMU may be Windows-only)."""
-    from fmpy import platform, sharedLibraryExtension
+    from fmpy import platform, platform_tuple, sharedLibraryExtension
 
     with zipfile.ZipFile(path) as zf:
         names = zf.namelist()
-    want = f"binaries/{platform}/{model_identifier}{sharedLibraryExtension}"
+    plat = platform_tuple if fmi_version.startswith("3.") else platform  # FMI 3.0: x86_64-linux, not linux64
+    want = f"binaries/{plat}/{model_identifier}{sharedLibraryExtension}"
     if want not in names:
         have = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2})
         raise ScenarioError(where, key, str(path), f"has no {want} (binaries for: {', '.join(have) or 'none'})")
@@ -124,6 +147,16 @@ class Driver:
     src: tuple[str, str] | None = None   # (component, output)
     source: Source | None = None
     key: str = ""
+
+    @property
+    def constant(self) -> bool:
+        """Driven by a constant source: set in initialisation, never moved."""
+        return self.source is not None and self.source.constant
+
+    @property
+    def varying(self) -> bool:
+        """Driven by a time-varying source."""
+        return self.source is not None and not self.source.constant
 
 
 @dataclass
@@ -197,7 +230,8 @@ def apply_map(sc: Scenario, comp: str, info: FmuInfo) -> FmuInfo:
             vars_[m.name] = m
         elif name not in mapped:
             vars_[name] = v
-    return FmuInfo(info.path, info.guid, info.model_name, info.model_identifier, info.description, vars_, info.md)
+    return FmuInfo(info.path, info.guid, info.model_name, info.model_identifier, info.description, vars_, info.md,
+                   info.fmi_version)
 
 
 def _names_used(sc: Scenario, comp: str) -> list[str]:
@@ -214,23 +248,48 @@ def _names_used(sc: Scenario, comp: str) -> list[str]:
 
 
 def wire(sc: Scenario, infos: dict[str, FmuInfo] | None = None) -> Wiring:
+    """Check the scenario against its FMUs and resolve it (see the module's text);
+    the checks run in the file's order: values, connections, sources, the record."""
     infos = infos or load_infos(sc)
     infos = {name: apply_map(sc, name, infos[name]) for name in sc.components}
     comps = {name: CompWiring(name, infos[name]) for name in sc.components}
     chk = _Checker(sc, infos)
+    _wire_values(sc, chk, comps)
+    needed: dict[str, dict[str, VarInfo]] = {n: {} for n in comps}
+    _wire_connections(sc, chk, comps, needed)
+    _wire_sources(sc, chk, comps)
+    record = _wire_record(sc, chk, comps, needed)
+    for name, cw in comps.items():
+        cw.outputs = list(needed[name].values())
+    order = gauss_seidel_order(sc, comps)
+    pos = {c: i for i, c in enumerate(order)}
+    delayed = []
+    for conn in sc.connections:
+        for d in conn.dst:
+            if pos[conn.src[0]] >= pos[d[0]]:
+                delayed.append((".".join(conn.src), ".".join(d)))
+    wiring = Wiring(sc, comps, record, order, delayed)
+    check_sizes(wiring)
+    return wiring
+
+
+def _wire_values(sc: Scenario, chk: _Checker, comps: dict[str, CompWiring]) -> None:
+    """Parameters (and the experiment's seed, where an FMU has one) and start values."""
     for name, c in sc.components.items():
         cw = comps[name]
         for var, val in c.parameters.items():
             v = chk.var(name, var, val.key, val.raw, ("parameter",), "a parameter")
             cw.parameters.append((v, chk.typed(v, val, name), val.key))
-        if sc.experiment.seed is not None and "seed" in infos[name].vars and "seed" not in c.parameters:
-            v = infos[name].vars["seed"]
+        if sc.experiment.seed is not None and "seed" in chk.infos[name].vars and "seed" not in c.parameters:
+            v = chk.infos[name].vars["seed"]
             if v.causality == "parameter" and v.type == "Integer":
                 cw.parameters.append((v, int(sc.experiment.seed), "experiment.seed"))
         for var, val in c.start.items():
             v = chk.var(name, var, val.key, val.raw, ("input",), "an input")
             cw.start.append((v, chk.typed(v, val, name), val.key))
-    needed: dict[str, dict[str, VarInfo]] = {n: {} for n in comps}
+
+
+def _wire_connections(sc: Scenario, chk: _Checker, comps: dict[str, CompWiring], needed: dict) -> None:
     for conn in sc.connections:
         src = chk.var(conn.src[0], conn.src[1], f"{conn.key}.from", ".".join(conn.src), ("output",), "an output")
         needed[conn.src[0]][src.name] = src
@@ -238,18 +297,28 @@ def wire(sc: Scenario, infos: dict[str, FmuInfo] | None = None) -> Wiring:
             dst = chk.var(d[0], d[1], f"{conn.key}.to", ".".join(d), ("input",), "an input")
             chk.compatible(conn, src, dst, d)
             comps[d[0]].inputs.append(Driver(dst, src=conn.src, key=conn.key))
+
+
+def _wire_sources(sc: Scenario, chk: _Checker, comps: dict[str, CompWiring]) -> None:
     for s in sc.sources:
         v = chk.var(s.target[0], s.target[1], s.key, ".".join(s.target), ("input",), "an input")
-        if v.type != "Real" and s.type != "constant":
+        if v.type != "Real" and not s.constant:
             raise ScenarioError(sc.path, s.key, s.type, f"{'.'.join(s.target)} is {v.type}: only a constant source can drive it")
         if v.type in ("Integer", "Boolean") and float(s.value) != int(s.value):
             raise ScenarioError(sc.path, s.key, s.value, f"{'.'.join(s.target)} is {v.type}: needs a whole number")
+        if v.type == "Integer" and integer_problem(int(s.value)):
+            raise ScenarioError(sc.path, s.key, s.value, f"{'.'.join(s.target)}: {integer_problem(int(s.value))}")
         if v.type == "String":
             raise ScenarioError(sc.path, s.key, s.type, f"{'.'.join(s.target)} is a String input: not supported")
         if s.unit is not None and v.unit is not None and s.unit != v.unit:
             raise ScenarioError(sc.path, s.key, s.unit,
                                 f"unit mismatch: the source's values are in {s.unit!r} but {'.'.join(s.target)} is in {v.unit!r}")
         comps[s.target[0]].inputs.append(Driver(v, source=s, key=s.key))
+
+
+def _wire_record(sc: Scenario, chk: _Checker, comps: dict[str, CompWiring], needed: dict) -> list:
+    """The record columns, (component, variable) in order; the outputs they need are added to ``needed``."""
+    infos = chk.infos
     record = []
     seen = set()
     for i, (comp, var) in enumerate(sc.record.patterns):
@@ -271,6 +340,10 @@ def wire(sc: Scenario, infos: dict[str, FmuInfo] | None = None) -> Wiring:
                 f" (components: {', '.join(comps)})" if _is_glob(comp) else
                 f" of {comp}{suggest(var, infos[comp].outputs())}"))
         for c, v in found:
+            problem = variable_name_problem(v.name)
+            if problem:
+                raise ScenarioError(sc.path, key, f"{c}.{v.name}", f"{infos[c].path.name}: {problem}; "
+                                    "rename it with [components.<name>.map]")
             if v.type == "String":
                 raise ScenarioError(sc.path, key, f"{c}.{v.name}", "String variables cannot be recorded")
             if (c, v.name) not in seen:
@@ -278,16 +351,38 @@ def wire(sc: Scenario, infos: dict[str, FmuInfo] | None = None) -> Wiring:
                 record.append((c, v))
                 if v.causality == "output":
                     needed[c][v.name] = v
-    for name, cw in comps.items():
-        cw.outputs = list(needed[name].values())
-    order = gauss_seidel_order(sc, comps)
-    pos = {c: i for i, c in enumerate(order)}
-    delayed = []
-    for conn in sc.connections:
-        for d in conn.dst:
-            if pos[conn.src[0]] >= pos[d[0]]:
-                delayed.append((".".join(conn.src), ".".join(d)))
-    return Wiring(sc, comps, record, order, delayed)
+    return record
+
+
+def check_sizes(w: Wiring) -> None:
+    """The run's memory and the FMUs' substeps within their bounds (limits.py)."""
+    from .limits import hint, limit, run_memory_bytes
+
+    sc, exp = w.scenario, w.scenario.experiment
+    varying = sum(1 for cw in w.comps.values() for d in cw.inputs if d.varying)
+    need = run_memory_bytes(exp.n_steps, sc.record.decimation, len(w.record), varying)
+    if need > limit("memory_mb") * 2**20:
+        raise ScenarioError(sc.path, "record", f"{exp.n_steps} steps x {len(w.record)} recorded variables",
+                            f"needs about {need / 2**20:.0f} MiB; {hint('memory_mb')}; record fewer variables "
+                            "or raise record.decimation")
+    for name, cw in w.comps.items():
+        # a block that integrates in substeps of at most max_substep (plant, observer)
+        v = cw.info.vars.get("max_substep")
+        if v is None or v.causality != "parameter" or v.type != "Real":
+            continue
+        given = [(val, key) for pv, val, key in cw.parameters if pv.name == "max_substep"]
+        val, key = given[-1] if given else (v.start, f"components.{name}.fmu")
+        try:
+            val = float(val)
+        except (TypeError, ValueError):
+            continue
+        if not val > 0:
+            continue   # the FMU itself refuses it, naming the parameter
+        n_sub = exp.step / val
+        if n_sub > limit("substeps"):
+            file = key.split(" ", 1)[0] if key.startswith("--") else sc.path
+            raise ScenarioError(file, key, val, f"{name}.max_substep gives {n_sub:.3g} substeps per step of "
+                                                f"{exp.step!r} s; {hint('substeps')}")
 
 
 def gauss_seidel_order(sc: Scenario, comps: dict[str, CompWiring]) -> list[str]:
@@ -347,6 +442,8 @@ class _Checker:
         if v.type == "Integer":
             if isinstance(x, bool) or not (isinstance(x, int) or (isinstance(x, float) and x.is_integer())):
                 raise bad("is Integer; expected a whole number")
+            if integer_problem(int(x)):
+                raise bad(f"is Integer; {integer_problem(int(x))}")
             return int(x)
         if v.type == "Boolean":
             if not isinstance(x, bool):
@@ -384,20 +481,3 @@ def _is_glob(text: str) -> bool:
 
 def _article(causality: str) -> str:
     return ("an " if causality[0] in "aeiou" else "a ") + causality
-
-
-def describe(info: FmuInfo) -> str:
-    """The ``slfm info`` table."""
-    rows = [("name", "causality", "type", "unit", "start", "description")]
-    order = {"parameter": 0, "calculatedParameter": 1, "input": 2, "output": 3, "local": 4, "independent": 5}
-    for v in sorted(info.vars.values(), key=lambda v: (order.get(v.causality, 9), v.vr)):
-        rows.append((v.name, v.causality, v.type, v.unit or "", "" if v.start is None else str(v.start), v.description))
-    widths = [max(len(r[i]) for r in rows) for i in range(5)]
-    lines = [f"{info.path}: {info.model_name} (FMI 2.0 co-simulation, GUID {info.guid})"]
-    if info.description:
-        lines.append(info.description)
-    for i, r in enumerate(rows):
-        lines.append("  ".join(c.ljust(w) for c, w in zip(r[:5], widths)) + "  " + r[5])
-        if i == 0:
-            lines.append("  ".join("-" * w for w in widths) + "  " + "-" * 11)
-    return "\n".join(lines)

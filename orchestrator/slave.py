@@ -10,8 +10,13 @@ the returned status itself.
 from __future__ import annotations
 
 import atexit
+import compileall
 import ctypes
+import hashlib
+import os
 import shutil
+import tempfile
+import time
 from collections import deque
 from pathlib import Path
 from typing import ClassVar
@@ -25,44 +30,124 @@ from fmpy.fmi2 import (
     fmi2CallbackLoggerTYPE,
 )
 
+from .files import file_version
 from .interface import FmuInfo
 
 STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 
 
 class FmuCallError(RuntimeError):
-    def __init__(self, comp: str, call: str, status: int, detail: str = ""):
+    def __init__(self, comp: str, call: str, status: int, detail: str = "", api: str = "fmi2"):
         self.comp, self.call, self.status = comp, call, status
         label = STATUS[status] if 0 <= status < len(STATUS) else f"status {status}"
-        super().__init__(f"FMU {comp}: {call} returned fmi2{label.capitalize()}" + (f": {detail}" if detail else ""))
+        super().__init__(f"FMU {comp}: {call} returned {api}{label.capitalize()}" + (f": {detail}" if detail else ""))
+
+
+def cache_root() -> Path | None:
+    """Where unzipped FMUs are kept between processes: ``$SLFM_FMU_CACHE``, else
+    ``$XDG_CACHE_HOME/slfm/fmus`` (``~/.cache/slfm/fmus``); None (unzip per
+    process) when the variable is empty, or the directory is not ours alone:
+    what is in it is loaded and run."""
+    env = os.environ.get("SLFM_FMU_CACHE")
+    if env is not None:
+        if not env:
+            return None
+        root = Path(env)
+    else:
+        base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+        root = Path(base) / "slfm" / "fmus"
+    try:
+        root.mkdir(parents=True, exist_ok=True, mode=0o700)
+        st = root.stat()
+    except OSError:
+        return None
+    if st.st_uid != os.getuid() or st.st_mode & 0o022:
+        return None  # another user could put code there
+    return root
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+_CACHE_DAYS = 14  # an entry unused this long is removed (a rebuilt FMU is a new entry)
 
 
 class Extracted:
-    """FMUs unzipped once per process, shared by every instance and every run.
+    """FMUs unzipped once, shared by every instance and every run.
 
-    Extracting per run would load a fresh copy of the FMU's libraries each
-    time (our loader pins itself, so copies accumulate over a parameter
-    study), and pythonfmu's embedded package would stay in ``sys.modules``
-    with its ``__path__`` in a deleted directory, so a lazy import inside a
-    block would fail from the second run on.  The directories go at exit."""
+    An FMU is unzipped into the cache (:func:`cache_root`) under the SHA-256
+    of its file, once for all processes: a later process skips the unzip, and
+    Python finds the compiled bytecode of the FMU's embedded package that the
+    unzip compiled there.  A rebuilt FMU has another hash, so a new entry.
+    Without a usable cache each process unzips into a temporary directory,
+    removed at exit.  Extracting per run would load a fresh copy of the FMU's
+    libraries each time (our loader pins itself, so copies accumulate over a
+    parameter study), and pythonfmu's embedded package would stay in
+    ``sys.modules`` with its ``__path__`` in a deleted directory, so a lazy
+    import inside a block would fail from the second run on."""
 
-    _dirs: ClassVar[dict[tuple[Path, int, int], str]] = {}
+    _dirs: ClassVar[dict[tuple[str, int, int], str]] = {}
+    _temporary: ClassVar[list[str]] = []
+    _pruned: ClassVar[bool] = False
 
     def get(self, path: Path) -> str:
-        path = Path(path).resolve()
-        st = path.stat()
-        key = (path, st.st_mtime_ns, st.st_size)  # a rebuilt FMU is a new FMU
+        key = file_version(path)  # a rebuilt FMU is a new FMU
         if key not in Extracted._dirs:
-            Extracted._dirs[key] = extract(str(path))
+            Extracted._dirs[key] = self._unzip(Path(key[0]))
         return Extracted._dirs[key]
+
+    @staticmethod
+    def _unzip(path: Path) -> str:
+        root = cache_root()
+        if root is None:
+            d = extract(str(path))
+            Extracted._temporary.append(d)
+            return d
+        Extracted._prune(root)
+        final = root / _sha256(path)
+        if not final.is_dir():
+            # unzipped beside the entry and renamed: another process sees all or nothing
+            tmp = tempfile.mkdtemp(prefix=".unzip-", dir=root)
+            try:
+                extract(str(path), tmp)
+                # bytecode now, whatever PYTHONDONTWRITEBYTECODE says: later processes load it
+                compileall.compile_dir(os.path.join(tmp, "resources"), quiet=2)
+                os.rename(tmp, final)
+            except OSError:
+                shutil.rmtree(tmp, ignore_errors=True)
+                if not final.is_dir():  # not a concurrent process that renamed first
+                    raise
+        else:
+            os.utime(final)  # in use: kept by the pruning
+        return str(final)
+
+    @staticmethod
+    def _prune(root: Path) -> None:
+        if Extracted._pruned:
+            return
+        Extracted._pruned = True
+        old = time.time() - _CACHE_DAYS * 86400
+        for d in root.iterdir():
+            try:
+                if d.is_dir() and d.stat().st_mtime < old:
+                    shutil.rmtree(d, ignore_errors=True)
+            except OSError:
+                continue
 
     def cleanup(self) -> None:
         """Kept for the callers' symmetry: the directories outlive a run (see above)."""
 
     @staticmethod
     def remove_all() -> None:
-        for d in Extracted._dirs.values():
+        """Remove this process's temporary directories (the cache stays)."""
+        for d in Extracted._temporary:
             shutil.rmtree(d, ignore_errors=True)
+        Extracted._temporary.clear()
         Extracted._dirs.clear()
 
 
@@ -90,22 +175,62 @@ def _route(env, instance, status, category, message):
 _LOGGER = fmi2CallbackLoggerTYPE(_route)
 
 
+def _unconverted(fn):
+    """``fn`` (an fmi2Status function) callable with ctypes objects only, unchecked."""
+    return ctypes.CFUNCTYPE(ctypes.c_int)(ctypes.cast(fn, ctypes.c_void_p).value)
+
+
 class Slave:
-    """A co-simulation instance named after its component."""
+    """A co-simulation instance named after its component (FMI 2.0; FMI 3.0: slave3.Slave3)."""
+
+    api = "fmi2"  # the prefix of the FMI functions this instance calls
+    FMU = FMU2Slave
+
+    @staticmethod
+    def fmi_name(call: str) -> str:
+        """``call`` without prefix (``SetReal``) as this FMI version names it."""
+        return "fmi2" + call
+
+    def kernel_call(self, kind: str, i: int, *args: str) -> tuple[str, dict]:
+        """The per-step kernel's text for one call (``kind`` "step": args f, c;
+        otherwise an array call: f, c, vr, n, buf) and the names it binds.
+        The step's time and size are the kernel's shared C doubles ``Tc`` and
+        ``Hc`` (algorithm.py), ``ONE`` a C int 1."""
+        if kind == "step":
+            f, c = args
+            return f"{f}({c}, Tc, Hc, ONE)", {}
+        f, c, vr, n, buf = args
+        return f"{f}({c}, {vr}, {n}, {buf})", {}
+
+    def _lifecycle(self, call: str):
+        """Terminate, Reset, FreeInstance: one name in both FMI versions but for the prefix."""
+        return getattr(self.fmu.dll, self.api + call)
+
+    def kernel_function(self, call: str):
+        """The ctypes function the kernel calls for ``call`` ("SetReal", "GetReal",
+        "DoStep"): without ctypes' argument conversion (counts bound as c_size_t)."""
+        return {"SetReal": self.setRealRaw, "GetReal": self.getRealRaw, "DoStep": self.doStepRaw}[call]
 
     def __init__(self, name: str, info: FmuInfo, unzip_dir: str):
         self.name, self.info = name, info
         self.log: deque[str] = deque(maxlen=50)
         self.state = "loaded"
-        self.fmu = FMU2Slave(guid=info.guid, unzipDirectory=unzip_dir, modelIdentifier=info.model_identifier,
-                             instanceName=name)
-        dll = self.fmu.dll
+        self.fmu = self.FMU(guid=info.guid, unzipDirectory=unzip_dir, modelIdentifier=info.model_identifier,
+                            instanceName=name)
+        self.c = None
+        self._bind(self.fmu.dll)
+
+    def _bind(self, dll) -> None:
         # the argtypes-bound ctypes functions fmpy prepared; status returned, never raised
         self.setReal, self.getReal = dll.fmi2SetReal, dll.fmi2GetReal
         self.setInteger, self.getInteger = dll.fmi2SetInteger, dll.fmi2GetInteger
         self.setBoolean, self.getBoolean = dll.fmi2SetBoolean, dll.fmi2GetBoolean
         self.doStep = dll.fmi2DoStep
-        self.c = None
+        # the same entry points without ctypes' per-argument conversion (about
+        # 0.9 us of a 1.5 us call): for the stepping kernel, which passes only
+        # ctypes objects of the C types (the instance, two arrays, a c_size_t)
+        self.setRealRaw, self.getRealRaw = _unconverted(self.setReal), _unconverted(self.getReal)
+        self.doStepRaw = _unconverted(self.doStep)  # (instance, c_double, c_double, c_int)
 
     def instantiate(self) -> None:
         from fmpy import calloc, free
@@ -188,22 +313,87 @@ class Slave:
         self.call("fmi2GetString", self.fmu.dll.fmi2GetString, vr, n, buf)
         return [b.decode() if b else "" for b in buf]
 
+    def set_grouped(self, items) -> None:
+        """(type, vr, value) items, one FMI call per type."""
+        by_type: dict[str, tuple[list, list]] = {}
+        for typ, vr, val in items:
+            vrs, vals = by_type.setdefault(typ, ([], []))
+            vrs.append(vr)
+            vals.append(int(val) if typ == "Integer" else (bool(val) if typ == "Boolean" else val))
+        for typ, (vrs, vals) in by_type.items():
+            self.set_values(typ, vrs, vals)
+
+    def read_into(self, typ: str, vr, n: int, buf) -> None:
+        """Real, Integer or Boolean values into the master's prepared buffer."""
+        fn = {"Real": self.getReal, "Integer": self.getInteger, "Boolean": self.getBoolean}[typ]
+        self.call(f"fmi2Get{typ}", fn, vr, n, buf)
+
+    def reported_parameters(self) -> dict:
+        """Every parameter's value as the FMU reports it (None where it will not say)."""
+        from .interface import to_contract
+
+        params = [v for v in self.info.vars.values() if v.causality == "parameter"]
+        vals = {}
+        for typ in ("Real", "Integer", "Boolean", "String"):
+            vs = [v for v in params if v.type == typ]
+            try:
+                got = self.get_values(typ, [v.vr for v in vs])
+            except FmuCallError:
+                got = [None] * len(vs)
+            vals.update({v.name: to_contract(v, g) for v, g in zip(vs, got)})
+        return vals
+
+    def kernel_lines(self, p, env: dict) -> tuple[list[str], list[str], dict[str, str]]:
+        """One step's FMI calls for the bus port ``p`` as kernel source, each
+        status checked: (the input calls, the step, {type: its output call});
+        the ctypes functions and arrays they use are bound in ``env``."""
+        i = p.index
+        env[f"c{i}"] = self.c
+
+        def checked(what: str, text: str, bound: dict) -> str:
+            env.update(bound)
+            return f"if (st := {text}) > 1: raise Fail({i}, {self.fmi_name(what)!r}, k, r, st)"
+
+        def array_call(what: str, fn, vr, n: int, buf, name: str) -> str:
+            # the count bound as a c_size_t: kernel_function's entry points convert no argument
+            env.update({f"{name}{i}": fn, f"{name}vr{i}": vr, f"{name}b{i}": buf, f"{name}n{i}": ctypes.c_size_t(n)})
+            return checked(what, *self.kernel_call("array", i, f"{name}{i}", f"c{i}", f"{name}vr{i}", f"{name}n{i}",
+                                                   f"{name}b{i}"))
+
+        sets, gets = [], {}
+        if p.in_n:
+            sets.append(array_call("SetReal", self.kernel_function("SetReal"), p.in_vr, p.in_n, p.in_view, "sr"))
+        for typ, spec, fn in (("Integer", p.int_in, self.setInteger), ("Boolean", p.bool_in, self.setBoolean)):
+            if spec:
+                # the 2.0-shaped call in either FMI version (Booleans are converted, Integers rare)
+                env.update({f"s{typ}{i}": fn, f"s{typ}vr{i}": spec[0], f"s{typ}b{i}": spec[1]})
+                sets.append(checked(f"Set{typ}", f"s{typ}{i}(c{i}, s{typ}vr{i}, {len(spec[2])}, s{typ}b{i})", {}))
+        env[f"ds{i}"] = self.kernel_function("DoStep")
+        step = [checked("DoStep", *self.kernel_call("step", i, f"ds{i}", f"c{i}"))]
+        if p.out_n:
+            gets["Real"] = array_call("GetReal", self.kernel_function("GetReal"), p.out_vr, p.out_n, p.out_view, "gr")
+        for typ, spec, fn in (("Integer", p.int_out, self.getInteger), ("Boolean", p.bool_out, self.getBoolean)):
+            if spec:
+                env.update({f"g{typ}{i}": fn, f"g{typ}vr{i}": spec[0], f"g{typ}b{i}": spec[1]})
+                gets[typ] = checked(f"Get{typ}", f"g{typ}{i}(c{i}, g{typ}vr{i}, {len(spec[2])}, g{typ}b{i})", {})
+        return sets, step, gets
+
     def recycle(self, how: str = "reset") -> bool:
         """Make the instance ready for another run, keeping its library loaded:
         fmi2Terminate (if initialised), then fmi2Reset (``how="reset"``) or
         fmi2FreeInstance + fmi2Instantiate (``"reinstantiate"``).  False when
         the FMU refuses (the caller then closes it)."""
-        dll = self.fmu.dll
+        fn = self._lifecycle
         try:
             if self.state in ("init", "running", "failed"):
-                if dll.fmi2Terminate(self.c) > 1:
+                if fn("Terminate")(self.c) > 1:
                     return False
             if how == "reset":
                 # also from "instantiated": a run refused while setting parameters leaves them set
-                if dll.fmi2Reset(self.c) > 1:
+                if fn("Reset")(self.c) > 1:
                     return False
             else:
-                dll.fmi2FreeInstance(self.c)
+                fn("FreeInstance")(self.c)
                 self.state = "loaded"
                 self.instantiate()
         except Exception:  # noqa: BLE001 - whatever went wrong, this instance is not reused
@@ -212,16 +402,22 @@ class Slave:
         self.log.clear()
         return True
 
+    def reclaim(self, info: FmuInfo) -> None:
+        """Taken again for another run (a reused instance): its interface as that run
+        sees it, and the FMU's messages routed to it again."""
+        self.info = info
+        _LIVE[self.name] = self
+
     def close(self) -> None:
         """Terminate (if initialised) and free; never raises, safe to call twice."""
         if self.state in ("init", "running", "failed"):
             try:
-                self.fmu.dll.fmi2Terminate(self.c)
+                self._lifecycle("Terminate")(self.c)
             except Exception:  # noqa: BLE001 - an FMU in error state may refuse; free it anyway
                 pass
         if self.state != "loaded" and self.state != "freed":
             try:
-                self.fmu.dll.fmi2FreeInstance(self.c)
+                self._lifecycle("FreeInstance")(self.c)
             except Exception:  # noqa: BLE001
                 pass
         if self.state != "freed":
@@ -232,61 +428,3 @@ class Slave:
         self.state = "freed"
         if _LIVE.get(self.name) is self:
             del _LIVE[self.name]
-
-
-class FreshSlaves:
-    """One new instance per component and run, freed after it (``run_scenario``'s default)."""
-
-    def acquire(self, name: str, info: FmuInfo, unzip_dir: str) -> Slave:
-        s = Slave(name, info, unzip_dir)
-        try:
-            s.instantiate()
-        except BaseException:
-            s.close()
-            raise
-        return s
-
-    def release(self, s: Slave) -> None:
-        s.close()
-
-
-class ReusedSlaves(FreshSlaves):
-    """Instances kept loaded between the runs of one process (a sweep worker).
-
-    A run takes the idle instance of its component and FMU (same name, file and
-    GUID), and gives it back recycled (see :meth:`Slave.recycle`); one that an
-    FMU will not recycle is freed and replaced by a fresh one next time.  One
-    run at a time per pool: a pool is not shared between threads."""
-
-    def __init__(self, how: str = "reset"):
-        if how not in ("reset", "reinstantiate"):
-            raise ValueError(f"ReusedSlaves(how={how!r}): expected 'reset' or 'reinstantiate'")
-        self.how = how
-        self._idle: dict[tuple, Slave] = {}
-        self.created = self.reused = 0
-
-    @staticmethod
-    def _key(name: str, info: FmuInfo, unzip_dir: str) -> tuple:
-        return name, str(info.path), info.guid, unzip_dir
-
-    def acquire(self, name: str, info: FmuInfo, unzip_dir: str) -> Slave:
-        s = self._idle.pop(self._key(name, info, unzip_dir), None)
-        if s is None:
-            self.created += 1
-            return super().acquire(name, info, unzip_dir)
-        self.reused += 1
-        s.info = info
-        _LIVE[name] = s
-        return s
-
-    def release(self, s: Slave) -> None:
-        key = self._key(s.name, s.info, s.fmu.unzipDirectory)
-        if key in self._idle or not s.recycle(self.how):
-            s.close()
-        else:
-            self._idle[key] = s
-
-    def close(self) -> None:
-        for s in self._idle.values():
-            s.close()
-        self._idle.clear()

@@ -25,8 +25,9 @@ def build_vendor_fmus(dest: Path) -> dict[str, Path]:
     import sys
 
     models = ["Gain", "Integrator", "VendorGain"]
-    code = ("import sys; from pathlib import Path; from components.fmi.build import TEST_CATALOG, build_all; "
-            "build_all(Path(sys.argv[1]), sys.argv[2:], catalog=dict(TEST_CATALOG, VendorGain='testing.blocks'))")
+    code = ("import sys; from pathlib import Path; from components.fmi.build import build_all; "
+            "from components.testing import CATALOG; "
+            "build_all(Path(sys.argv[1]), sys.argv[2:], catalog=dict(CATALOG, VendorGain='testing.blocks'))")
     subprocess.run([sys.executable, "-c", code, str(dest), *models], cwd=ROOT, check=True)
     return {m: dest / f"{m}.fmu" for m in models}
 
@@ -133,15 +134,21 @@ def test_kernel_has_one_multiply_add_per_mapped_value(tmp_path, fmus):
     from orchestrator.connections import Bus
     from orchestrator.interface import wire
 
-    w = wire(__import__("orchestrator.scenario", fromlist=["load_scenario"]).load_scenario(
+    w = wire(__import__("orchestrator.scenario_file", fromlist=["load_scenario"]).load_scenario(
         write_scenario(tmp_path, fmus, LINEAR)))
     bus = Bus(w)
 
-    class _S:
-        c = setReal = getReal = doStep = setInteger = getInteger = setBoolean = getBoolean = None
+    from orchestrator.run_observers import Recorder
+    from orchestrator.slave import Slave
 
-    src = _compile(bus, {n: _S() for n in w.order}, w, type("R", (), {"slots": None, "rows": None, "steps": None,
-                                                                     "decimation": 1})()).source
+    class _S(Slave):
+        def __init__(self):  # no FMU: the kernel's text is all this test reads
+            self.c = self.setReal = self.getReal = self.setRealRaw = self.getRealRaw = None
+            self.doStep = self.doStepRaw = None
+            self.setInteger = self.getInteger = self.setBoolean = self.getBoolean = None
+
+    rec = Recorder([], bus.record_slots, w.scenario.experiment.n_steps, 1)
+    src = _compile(bus, {n: _S() for n in w.order}, w, rec).source
     assert "/ 2.0" in src and "- 0.5" in src and "* 0.25 + -1.0" in src
     assert "map" not in src  # no lookups per step
 

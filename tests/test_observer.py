@@ -1,4 +1,4 @@
-"""The ForceObserver FMU driven by recorded plant-FMU outputs (DESIGN.md section 7).
+"""The ForceObserver FMU driven by recorded plant-FMU outputs (docs/design.md section 7).
 
 The plant FMU runs the paper's first contact window: the square wave's move from 0 to -40 deg
 starting at 5 s, a wall at y_e = -25 deg present from 5.5 to 7.4 s (the arm is then already
@@ -20,7 +20,8 @@ from fmpy.validation import validate_fmu
 from fmu_driver import FmuDriver, init_refused_log
 
 from components.beam import modal_model
-from components.observer.model import ObserverModel, corrected_model, expm_taylor
+from components.linalg import expm_taylor
+from components.observer.model import ObserverModel, corrected_model
 from components.params import Physical
 from components.trajectory.model import TrajectoryModel
 

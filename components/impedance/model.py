@@ -1,4 +1,4 @@
-"""Cartesian impedance filter (DESIGN.md section 6, paper eq. 31).
+"""Cartesian impedance filter (docs/design.md section 6, paper eq. 31).
 
     M_d (x_r'' - x_d'') + B_d (x_r' - x_d') + K_d (x_r - x_d) = f_e,   x = l y
 
@@ -13,20 +13,37 @@ exactly with the matrix exponential of the 2x2 system under a zero-order-hold
 ``f_e`` (computed once per step size), so the step response is exact for any
 communication step and the filter is unconditionally stable.
 
-Sign (DESIGN.md section 2): ``f_e > 0`` pushes toward increasing ``y``, so a
+Sign (docs/design.md section 2): ``f_e > 0`` pushes toward increasing ``y``, so a
 wall below the arm (``f_e > 0``) moves ``y_r`` up by ``f_e/(K_d l)`` at steady
 state: the arm yields.
 """
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import expm
 
+from ..params import PHYSICAL
+
+
+@dataclass(frozen=True)
+class ImpedanceDefaults:
+    """The parameters' defaults: the model's and the FMU's start values (fmu.py reads them here)."""
+
+    M_d: float = 0.05
+    B_d: float = 1.0    # critical damping for the default M_d and K_d
+    K_d: float = 5.0
+    l: float = PHYSICAL["l"][0]
+
+
+DEFAULTS = ImpedanceDefaults()
+
 
 class ImpedanceModel:
-    def __init__(self, M_d: float = 0.05, B_d: float = 1.0, K_d: float = 5.0, l: float = 0.381):
+    def __init__(self, M_d: float = DEFAULTS.M_d, B_d: float = DEFAULTS.B_d, K_d: float = DEFAULTS.K_d,
+                 l: float = DEFAULTS.l):
         for name, v in (("M_d", M_d), ("B_d", B_d), ("K_d", K_d), ("l", l)):
             if not math.isfinite(v):
                 raise ValueError(f"parameter {name} = {v!r} is not finite")

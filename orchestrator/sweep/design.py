@@ -31,13 +31,15 @@ from __future__ import annotations
 import hashlib
 import itertools
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from ..scenario import Scenario, ScenarioError, load_scenario, parse_cli_value, suggest
+from ..limits import hint, limit
+from ..scenario import Overrides, Scenario, ScenarioError, suggest
+from ..scenario_file import load_scenario
+from ..scenario_values import decode_toml, parse_cli_value
 
 DISTRIBUTIONS = {"uniform": ("low", "high"), "loguniform": ("low", "high"), "normal": ("mean", "std")}
 SWEEP_KEYS = ("scenario", "seed", "samples", "grid", "vary", "metrics", "plot")
@@ -82,7 +84,7 @@ class Run:
     index: int                  # grid point index // samples, sample index % samples
     seed: int
     values: dict                # column -> value as the table records it
-    overrides: dict             # for run_scenario: param, scale, seed
+    overrides: Overrides        # for run_scenario: param, scale, seed
 
 
 @dataclass
@@ -93,7 +95,7 @@ class Design:
     grid: list[Factor]
     vary: list[Factor]
     metrics: str = "auto"
-    base_overrides: dict = field(default_factory=dict)
+    base_overrides: Overrides = field(default_factory=Overrides)
     source: str = ""            # where the design was read from (a file, or the command line)
     plots: list = field(default_factory=list)   # [[sweep.plot]] tables, checked (see report.py)
 
@@ -118,26 +120,42 @@ class Design:
         return cols
 
     def runs(self) -> list[Run]:
-        points = list(itertools.product(*[f.values for f in self.grid])) if self.grid else [()]
+        return list(self.iter_runs())
+
+    def iter_runs(self):
+        """The runs in index order, made one at a time (a dry run lists the first N of a large sweep)."""
+        points = itertools.product(*[f.values for f in self.grid]) if self.grid else [()]
         n_s = max(self.samples, 1)
-        draws = [self._draws(j) for j in range(self.samples)] if self.samples else [()]
-        out = []
+        draws: dict[int, tuple] = {}
         for p, point in enumerate(points):
             for j in range(n_s):
-                i = p * n_s + j
-                assigned = list(zip(self.grid, point)) + list(zip(self.vary, draws[j]))
-                values, param, scale = {}, {}, {}
-                for f, v in assigned:
-                    values[f.column] = v
-                    if f.target == "source":
-                        scale[f.ref] = float(v)
-                    elif f.factor:
-                        param[f.ref] = values[f.ref] = float(v) * f.base
-                    else:
-                        param[f.ref] = v
-                seed = run_seed(self.seed, i)
-                out.append(Run(i, seed, values, {"param": param, "scale": scale, "seed": seed}))
-        return out
+                if j not in draws:
+                    draws[j] = self._draws(j) if self.samples else ()
+                yield self._run(p * n_s + j, point, draws[j])
+
+    def run(self, i: int) -> Run:
+        """Run ``i`` alone, without making the others."""
+        n_s = max(self.samples, 1)
+        p, j = divmod(i, n_s)
+        point = []
+        for f in reversed(self.grid):        # the last grid factor varies fastest
+            p, k = divmod(p, len(f.values))
+            point.append(f.values[k])
+        return self._run(i, tuple(reversed(point)), self._draws(j) if self.samples else ())
+
+    def _run(self, i: int, point: tuple, draws: tuple) -> Run:
+        assigned = list(zip(self.grid, point)) + list(zip(self.vary, draws))
+        values, param, scale = {}, {}, {}
+        for f, v in assigned:
+            values[f.column] = v
+            if f.target == "source":
+                scale[f.ref] = float(v)
+            elif f.factor:
+                param[f.ref] = values[f.ref] = float(v) * f.base
+            else:
+                param[f.ref] = v
+        seed = run_seed(self.seed, i)
+        return Run(i, seed, values, Overrides(param=param, scale=scale, seed=seed))
 
     def _draws(self, j: int) -> tuple:
         rng = np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(1, j)))
@@ -149,7 +167,7 @@ class Design:
         overrides for every run, the seed, the samples, the factors, the metric set."""
         return {"scenario_sha256": hashlib.sha256(sc.text.encode()).hexdigest(),
                 "experiment": repr(sc.experiment),
-                "base_overrides": {k: v for k, v in sorted(self.base_overrides.items()) if v},
+                "base_overrides": dict(sorted(self.base_overrides.given().items())),
                 "seed": self.seed, "samples": self.samples,
                 "grid": [f.spec() for f in self.grid], "vary": [f.spec() for f in self.vary],
                 "metrics": self.metrics}
@@ -203,6 +221,8 @@ def parse_grid(name: str, raw, where, key) -> Factor:
         a, b, n = _numbers(parts, where, key, "linspace's START, STOP and N")
         if n < 1 or n != int(n):
             raise _err(where, key, raw, "linspace's N must be a whole number >= 1")
+        if n > limit("runs"):
+            raise _err(where, key, raw, f"linspace's N is more runs than a sweep may have; {hint('runs')}")
         values = [float(x) for x in np.linspace(a, b, int(n))]
     elif isinstance(raw, str):
         values = [parse_cli_value(x.strip()) for x in raw.split(",") if x.strip()]
@@ -262,17 +282,14 @@ def _int(where, key, raw, lo: int) -> int:
 
 
 def load_design(path, *, grid=None, vary=None, samples: int | None = None, seed: int | None = None,
-                metrics: str | None = None, base_overrides: dict | None = None) -> tuple[Design, Scenario]:
+                metrics: str | None = None, base_overrides: Overrides | None = None) -> tuple[Design, Scenario]:
     """A design from a sweep file (or a scenario with a ``[sweep]`` table, or a plain
     scenario), with the command line's ``--grid``/``--vary`` (added, or replacing a
     factor of the same name), ``--samples``, ``--seed``; resolved against the scenario."""
+    from ..files import read_text
+
     path = Path(path)
-    try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise _err(path, None, None, "sweep file not found") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise _err(path, None, None, f"malformed TOML: {exc}") from None
+    doc = decode_toml(read_text(path, "sweep file"), path)
     sw = doc.get("sweep", {})
     if not isinstance(sw, dict):
         raise _err(path, "sweep", sw, "must be a table")
@@ -283,7 +300,7 @@ def load_design(path, *, grid=None, vary=None, samples: int | None = None, seed:
         if not isinstance(sw["scenario"], str):
             raise _err(path, "sweep.scenario", sw["scenario"], "must be a path (relative to the sweep file)")
         scenario = (path.resolve().parent / sw["scenario"]).resolve()
-        if not scenario.is_file():
+        if not scenario.exists():
             raise _err(path, "sweep.scenario", sw["scenario"], f"scenario file not found: {scenario}")
     elif "experiment" in doc:
         scenario = path.resolve()
@@ -300,7 +317,7 @@ def load_design(path, *, grid=None, vary=None, samples: int | None = None, seed:
                samples=(_int(path, "sweep.samples", sw.get("samples", 0), 0) if samples is None
                         else _int("--samples", "samples", samples, 0)),
                grid=factors_grid, vary=factors_vary,
-               metrics=metrics or sw.get("metrics", "auto"), base_overrides=dict(base_overrides or {}),
+               metrics=metrics or sw.get("metrics", "auto"), base_overrides=Overrides.of(base_overrides),
                source=str(path))
     d.plots = _plots(sw.get("plot", []), path, d)
     if d.metrics not in METRICS:
@@ -310,11 +327,15 @@ def load_design(path, *, grid=None, vary=None, samples: int | None = None, seed:
         raise _err(path, "sweep.samples", d.samples, "vary factors need samples >= 1 (--samples N)")
     if not d.factors:
         raise _err(path, "sweep", None, "nothing to sweep: give grid or vary factors (--grid, --vary)")
+    if d.n_runs > limit("runs"):
+        sizes = " x ".join(str(len(f.values)) for f in d.grid) or "1"
+        raise _err(path, "sweep", f"{sizes} grid points x {max(d.samples, 1)} samples",
+                   f"{d.n_runs} runs: too many; {hint('runs')}")
     refs = [f.ref for f in d.factors]
     twice = sorted({r for r in refs if refs.count(r) > 1})
     if twice:
         raise _err(path, "sweep", twice, "a variable is both a grid and a vary factor")
-    sc = load_scenario(scenario, {k: v for k, v in d.base_overrides.items() if v} or None)
+    sc = load_scenario(scenario, d.base_overrides or None)
     resolve(d, sc)
     return d, sc
 
@@ -388,8 +409,15 @@ def resolve(d: Design, sc: Scenario) -> None:
                 raise _err(f.where, f.key, f.raw, f"{f.ref} has no numeric base value to multiply") from None
 
 
+def _shown(values: list) -> str:
+    """A grid's values; a long one (a linspace of thousands) by its ends and length."""
+    if len(values) <= 12:
+        return str(values)
+    return f"[{', '.join(map(repr, values[:3]))}, ..., {', '.join(map(repr, values[-2:]))}] ({len(values)} values)"
+
+
 def describe(d: Design) -> str:
-    parts = [f"{f.column} in {f.values}" for f in d.grid]
+    parts = [f"{f.column} in {_shown(f.values)}" for f in d.grid]
     parts += [f"{f.column} ~ {f.dist}{tuple(f.args)}" for f in d.vary]
     return (f"{d.n_runs} runs of {d.scenario.name}: " + "; ".join(parts)
             + (f"; {d.samples} samples per point" if d.samples else "") + f"; sweep seed {d.seed}")
