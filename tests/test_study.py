@@ -11,9 +11,11 @@ from conftest import fmu_file
 
 from components.trajectory.model import DEFAULTS as TRAJ
 from components.trajectory.model import TrajectoryModel
+from components.ttarc.model import OLD_DESIGN
 from orchestrator.analysis import study_report as T
 from orchestrator.analysis import study_results as S
 from orchestrator.analysis.gamma import gamma_star
+from orchestrator.analysis.study_results import Variant
 
 
 @pytest.fixture(scope="module")
@@ -124,14 +126,25 @@ def test_ablation_reading_formats():
                                     for sc in ("paper_soft", "paper_stiff") for e, ideal in ((0, False), (1, False),
                                                                                              (0, True))])
     ab.control_run(S.FAST_OFF, False).residual_vibration = 9e-4
+    old = ab.control_run(S.OLD, False)
+    old.rest_alpha_p2p, old.rest_u_p2p = math.radians(0.8), 0.35
+    base = ab.control_run(S.PLAIN, False)
+    base.rest_alpha_p2p, base.rest_u_p2p = math.radians(0.12), 0.25
     text = T._ablation_reading(ab)
     assert "x3.0" in text and "identical with the RLSE run" in text and "within 0.00 percentage points" in text
+    assert "at most 0.120 deg peak to peak and u by 0.250 V, against 0.800 deg and 0.350 V with the old" in text
+    table = T.render_ablations(ab)
+    old_row = next(ln for ln in table.splitlines() if ln.startswith("| old design ("))
+    assert old_row.endswith("| 0.800 | 0.350 |") and "ttarc.fast_in_reference=0" in old_row
 
 
 def test_variant_names_its_overrides():
     assert S.PLAIN.plain and S.PLAIN.overrides() == {} and S.PLAIN.label(0.715) == "0.715"
     assert S.FAST_OFF.overrides() == {"ttarc.fast_on": 0} and S.FAST_OFF.label(0.0) == "0 (fast_on=0)"
     assert not S.ADAPT_OFF.plain and S.ADAPT_OFF.label(0.5) == "0.5 (adapt_on=0)"
+    # the TTARC before issue 16: every parameter of OLD_DESIGN, and nothing else
+    assert not S.OLD.plain and S.OLD.overrides() == {f"ttarc.{k}": v for k, v in OLD_DESIGN.items()}
+    assert Variant(fast_on=False, old_design=True).overrides()["ttarc.fast_on"] == 0
     loop = [S.LoopRun(0.0, v, _fake(v.label(0.0))) for v in (S.PLAIN, S.FAST_OFF, S.ADAPT_OFF)]
     assert S.find(loop, 0.0, S.FAST_OFF) is loop[1] and S.find(loop, 0.3) is None
 
