@@ -1,7 +1,8 @@
 """Does the arm settle between moves (issue 16)?  The paper's three scenarios through
 the built FMUs (five FMUs, observer in the loop, default sensor noise and encoder
-quantiser), with the new default TTARC design and with the old one, and the
-linearised sampled loop that explains the difference.  Prints the numbers quoted in
+quantiser), with the new default TTARC design, the first design for issue 16 (a
+dead zone on the force, docs/settling.md) and the old one, and the linearised
+sampled loop that explains the difference.  ``--native`` runs the native set.  Prints the numbers quoted in
 docs/settling.md.
 
     .venv/bin/python benchmarks/settling.py            # scenarios and the linear analysis
@@ -23,13 +24,15 @@ from components.params import Physical  # noqa: E402
 from components.plant.model import PlantModel  # noqa: E402
 from components.trajectory.model import TrajectoryModel  # noqa: E402
 from components.ttarc.analysis import friction_describing_function, sampled_loop_poles  # noqa: E402
-from components.ttarc.model import OLD_DESIGN, Gains, TTARCModel, old_design  # noqa: E402
+from components.ttarc.model import FIRST_DESIGN, OLD_DESIGN, Gains, TTARCModel, first_design, old_design  # noqa: E402
 from orchestrator.analysis.metrics import contact_metrics, free_motion_metrics, settling_metrics  # noqa: E402
 from orchestrator.api import run_scenario  # noqa: E402
+from orchestrator.native import with_native  # noqa: E402
+from orchestrator.scenario import load_scenario  # noqa: E402
 
 SCENARIOS = (("free_motion", None), ("paper_soft", 5.0), ("paper_stiff", 2.0))
-DESIGNS = (("new (defaults)", {}), ("old", OLD_DESIGN))
-GAINS = {"new (defaults)": Gains(), "old": old_design()}
+DESIGNS = (("new (defaults)", {}), ("first", FIRST_DESIGN), ("old", OLD_DESIGN))
+GAINS = {"new (defaults)": Gains(), "first": first_design(), "old": old_design()}
 
 
 def linear() -> None:
@@ -79,12 +82,18 @@ def long_rest() -> None:
         print(f"  {label:32s} " + " ".join(f"{math.degrees(x):.3f}" for x in p2p[:8]) + f"   {rate:+.2f} 1/s")
 
 
-def scenarios() -> None:
+def scenarios(native: bool = False, seed: int | None = None) -> None:
     print(f"{'scenario':12s} {'design':15s} {'rest alpha p2p [deg]':28s} {'rest u p2p [V]':24s} "
           f"{'RMS e_r':>9s} {'RMS y-y_d':>9s}  force error [%]")
     for name, K_d in SCENARIOS:
         for label, kw in DESIGNS:
-            r = run_scenario(ROOT / "scenarios" / f"{name}.toml", param={f"ttarc.{k}": v for k, v in kw.items()})
+            path = ROOT / "scenarios" / f"{name}.toml"
+            over = {"param": {f"ttarc.{k}": v for k, v in kw.items()}}
+            if seed is not None:
+                over["seed"] = seed
+            if native:
+                over = with_native(over, load_scenario(path))
+            r = run_scenario(path, over)
             st = settling_metrics(r.data)
             fm = free_motion_metrics(r.data)
             err = ([f"{m.error_pct:+.2f}" for m in contact_metrics(r.data, K_d=K_d, gamma=0.5)] if K_d else [])
@@ -96,10 +105,12 @@ def scenarios() -> None:
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--linear", action="store_true", help="the linear analysis only")
+    ap.add_argument("--native", action="store_true", help="the scenarios on the native set (docs/native.md)")
+    ap.add_argument("--seed", type=int, help="replace the scenarios' seed")
     args = ap.parse_args()
     np.set_printoptions(precision=3)
     linear()
     describing_function()
     if not args.linear:
         long_rest()
-        scenarios()
+        scenarios(args.native, args.seed)

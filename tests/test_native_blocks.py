@@ -33,10 +33,23 @@ def test_native_block_matches_python_on_recorded_inputs(scenario, component):
     assert any(np.ptp(v) > 0 for v in python.values())  # the run exercised the block
 
 
+@pytest.mark.skipif("Impedance" not in native_models(), reason="no native Impedance in this tree")
+def test_native_impedance_force_gate_matches_python():
+    """The force gate of the impedance filter (off by default): the same filter in C."""
+    rec = recorded_inputs("paper_soft", "imp")
+    params = {**rec.params, "f_gate": 0.02}
+    python = drive(fmu_file(rec.model), params, rec.inputs, steps=rec.steps)
+    native = drive(native_fmu(rec.model), params, rec.inputs, steps=rec.steps)
+    ungated = drive(fmu_file(rec.model), rec.params, rec.inputs, steps=rec.steps)
+    assert all(float(np.max(np.abs(python[k] - native[k]))) <= TOL for k in python)
+    assert np.max(np.abs(python["ddy_r"] - ungated["ddy_r"])) > 0.1  # the gate acted
+
+
 BAD = {
     "Trajectory": [{"v_max": 0.0}, {"a_max": -1.0}, {"half_period": 0.0}, {"y_high": math.nan},
                    {"t_first": math.inf}, {"half_period": 0.5}],
-    "Impedance": [{"M_d": 0.0}, {"B_d": -1.0}, {"K_d": 0.0}, {"l": -0.2}, {"K_d": math.nan}, {"f_e": math.nan}],
+    "Impedance": [{"M_d": 0.0}, {"B_d": -1.0}, {"K_d": 0.0}, {"l": -0.2}, {"K_d": math.nan}, {"f_e": math.nan},
+                  {"f_gate": -0.01}, {"f_gate": math.inf}],
 }
 
 

@@ -28,6 +28,7 @@ from native_support import native_fmu, recorded_inputs
 
 from components.onemode import OneMode
 from components.params import PHYSICAL, Physical
+from components.ttarc.model import FIRST_DESIGN, OLD_DESIGN
 from components.zeros import gamma_star, zeros
 
 H = 1e-3
@@ -200,6 +201,18 @@ def test_against_python_fmu(scenario, recorded, python_fmu, native):
     assert all(v <= TOL_ADAPTING for v in err.values()), err
 
 
+@pytest.mark.parametrize("design", ["old", "first"])
+def test_against_python_fmu_other_designs(design, recorded, python_fmu, native):
+    """The switches of the earlier designs (docs/settling.md): the old one (u_f beside the
+    slow law, the force ungated) and the first fast loop through the reference (the dead
+    zone on the force): the same law in C."""
+    inputs, params = recorded["paper_soft"]
+    params = {**params, **(OLD_DESIGN if design == "old" else FIRST_DESIGN)}
+    err = differences(run(python_fmu, params, inputs), run(native, params, inputs))
+    show(f"paper_soft, {design} design, FMU against FMU", err)
+    assert all(v <= TOL_ADAPTING for v in err.values()), err
+
+
 def test_against_python_fmu_estimates_frozen(recorded, python_fmu, native):
     """Without adaptation nothing amplifies the last bits of the one-mode model."""
     inputs, params = recorded["paper_soft"]
@@ -266,6 +279,9 @@ BAD = [
     {"p_fd": 40.0},
     {"fast_on": 2},
     {"adapt_ignore_fast": -1},
+    {"f_gate_smooth": 2},
+    {"f_gate_feedforward": -1},
+    {"f_dead": -0.01},
     {"theta_uncertainty": -0.1},
     {"d_max": -1.0},
     {"gamma_d": -5.0},

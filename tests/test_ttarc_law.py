@@ -9,6 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from components.forcegate import force_gate
 from components.onemode import one_mode
 from components.params import Physical
 from components.ttarc.model import (
@@ -139,7 +140,8 @@ def test_sliding_dynamics_identity_on_nominal_model(gamma, design):
     """With exact estimates, substituting u into the one-mode model (eq. 4)
     gives s' = y_G'' - x2eq' = u_s + u_f (eq. 13 without parameter error).
     New design: s is taken about y_r + z (u_f = 0, the fast loop is in z''); with
-    the friction compensated on y_r', s' = u_s + c_fric (tanh(l theta') - tanh(l y_r'))."""
+    the friction compensated on y_r', s' = u_s + c_fric (tanh(l theta') - tanh(l y_r')); with the
+    force gated in the compensation (the default), s' also keeps c_fe (f_e - f_q)."""
     p = Physical(u_max=1e3)  # no clipping for these random states
     g = (old_design(Gamma=gamma) if design == "old" else
          Gains(Gamma=gamma, friction_on_reference=int(design.endswith("y_r'"))))
@@ -162,6 +164,8 @@ def test_sliding_dynamics_identity_on_nominal_model(gamma, design):
             dref = dy_r + c.v - o.q_f
             ddref = ddy_r - 2 * w * c.v + 2 * w * o.q_f - w * w * c.z - cc * dalpha
             mismatch = th[4] * (math.tanh(p.lambda_v * dtheta) - math.tanh(p.lambda_v * dy_r)) * g.friction_on_reference
+            # the compensation takes the gated force: what the gate holds back stays in s'
+            mismatch += th[5] * (f_e - force_gate(f_e, g.f_dead)) * g.f_gate_feedforward
             u_f = 0.0
         de = dtheta + gamma * dalpha - dref
         s_dot = ddth + gamma * ddal - (ddref - g.k1 * de)

@@ -13,6 +13,7 @@ class Impedance(SlfmSlave):
         param("B_d", 1.0, "N.s/m", "desired impedance damping (1.0 is critical for the default M_d, K_d)"),
         param("K_d", 5.0, "N/m", "desired impedance stiffness"),
         param("l", 0.381, "m", "link length (x = l y)"),
+        param("f_gate", 0.0, "N", "the filter takes the force through the gate f^3/(f^2 + f_gate^2) (0: f_e itself)"),
         inp("y_d", 0.0, "rad", "desired tip angle (at the end of the step)"),
         inp("dy_d", 0.0, "rad/s", "desired tip angular velocity (at the end of the step)"),
         inp("ddy_d", 0.0, "rad/s2", "desired tip angular acceleration (at the end of the step)"),
@@ -24,9 +25,9 @@ class Impedance(SlfmSlave):
     ]
 
     def setup(self) -> None:
-        self.model = ImpedanceModel(self.M_d, self.B_d, self.K_d, self.l)
+        self.model = ImpedanceModel(self.M_d, self.B_d, self.K_d, self.l, self.f_gate)
         require_finite(f_e=self.f_e)
-        self.model.f_e = float(self.f_e)  # so ddy_r at the start time obeys the ODE too
+        self.model.hold(self.f_e)  # so ddy_r at the start time obeys the ODE too
         self._publish()
 
     def step(self, t: float, h: float) -> None:

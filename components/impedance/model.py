@@ -24,10 +24,13 @@ import math
 import numpy as np
 from scipy.linalg import expm
 
+from ..forcegate import force_gate
+
 
 class ImpedanceModel:
-    def __init__(self, M_d: float = 0.05, B_d: float = 1.0, K_d: float = 5.0, l: float = 0.381):
-        for name, v in (("M_d", M_d), ("B_d", B_d), ("K_d", K_d), ("l", l)):
+    def __init__(self, M_d: float = 0.05, B_d: float = 1.0, K_d: float = 5.0, l: float = 0.381,
+                 f_gate: float = 0.0):
+        for name, v in (("M_d", M_d), ("B_d", B_d), ("K_d", K_d), ("l", l), ("f_gate", f_gate)):
             if not math.isfinite(v):
                 raise ValueError(f"parameter {name} = {v!r} is not finite")
         if M_d <= 0:
@@ -38,6 +41,11 @@ class ImpedanceModel:
             raise ValueError(f"parameter K_d = {K_d!r} N/m must be > 0")
         if l <= 0:
             raise ValueError(f"parameter l = {l!r} m must be > 0")
+        if f_gate < 0:
+            raise ValueError(f"parameter f_gate = {f_gate!r} N must be >= 0")
+        # the filter sees f^3/(f^2 + f_gate^2): the observer's free-motion noise is
+        # not a force to yield to (docs/settling.md); 0 passes f_e as it is
+        self.f_gate = float(f_gate)
         self.M_d, self.B_d, self.K_d, self.l = float(M_d), float(B_d), float(K_d), float(l)
         # z' = A z + b f_e with z = [e, e']
         self.A = np.array([[0.0, 1.0], [-K_d / M_d, -B_d / M_d]])
@@ -58,11 +66,15 @@ class ImpedanceModel:
             d = self._disc[h] = (full[:2, :2].copy(), full[:2, 2].copy())
         return d
 
+    def hold(self, f_e: float) -> None:
+        """The force held over the next step (gated), without stepping."""
+        self.f_e = force_gate(float(f_e), self.f_gate)
+
     def step(self, h: float, f_e: float) -> None:
-        """Advance ``[e, e']`` by ``h`` with ``f_e`` held constant."""
+        """Advance ``[e, e']`` by ``h`` with ``f_e`` (gated) held constant."""
         if not h > 0:
             raise ValueError(f"step size h = {h!r} must be > 0")
-        self.f_e = float(f_e)
+        self.f_e = force_gate(float(f_e), self.f_gate)
         if self.f_e == 0.0 and not self.z.any():
             return  # at rest with no force: stays at rest (keeps e exactly 0.0, never -0.0)
         E, g = self._discrete(h)

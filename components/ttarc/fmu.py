@@ -51,9 +51,16 @@ class TTARC(SlfmSlave):
               "1: the fast loop's damping enters through the slow loop's reference (docs/settling.md), "
               "0: u_f added to u beside the slow law (the paper's form)", type=int),
         param("p_w", _G.p_w, "1/s", "double pole of the washout of the reference correction z (< 0)"),
-        param("f_dead", _G.f_dead, "N", "dead zone of |f_e| in the fast loop's quasi-static deflection"),
+        param("f_dead", _G.f_dead, "N", "width of the force gate (or dead zone) of f_e in the fast loop's "
+              "quasi-static deflection and the model compensation"),
         param("friction_on_reference", _G.friction_on_reference, None,
               "1: friction compensation on the reference velocity, 0: on the measured hub velocity", type=int),
+        param("f_gate_smooth", _G.f_gate_smooth, None,
+              "1: the force in the quasi-static deflection through the smooth gate f^3/(f^2 + f_dead^2), "
+              "0: through the dead zone f_dead", type=int),
+        param("f_gate_feedforward", _G.f_gate_feedforward, None,
+              "1: the model compensation c_fe f_e takes the gated force f^3/(f^2 + f_dead^2), 0: f_e itself",
+              type=int),
         param("theta_uncertainty", _G.theta_uncertainty, "1",
               "relative uncertainty of each nominal zeta_k, sets the projection bounds"),
         param("d_max", _G.d_max, "rad/s2", "projection bound of |d_hat|"),
@@ -95,6 +102,7 @@ class TTARC(SlfmSlave):
                       p_fd=self.p_fd, fast_on=self.fast_on, adapt_on=self.adapt_on,
                       adapt_ignore_fast=self.adapt_ignore_fast, fast_in_reference=self.fast_in_reference,
                       p_w=self.p_w, f_dead=self.f_dead, friction_on_reference=self.friction_on_reference,
+                      f_gate_smooth=self.f_gate_smooth, f_gate_feedforward=self.f_gate_feedforward,
                       theta_uncertainty=self.theta_uncertainty,
                       d_max=self.d_max, rates=tuple(float(getattr(self, f"gamma_{n}")) for n in PARAM_NAMES))
         self.model = TTARCModel(phys, gains)

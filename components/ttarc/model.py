@@ -54,9 +54,11 @@ The new default design (issue 16, docs/settling.md); ``OLD_DESIGN`` restores the
   (a damper on the zero dynamics), below it z returns to 0, and its DC gain is 0, so
   steady contact forces are untouched.  ``alpha_s = -(N2 y_d'' + n_fe f_q)/K_cl`` is
   the quasi-static deflection of the desired motion and of the contact force
-  (``f_q``: f_e outside a dead zone ``f_dead``); with the impedance's y_r'' in its
-  place the loop through the observer's force estimate was unstable.
-- ``mu_f`` 0.3 and ``gamma_K_u`` 100 (old: 0.2 and 1000).
+  (``f_q``: f_e through the smooth gate ``f^3/(f^2 + f_dead^2)``, ``f_gate_smooth``,
+  or outside a dead zone ``f_dead``); with the impedance's y_r'' in its place the loop
+  through the observer's force estimate was unstable.  ``f_gate_feedforward``: the
+  model compensation ``c_fe f_e`` takes the gated force too.
+- ``mu_f`` 0.4, ``p_w`` -8 1/s and ``gamma_K_u`` 100 (old: 0.2, unused and 1000).
 - ``friction_on_reference`` (default 0, the paper's form): 1 compensates the friction
   on tanh(lambda_v y_r') (desired compensation), exactly 0 at rest; it left a friction
   limit cycle with the offset adaptation (hunting), and no less voltage noise.
@@ -68,6 +70,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from ..forcegate import force_gate
 from ..onemode import OneMode, one_mode
 from ..params import Physical
 
@@ -88,7 +91,7 @@ class Gains:
     k_r: float = 30.0           # linear robust gain [1/s]
     h_s: float = 0.5            # smooth switching robust gain [rad/s2]
     eps: float = 0.05           # boundary layer of sat(s/eps) [rad/s]
-    mu_f: float = 0.3           # scaling of the fast (vibration) feedback (0.2 in the old design)
+    mu_f: float = 0.4           # scaling of the fast (vibration) feedback (0.2 in the old design)
     p_fd: float = -40.0         # desired double pole of the fast subsystem [1/s]
     fast_on: int = 1
     adapt_on: int = 1
@@ -103,12 +106,18 @@ class Gains:
     # 1: the fast loop's damping shapes the reference of the slow loop, which then
     # cannot cancel it; 0: u_f is added to u beside the slow law (the paper's form)
     fast_in_reference: int = 1
-    p_w: float = -5.0           # double pole of the washout that returns z to 0 [1/s]
+    p_w: float = -8.0           # double pole of the washout that returns z to 0 [1/s]
     f_dead: float = 0.03        # |f_e| below this is noise to the fast loop's quasi-static deflection [N]
     # 1: friction compensation and its regressor on the reference velocity y_r'
     # (desired compensation); 0: on the measured hub velocity theta' (the paper's form,
     # the default: docs/settling.md says why the other one is not)
     friction_on_reference: int = 0
+    # 1: the force in alpha_s through the smooth gate f^3/(f^2 + f_dead^2), exact at real
+    # forces; 0: through the dead zone f_dead, which biases every force by f_dead
+    f_gate_smooth: int = 1
+    # 1: the model compensation c_fe f_e (and its regressor) takes the gated force too,
+    # so the observer's free-motion noise stays out of u; 0: f_e itself
+    f_gate_feedforward: int = 1
 
     def check(self) -> None:
         for f in fields(self):
@@ -132,7 +141,8 @@ class Gains:
             raise ValueError(f"parameter f_dead = {self.f_dead!r} must be >= 0")
         if self.p_w >= 0:
             raise ValueError(f"parameter p_w = {self.p_w!r} must be < 0 (a stable washout pole)")
-        for name in ("fast_on", "adapt_on", "adapt_ignore_fast", "fast_in_reference", "friction_on_reference"):
+        for name in ("fast_on", "adapt_on", "adapt_ignore_fast", "fast_in_reference", "friction_on_reference",
+                     "f_gate_smooth", "f_gate_feedforward"):
             if getattr(self, name) not in (0, 1):
                 raise ValueError(f"parameter {name} = {getattr(self, name)!r} must be 0 or 1")
         if self.theta_uncertainty < 0:
@@ -147,7 +157,11 @@ class Gains:
 
 
 # The design before issue 16, as FMU parameter values (docs/settling.md).
-OLD_DESIGN = {"fast_in_reference": 0, "friction_on_reference": 0, "mu_f": 0.2, "gamma_K_u": 1000.0}
+OLD_DESIGN = {"fast_in_reference": 0, "friction_on_reference": 0, "mu_f": 0.2, "gamma_K_u": 1000.0,
+              "f_gate_smooth": 0, "f_gate_feedforward": 0}
+# The first design for issue 16 (the fast loop through the reference, a dead zone on
+# the force), before the smooth force gate; docs/settling.md compares the three.
+FIRST_DESIGN = {"mu_f": 0.3, "p_w": -5.0, "f_gate_smooth": 0, "f_gate_feedforward": 0}
 
 
 def old_design(**changes) -> Gains:
@@ -155,6 +169,11 @@ def old_design(**changes) -> Gains:
     rates = (OLD_DESIGN["gamma_K_u"],) + Gains().rates[1:]
     kw = {k: v for k, v in OLD_DESIGN.items() if k != "gamma_K_u"}
     return Gains(**{**kw, "rates": rates, **changes})
+
+
+def first_design(**changes) -> Gains:
+    """The Gains of FIRST_DESIGN (plus ``changes``)."""
+    return Gains(**{**FIRST_DESIGN, **changes})
 
 
 def nominal_parameters(m: OneMode, gamma: float) -> np.ndarray:
@@ -266,9 +285,9 @@ class TTARCModel:
             # (docs/settling.md).  In the state v = z' + c eta no derivative of eta is needed.
             w = -g.p_w
             c = g.mu_f * kf2 if fast else 0.0
-            # the force outside a dead zone: in free motion f_e_hat is noise, and
+            # the force through a gate: in free motion f_e_hat is noise, and
             # feeding it in would let the observer's error reach z
-            f_q = math.copysign(max(0.0, abs(f_e) - g.f_dead), f_e)
+            f_q = self._gated(f_e)
             q_f = c * (alpha + (n2 * (ddy_r if ddy_d is None else ddy_d) + self.n_fe * f_q) / self.K_cl)
             dz = self.v - q_f
             ddz = -2.0 * w * self.v + 2.0 * w * q_f - w * w * self.z - c * dalpha
@@ -285,7 +304,8 @@ class TTARCModel:
         dx2eq = ddref - g.k1 * de
         # friction_on_reference: desired compensation, 0 at rest (docs/settling.md)
         fric = math.tanh(self.p.lambda_v * (dy_r if g.friction_on_reference else dtheta))
-        comp = th[1] * alpha + th[2] * dtheta + th[3] * dalpha + th[4] * fric + th[5] * f_e + th[6]
+        f_c = force_gate(f_e, g.f_dead) if g.f_gate_feedforward else f_e
+        comp = th[1] * alpha + th[2] * dtheta + th[3] * dalpha + th[4] * fric + th[5] * f_c + th[6]
         u_s = -g.k_r * s - g.h_s * min(1.0, max(-1.0, s / g.eps))
         u_slow = (-comp + dx2eq - ddz + u_s) / k_u
         u_fast = (u_f + ddz) / k_u
@@ -295,8 +315,14 @@ class TTARCModel:
         s_adapt = s - self.s_f if g.adapt_ignore_fast else s
         out = Output(u=u, e=y_G - y_r, s=s, u_slow=u_slow, u_fast=u_fast, y_G=y_G,
                      saturated=int(u != u_req), s_adapt=s_adapt, z_f=self.z, q_f=q_f, estimates=th.copy())
-        phi = np.array([u, alpha, dtheta, dalpha, fric, f_e, 1.0])
+        phi = np.array([u, alpha, dtheta, dalpha, fric, f_c, 1.0])
         return out, phi
+
+    def _gated(self, f_e: float) -> float:
+        """The force alpha_s takes: smooth gate or dead zone of width f_dead."""
+        if self.g.f_gate_smooth:
+            return force_gate(f_e, self.g.f_dead)
+        return math.copysign(max(0.0, abs(f_e) - self.g.f_dead), f_e)
 
     def step(self, h: float, y_r, dy_r, ddy_r, theta, dtheta, alpha, dalpha, f_e,
              ddy_d: float | None = None) -> Output:

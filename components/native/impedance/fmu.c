@@ -21,14 +21,14 @@ BlockStatus block_setup(void *model, BlockValues v, double t0, char *why, size_t
 {
     double *r = v.r;
     ImpedanceModel *m = model;
-    if (imp_init(m, r[VR_M_d], r[VR_B_d], r[VR_K_d], r[VR_l], why, why_len) != 0) return BLOCK_ERROR;
+    if (imp_init(m, r[VR_M_d], r[VR_B_d], r[VR_K_d], r[VR_l], r[VR_f_gate], why, why_len) != 0) return BLOCK_ERROR;
     if (!isfinite(r[VR_f_e])) {
         char rep[64];
         repr_double(r[VR_f_e], rep, sizeof rep);
         snprintf(why, why_len, "f_e = %s is not finite", rep);
         return BLOCK_ERROR;
     }
-    m->s.f_e = r[VR_f_e]; /* so ddy_r at the start time obeys the ODE too */
+    imp_hold(m, r[VR_f_e]); /* so ddy_r at the start time obeys the ODE too */
     publish(m, r);
     return BLOCK_OK;
 }

@@ -6,20 +6,24 @@
 #include <string.h>
 
 #include "checks.h"
+#include "forcegate.h"
 #include "linalg.h"
 #include "repr.h"
 
 /* ImpedanceModel.__init__ */
-int imp_init(ImpedanceModel *m, double M_d, double B_d, double K_d, double l, char *why, size_t why_len)
+int imp_init(ImpedanceModel *m, double M_d, double B_d, double K_d, double l, double f_gate, char *why,
+             size_t why_len)
 {
-    static const char *const names[] = {"M_d", "B_d", "K_d", "l"};
-    const double values[] = {M_d, B_d, K_d, l};
-    if (check_finite(names, values, 4, why, why_len) != 0 || check_sign("M_d", M_d, " kg", ">", why, why_len) != 0 ||
+    static const char *const names[] = {"M_d", "B_d", "K_d", "l", "f_gate"};
+    const double values[] = {M_d, B_d, K_d, l, f_gate};
+    if (check_finite(names, values, 5, why, why_len) != 0 || check_sign("M_d", M_d, " kg", ">", why, why_len) != 0 ||
         check_sign("B_d", B_d, " N.s/m", ">=", why, why_len) != 0 ||
-        check_sign("K_d", K_d, " N/m", ">", why, why_len) != 0 || check_sign("l", l, " m", ">", why, why_len) != 0)
+        check_sign("K_d", K_d, " N/m", ">", why, why_len) != 0 || check_sign("l", l, " m", ">", why, why_len) != 0 ||
+        check_sign("f_gate", f_gate, " N", ">=", why, why_len) != 0)
         return -1;
     memset(m, 0, sizeof *m);
     m->M_d = M_d, m->B_d = B_d, m->K_d = K_d, m->l = l;
+    m->f_gate = f_gate;
     m->A[0][0] = 0.0, m->A[0][1] = 1.0;
     m->A[1][0] = -K_d / M_d, m->A[1][1] = -B_d / M_d;
     m->b[0] = 0.0, m->b[1] = 1.0 / (M_d * l);
@@ -47,6 +51,9 @@ static const ImpDisc *discrete(ImpedanceModel *m, double h)
     return d;
 }
 
+/* ImpedanceModel.hold */
+void imp_hold(ImpedanceModel *m, double f_e) { m->s.f_e = force_gate(f_e, m->f_gate); }
+
 /* ImpedanceModel.step */
 int imp_step(ImpedanceModel *m, double h, double f_e, char *why, size_t why_len)
 {
@@ -56,7 +63,7 @@ int imp_step(ImpedanceModel *m, double h, double f_e, char *why, size_t why_len)
         snprintf(why, why_len, "step size h = %s must be > 0", r);
         return -1;
     }
-    m->s.f_e = f_e;
+    m->s.f_e = force_gate(f_e, m->f_gate);
     if (m->s.f_e == 0.0 && m->s.z[0] == 0.0 && m->s.z[1] == 0.0)
         return 0; /* at rest with no force: stays at rest (keeps e exactly 0.0, never -0.0) */
     const ImpDisc *d = discrete(m, h);

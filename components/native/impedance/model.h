@@ -24,6 +24,7 @@ typedef struct {
 
 typedef struct {
     double M_d, B_d, K_d, l;
+    double f_gate; /* the filter sees f^3/(f^2 + f_gate^2) (common/forcegate.h); 0: f_e itself */
     double A[2][2], b[2]; /* z' = A z + b f_e */
     ImpDisc disc[IMP_MAX_DISC];
     int n_disc;
@@ -31,8 +32,11 @@ typedef struct {
 } ImpedanceModel;
 
 /* ImpedanceModel.__init__: 0, or -1 with why[] in the Python words */
-int imp_init(ImpedanceModel *m, double M_d, double B_d, double K_d, double l, char *why, size_t why_len);
-/* ImpedanceModel.step: advance [e, e'] by h > 0 with f_e held; -1 with why[] on failure */
+int imp_init(ImpedanceModel *m, double M_d, double B_d, double K_d, double l, double f_gate, char *why,
+             size_t why_len);
+/* ImpedanceModel.hold: the (gated) force held over the next step, without stepping */
+void imp_hold(ImpedanceModel *m, double f_e);
+/* ImpedanceModel.step: advance [e, e'] by h > 0 with f_e (gated) held; -1 with why[] on failure */
 int imp_step(ImpedanceModel *m, double h, double f_e, char *why, size_t why_len);
 double imp_e(const ImpedanceModel *m);
 double imp_de(const ImpedanceModel *m);

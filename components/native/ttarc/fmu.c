@@ -111,6 +111,8 @@ BlockStatus block_setup(void *model, BlockValues v, double t0, char *why, size_t
         .p_w = r[VR_p_w],
         .f_dead = r[VR_f_dead],
         .friction_on_reference = iv[VR_friction_on_reference],
+        .f_gate_smooth = iv[VR_f_gate_smooth],
+        .f_gate_feedforward = iv[VR_f_gate_feedforward],
     };
     if (ttarc_init(m, &p, &g, why, why_len) != 0) return BLOCK_ERROR;
     v.r[VR_Gamma_star] = m->gamma_star;

@@ -11,6 +11,7 @@
 #include <stdio.h>
 #include <string.h>
 
+#include "forcegate.h"
 #include "repr.h"
 
 const char *const PARAM_NAMES[TT_N_PARAMS] = {"K_u", "c_alpha", "c_dtheta", "c_dalpha", "c_fric", "c_fe", "d"};
@@ -60,9 +61,11 @@ int gains_check(const Gains *g, char *why, size_t n)
         require(g->f_dead >= 0, "f_dead", g->f_dead, "must be >= 0", why, n) ||
         require(g->p_w < 0, "p_w", g->p_w, "must be < 0 (a stable washout pole)", why, n))
         return -1;
-    const char *flags[] = {"fast_on", "adapt_on", "adapt_ignore_fast", "fast_in_reference", "friction_on_reference"};
-    const int fv[] = {g->fast_on, g->adapt_on, g->adapt_ignore_fast, g->fast_in_reference, g->friction_on_reference};
-    for (int i = 0; i < 5; i++)
+    const char *flags[] = {"fast_on",           "adapt_on",          "adapt_ignore_fast", "fast_in_reference",
+                           "friction_on_reference", "f_gate_smooth", "f_gate_feedforward"};
+    const int fv[] = {g->fast_on,           g->adapt_on,      g->adapt_ignore_fast, g->fast_in_reference,
+                      g->friction_on_reference, g->f_gate_smooth, g->f_gate_feedforward};
+    for (int i = 0; i < 7; i++)
         if (fv[i] != 0 && fv[i] != 1) {
             snprintf(why, n, "parameter %s = %d must be 0 or 1", flags[i], fv[i]);
             return -1;
@@ -188,7 +191,9 @@ void ttarc_evaluate(const TTARCModel *m, const TTARCInputs *in, Output *out, dou
         /* the slow loop tracks y_r + z: see model.h and docs/settling.md */
         double w = -g->p_w;
         double c = fast ? g->mu_f * kf2 : 0.0;
-        double f_q = copysign(fmax(0.0, fabs(in->f_e) - g->f_dead), in->f_e);
+        /* the force through a gate: in free motion f_e_hat is noise */
+        double f_q = g->f_gate_smooth ? force_gate(in->f_e, g->f_dead)
+                                      : copysign(fmax(0.0, fabs(in->f_e) - g->f_dead), in->f_e);
         q_f = c * (in->alpha + (n2 * in->ddy_d + m->n_fe * f_q) / m->K_cl);
         double dz = m->s.v - q_f;
         ddz = -2.0 * w * m->s.v + 2.0 * w * q_f - w * w * m->s.z - c * in->dalpha;
@@ -210,7 +215,8 @@ void ttarc_evaluate(const TTARCModel *m, const TTARCInputs *in, Output *out, dou
     double dx2eq = ddref - g->k1 * de;
     /* desired compensation: at rest the reference velocity is 0 */
     double fric = tanh(m->p.lambda_v * (g->friction_on_reference ? in->dy_r : in->dtheta));
-    double comp = th[1] * in->alpha + th[2] * in->dtheta + th[3] * in->dalpha + th[4] * fric + th[5] * in->f_e + th[6];
+    double f_c = g->f_gate_feedforward ? force_gate(in->f_e, g->f_dead) : in->f_e;
+    double comp = th[1] * in->alpha + th[2] * in->dtheta + th[3] * in->dalpha + th[4] * fric + th[5] * f_c + th[6];
     double u_s = -g->k_r * s - g->h_s * sat(s / g->eps);
     double u_slow = (-comp + dx2eq - ddz + u_s) / k_u;
     double u_fast = (u_f + ddz) / k_u;
@@ -228,7 +234,7 @@ void ttarc_evaluate(const TTARCModel *m, const TTARCInputs *in, Output *out, dou
     out->z_f = m->s.z;
     out->q_f = q_f;
     memcpy(out->estimates, th, sizeof out->estimates);
-    const double regressor[TT_N_PARAMS] = {u, in->alpha, in->dtheta, in->dalpha, fric, in->f_e, 1.0};
+    const double regressor[TT_N_PARAMS] = {u, in->alpha, in->dtheta, in->dalpha, fric, f_c, 1.0};
     memcpy(phi, regressor, sizeof regressor);
 }
 

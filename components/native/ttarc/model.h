@@ -48,7 +48,9 @@
  * the paper's form: fast_in_reference, the fast loop shapes the slow loop's
  * reference y_r + z, z'' + 2w z' + w^2 z = -c eta', c = mu_f K_f2, w = -p_w,
  * eta = alpha - alpha_s, alpha_s = -(N2 y_d'' + n_fe f_q)/K_cl (f_q: f_e
- * outside the dead zone f_dead), kept as z and v = z' + c eta; and
+ * through the smooth gate f^3/(f^2 + f_dead^2), f_gate_smooth, or outside the
+ * dead zone f_dead), kept as z and v = z' + c eta; f_gate_feedforward, the
+ * model compensation c_fe f_e on the gated force; and
  * friction_on_reference (default 0), the friction compensation and its
  * regressor on tanh(lambda_v y_r').
  */
@@ -80,6 +82,7 @@ typedef struct {
     int fast_in_reference;
     double p_w, f_dead;
     int friction_on_reference;
+    int f_gate_smooth, f_gate_feedforward;
 } Gains;
 
 /* Output */
