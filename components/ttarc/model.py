@@ -107,7 +107,7 @@ class Gains:
     # cannot cancel it; 0: u_f is added to u beside the slow law (the paper's form)
     fast_in_reference: int = 1
     p_w: float = -8.0           # double pole of the washout that returns z to 0 [1/s]
-    f_dead: float = 0.03        # |f_e| below this is noise to the fast loop's quasi-static deflection [N]
+    f_dead: float = 0.03        # width of the force gate (or dead zone): the observer's free-motion noise [N]
     # 1: friction compensation and its regressor on the reference velocity y_r'
     # (desired compensation); 0: on the measured hub velocity theta' (the paper's form,
     # the default: docs/settling.md says why the other one is not)
