@@ -51,8 +51,8 @@ def test_defaults_steady_forces_and_onsets_agree(scenario):
         print(f"{scenario} window {w}: steady force {a.steady_force:.6g} / {b.steady_force:.6g} N "
               f"(rel. diff {rel:.2g}), onset diff {d_true:.3g} s (true), {d_det:.3g} s (detected)")
         # 1e-3 before issue 16; with its default TTARC the two runs part further after a flipped
-        # encoder count (measured 1.7e-3 on paper_stiff's second window: 4.5e-4 N at K_e = 20 N/m,
-        # a tip offset of 6e-5 rad, 4 % of one encoder count, where the two loops come to rest)
+        # encoder count (measured 1.4e-3 on paper_stiff's first window: 2.2e-4 N at K_e = 20 N/m,
+        # 2 % of one encoder count, an average over a small contact oscillation; docs/native.md)
         assert a.steady_force > 0 and rel <= 2.5e-3
         assert d_true <= h * (1 + 1e-9) and d_det <= h * (1 + 1e-9)
     th = float(np.max(np.abs(_col(py, "plant.theta") - _col(na, "plant.theta"))))

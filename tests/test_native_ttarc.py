@@ -282,6 +282,7 @@ BAD = [
     {"f_gate_smooth": 2},
     {"f_gate_feedforward": -1},
     {"f_dead": -0.01},
+    {"f_adapt": -0.1},
     {"theta_uncertainty": -0.1},
     {"d_max": -1.0},
     {"gamma_d": -5.0},

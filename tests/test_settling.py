@@ -137,12 +137,13 @@ def test_settling_window_with_contact_force_is_left_out():
 # -- the mechanism: the linearised sampled loop ------------------------------------------------
 def test_new_design_damps_the_zero_dynamics_the_old_one_leaves_ringing():
     """Least damped pair of the loop at 1 ms, hub sliding: old -1.4 +-25j 1/s (ringing
-    for seconds), new no pair slower than -5 1/s."""
+    for seconds), new no pair slower than -4 1/s (-4.9 +-17j: the washout at -9 1/s takes
+    some of the damping the first round's -5 1/s left on that pair, -10.7 1/s; docs/settling.md)."""
     def slowest(g):
         lam = sampled_loop_poles(g, Physical())
         return max(x.real for x in lam if x.imag > 1.0)
     assert slowest(old_design()) > -2.0
-    assert slowest(Gains()) < -5.0
+    assert slowest(Gains()) < -4.0
 
 
 def test_reference_correction_is_the_exact_discretisation():

@@ -126,6 +126,23 @@ def test_projection_stops_at_a_bound_and_leaves_it_inward():
     assert c.theta_hat[ID] == c.hi[ID] - 1.0
 
 
+def test_contact_slows_the_free_arm_model_but_not_the_offset():
+    """f_adapt: at |f_e| = f_adapt every estimate but d moves at half its rate, d at its full
+    rate; with f_adapt = 0 the weight is exactly 1 (the old law)."""
+    g = Gains()
+    phi = np.array([0.5, 0.01, 0.1, 0.2, 0.3, 0.2, 1.0])
+    a, b = TTARCModel(Physical(), g), TTARCModel(Physical(), g)
+    assert a.contact_weight(0.0) == 1.0 and a.contact_weight(g.f_adapt) == 0.5
+    assert TTARCModel(Physical(), Gains(f_adapt=0.0)).contact_weight(0.3) == 1.0
+    a.adapt(1e-3, phi, 0.01)
+    b.adapt(1e-3, phi, 0.01, b.contact_weight(-g.f_adapt))
+    moved = (a.theta_hat - a.nominal) != 0
+    ratio = (b.theta_hat - b.nominal)[moved] / (a.theta_hat - a.nominal)[moved]
+    names = [n for n, m in zip(PARAM_NAMES, moved) if m]
+    assert ratio == pytest.approx([1.0 if n == "d" else 0.5 for n in names])
+    assert "d" in names and "K_u" in names
+
+
 def test_adapt_off_freezes_estimates():
     c = TTARCModel(Physical(), Gains(adapt_on=0, rates=(1e6,) * 7))
     for _k in range(20):

@@ -61,6 +61,8 @@ class TTARC(SlfmSlave):
         param("f_gate_feedforward", _G.f_gate_feedforward, None,
               "1: the model compensation c_fe f_e takes the gated force f^3/(f^2 + f_dead^2), 0: f_e itself",
               type=int),
+        param("f_adapt", _G.f_adapt, "N",
+              "the estimates but d adapt at f_adapt^2/(f_e^2 + f_adapt^2) of their rates (0: full rate always)"),
         param("theta_uncertainty", _G.theta_uncertainty, "1",
               "relative uncertainty of each nominal zeta_k, sets the projection bounds"),
         param("d_max", _G.d_max, "rad/s2", "projection bound of |d_hat|"),
@@ -102,7 +104,7 @@ class TTARC(SlfmSlave):
                       p_fd=self.p_fd, fast_on=self.fast_on, adapt_on=self.adapt_on,
                       adapt_ignore_fast=self.adapt_ignore_fast, fast_in_reference=self.fast_in_reference,
                       p_w=self.p_w, f_dead=self.f_dead, friction_on_reference=self.friction_on_reference,
-                      f_gate_smooth=self.f_gate_smooth, f_gate_feedforward=self.f_gate_feedforward,
+                      f_gate_smooth=self.f_gate_smooth, f_gate_feedforward=self.f_gate_feedforward, f_adapt=self.f_adapt,
                       theta_uncertainty=self.theta_uncertainty,
                       d_max=self.d_max, rates=tuple(float(getattr(self, f"gamma_{n}")) for n in PARAM_NAMES))
         self.model = TTARCModel(phys, gains)

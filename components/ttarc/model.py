@@ -58,7 +58,9 @@ The new default design (issue 16, docs/settling.md); ``OLD_DESIGN`` restores the
   or outside a dead zone ``f_dead``); with the impedance's y_r'' in its place the loop
   through the observer's force estimate was unstable.  ``f_gate_feedforward``: the
   model compensation ``c_fe f_e`` takes the gated force too.
-- ``mu_f`` 0.4, ``p_w`` -8 1/s and ``gamma_K_u`` 100 (old: 0.2, unused and 1000).
+- ``mu_f`` 0.4, ``p_w`` -9 1/s and ``gamma_K_u`` 100 (old: 0.2, unused and 1000).
+- ``f_adapt``: in contact the free arm's model adapts at ``(f_adapt/f_e)^2`` of its rate
+  (the offset d at its full rate); 0 keeps the full rate always (old).
 - ``friction_on_reference`` (default 0, the paper's form): 1 compensates the friction
   on tanh(lambda_v y_r') (desired compensation), exactly 0 at rest; it left a friction
   limit cycle with the offset adaptation (hunting), and no less voltage noise.
@@ -106,7 +108,7 @@ class Gains:
     # 1: the fast loop's damping shapes the reference of the slow loop, which then
     # cannot cancel it; 0: u_f is added to u beside the slow law (the paper's form)
     fast_in_reference: int = 1
-    p_w: float = -8.0           # double pole of the washout that returns z to 0 [1/s]
+    p_w: float = -9.0           # double pole of the washout that returns z to 0 [1/s]
     f_dead: float = 0.03        # width of the force gate (or dead zone): the observer's free-motion noise [N]
     # 1: friction compensation and its regressor on the reference velocity y_r'
     # (desired compensation); 0: on the measured hub velocity theta' (the paper's form,
@@ -118,6 +120,10 @@ class Gains:
     # 1: the model compensation c_fe f_e (and its regressor) takes the gated force too,
     # so the observer's free-motion noise stays out of u; 0: f_e itself
     f_gate_feedforward: int = 1
+    # the adaptation of the free arm's model (every estimate but the offset d) runs at
+    # f_adapt^2/(f_e^2 + f_adapt^2) of its rate: in contact the regressor misses the wall,
+    # and K_u^ drifted to its bound within 2 s against the stiff one [N] (0: always full rate)
+    f_adapt: float = 0.2
 
     def check(self) -> None:
         for f in fields(self):
@@ -137,6 +143,8 @@ class Gains:
             raise ValueError(f"parameter mu_f = {self.mu_f!r} must be >= 0")
         if self.p_fd >= 0:
             raise ValueError(f"parameter p_fd = {self.p_fd!r} must be < 0 (a stable fast pole)")
+        if self.f_adapt < 0:
+            raise ValueError(f"parameter f_adapt = {self.f_adapt!r} must be >= 0")
         if self.f_dead < 0:
             raise ValueError(f"parameter f_dead = {self.f_dead!r} must be >= 0")
         if self.p_w >= 0:
@@ -158,10 +166,10 @@ class Gains:
 
 # The design before issue 16, as FMU parameter values (docs/settling.md).
 OLD_DESIGN = {"fast_in_reference": 0, "friction_on_reference": 0, "mu_f": 0.2, "gamma_K_u": 1000.0,
-              "f_gate_smooth": 0, "f_gate_feedforward": 0}
+              "f_gate_smooth": 0, "f_gate_feedforward": 0, "f_adapt": 0.0}
 # The first design for issue 16 (the fast loop through the reference, a dead zone on
 # the force), before the smooth force gate; docs/settling.md compares the three.
-FIRST_DESIGN = {"mu_f": 0.3, "p_w": -5.0, "f_gate_smooth": 0, "f_gate_feedforward": 0}
+FIRST_DESIGN = {"mu_f": 0.3, "p_w": -5.0, "f_gate_smooth": 0, "f_gate_feedforward": 0, "f_adapt": 0.0}
 
 
 def old_design(**changes) -> Gains:
@@ -333,7 +341,7 @@ class TTARCModel:
         # While the voltage saturates, s grows for want of authority, not from
         # parameter error: adapting then would only wind the estimates up.
         if not out.saturated:
-            self.adapt(h, phi, out.s_adapt)
+            self.adapt(h, phi, out.s_adapt, self.contact_weight(f_e))
         if self.g.fast_in_reference:
             self._advance_reference(h, out.q_f)
         else:
@@ -357,8 +365,22 @@ class TTARCModel:
         self.z = E * ((1.0 + wh) * z + h * v) - i1 * q + g1 * 2.0 * w * q
         self.v = E * (-w * wh * z + (1.0 - wh) * v) + w * w * g1 * q + h * E * 2.0 * w * q
 
-    def adapt(self, h: float, phi: np.ndarray, s: float) -> None:
-        np.clip(self.theta_hat + h * self.rates * phi * s, self.lo, self.hi, out=self.theta_hat)
+    def contact_weight(self, f_e: float) -> float:
+        """The share of the adaptation rate the free arm's model keeps at force f_e:
+        ``f_adapt^2/(f_e^2 + f_adapt^2)``, 1 in free motion, ``(f_adapt/f_e)^2`` in contact."""
+        fa = self.g.f_adapt
+        if fa == 0.0:
+            return 1.0
+        fa2 = fa * fa
+        return fa2 / (f_e * f_e + fa2)
+
+    def adapt(self, h: float, phi: np.ndarray, s: float, weight: float = 1.0) -> None:
+        rates = self.rates
+        if weight != 1.0:
+            # the offset d keeps its rate: it is the integral action that holds a steady force
+            rates = rates * weight
+            rates[ID] = self.rates[ID]
+        np.clip(self.theta_hat + h * rates * phi * s, self.lo, self.hi, out=self.theta_hat)
 
     # -- FMU state --------------------------------------------------------------
     def get_state(self) -> dict:

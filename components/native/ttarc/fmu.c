@@ -113,6 +113,7 @@ BlockStatus block_setup(void *model, BlockValues v, double t0, char *why, size_t
         .friction_on_reference = iv[VR_friction_on_reference],
         .f_gate_smooth = iv[VR_f_gate_smooth],
         .f_gate_feedforward = iv[VR_f_gate_feedforward],
+        .f_adapt = r[VR_f_adapt],
     };
     if (ttarc_init(m, &p, &g, why, why_len) != 0) return BLOCK_ERROR;
     v.r[VR_Gamma_star] = m->gamma_star;

@@ -35,10 +35,10 @@ int gains_check(const Gains *g, char *why, size_t n)
 {
     /* the Real fields in their order; the Integer ones are finite by type */
     const char *names[] = {"Gamma", "k1", "k_r", "h_s", "eps", "mu_f", "p_fd", "p_w", "f_dead",
-                           "theta_uncertainty", "d_max"};
+                           "theta_uncertainty", "d_max", "f_adapt"};
     const double vals[] = {g->Gamma, g->k1, g->k_r, g->h_s, g->eps, g->mu_f, g->p_fd, g->p_w, g->f_dead,
-                           g->theta_uncertainty, g->d_max};
-    for (int i = 0; i < 11; i++)
+                           g->theta_uncertainty, g->d_max, g->f_adapt};
+    for (int i = 0; i < 12; i++)
         if (require(isfinite(vals[i]), names[i], vals[i], "is not finite", why, n)) return -1;
     for (int i = 0; i < TT_N_PARAMS; i++)
         if (!isfinite(g->rates[i])) {
@@ -58,6 +58,7 @@ int gains_check(const Gains *g, char *why, size_t n)
         require(g->eps > 0, "eps", g->eps, "must be > 0", why, n) ||
         require(g->mu_f >= 0, "mu_f", g->mu_f, "must be >= 0", why, n) ||
         require(g->p_fd < 0, "p_fd", g->p_fd, "must be < 0 (a stable fast pole)", why, n) ||
+        require(g->f_adapt >= 0, "f_adapt", g->f_adapt, "must be >= 0", why, n) ||
         require(g->f_dead >= 0, "f_dead", g->f_dead, "must be >= 0", why, n) ||
         require(g->p_w < 0, "p_w", g->p_w, "must be < 0 (a stable washout pole)", why, n))
         return -1;
@@ -252,11 +253,22 @@ static void advance_reference(TTARCModel *m, double h, double q)
     m->s.v = E * (-w * wh * z + (1.0 - wh) * v) + w * w * g1 * q + h * E * 2.0 * w * q;
 }
 
-/* TTARCModel.adapt */
-static void adapt(TTARCModel *m, double h, const double phi[TT_N_PARAMS], double s)
+/* TTARCModel.contact_weight: f_adapt^2/(f_e^2 + f_adapt^2), 1 when f_adapt is 0 */
+static double contact_weight(const TTARCModel *m, double f_e)
 {
-    for (int i = 0; i < TT_N_PARAMS; i++)
-        m->s.theta_hat[i] = clip(m->s.theta_hat[i] + h * m->rates[i] * phi[i] * s, m->lo[i], m->hi[i]);
+    double fa = m->g.f_adapt;
+    if (fa == 0.0) return 1.0;
+    double fa2 = fa * fa;
+    return fa2 / (f_e * f_e + fa2);
+}
+
+/* TTARCModel.adapt; the offset d keeps its rate at any weight */
+static void adapt(TTARCModel *m, double h, const double phi[TT_N_PARAMS], double s, double weight)
+{
+    for (int i = 0; i < TT_N_PARAMS; i++) {
+        double rate = (weight != 1.0 && i != ID) ? m->rates[i] * weight : m->rates[i];
+        m->s.theta_hat[i] = clip(m->s.theta_hat[i] + h * rate * phi[i] * s, m->lo[i], m->hi[i]);
+    }
 }
 
 int ttarc_step(TTARCModel *m, double h, const TTARCInputs *in, char *why, size_t why_len)
@@ -272,7 +284,7 @@ int ttarc_step(TTARCModel *m, double h, const TTARCInputs *in, char *why, size_t
     ttarc_evaluate(m, in, &out, phi);
     /* While the voltage saturates, s grows for want of authority, not from
      * parameter error: adapting then would only wind the estimates up. */
-    if (!out.saturated) adapt(m, h, phi, out.s_adapt);
+    if (!out.saturated) adapt(m, h, phi, out.s_adapt, contact_weight(m, in->f_e));
     if (m->g.fast_in_reference) {
         advance_reference(m, h, out.q_f);
     } else {

@@ -50,7 +50,9 @@
  * eta = alpha - alpha_s, alpha_s = -(N2 y_d'' + n_fe f_q)/K_cl (f_q: f_e
  * through the smooth gate f^3/(f^2 + f_dead^2), f_gate_smooth, or outside the
  * dead zone f_dead), kept as z and v = z' + c eta; f_gate_feedforward, the
- * model compensation c_fe f_e on the gated force; and
+ * model compensation c_fe f_e on the gated force; f_adapt, the free arm's
+ * model (every estimate but d) adapting at f_adapt^2/(f_e^2 + f_adapt^2) of
+ * its rate, so that it does not learn the wall in contact; and
  * friction_on_reference (default 0), the friction compensation and its
  * regressor on tanh(lambda_v y_r').
  */
@@ -83,6 +85,7 @@ typedef struct {
     double p_w, f_dead;
     int friction_on_reference;
     int f_gate_smooth, f_gate_feedforward;
+    double f_adapt; /* in contact the estimates but d adapt at f_adapt^2/(f_e^2 + f_adapt^2) of their rate */
 } Gains;
 
 /* Output */
