@@ -7,6 +7,7 @@ docs/settling.md.
 
     .venv/bin/python benchmarks/settling.py            # scenarios and the linear analysis
     .venv/bin/python benchmarks/settling.py --linear   # the linear analysis only (1 s)
+    .venv/bin/python benchmarks/settling.py --native --param ttarc.k1=7   # one lever (docs/settling.md)
 """
 from __future__ import annotations
 
@@ -82,13 +83,15 @@ def long_rest() -> None:
         print(f"  {label:32s} " + " ".join(f"{math.degrees(x):.3f}" for x in p2p[:8]) + f"   {rate:+.2f} 1/s")
 
 
-def scenarios(native: bool = False, seed: int | None = None) -> None:
+def scenarios(native: bool = False, seed: int | None = None, param: dict | None = None) -> None:
+    """The three designs, or with ``param`` only the defaults with those overrides (full names)."""
+    designs = ((("defaults + --param", {}),) if param else DESIGNS)
     print(f"{'scenario':12s} {'design':15s} {'rest alpha p2p [deg]':28s} {'rest u p2p [V]':24s} "
           f"{'RMS e_r':>9s} {'RMS y-y_d':>9s}  force error [%]")
     for name, K_d in SCENARIOS:
-        for label, kw in DESIGNS:
+        for label, kw in designs:
             path = ROOT / "scenarios" / f"{name}.toml"
-            over = {"param": {f"ttarc.{k}": v for k, v in kw.items()}}
+            over = {"param": {**{f"ttarc.{k}": v for k, v in kw.items()}, **(param or {})}}
             if seed is not None:
                 over["seed"] = seed
             if native:
@@ -107,8 +110,22 @@ if __name__ == "__main__":
     ap.add_argument("--linear", action="store_true", help="the linear analysis only")
     ap.add_argument("--native", action="store_true", help="the scenarios on the native set (docs/native.md)")
     ap.add_argument("--seed", type=int, help="replace the scenarios' seed")
+    ap.add_argument("--param", action="append", default=[], metavar="COMP.VAR=VALUE",
+                    help="run only the defaults with this override (repeatable), e.g. ttarc.k1=7")
     args = ap.parse_args()
+    param = {}
+    for item in args.param:
+        key, sep, value = item.partition("=")
+        try:
+            param[key] = float(value)
+        except ValueError:
+            sep = ""
+        if not sep or "." not in key:
+            ap.error(f"--param {item!r}: must be comp.var=number")
     np.set_printoptions(precision=3)
+    if param:
+        scenarios(args.native, args.seed, param)
+        sys.exit(0)
     linear()
     describing_function()
     if not args.linear:

@@ -4,6 +4,7 @@ the new one does.  Plain numpy, no FMI."""
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -13,25 +14,60 @@ from ..params import Physical
 from ..plant.model import LinearPart
 from .model import Gains, TTARCModel
 
+# the estimate errors the sampled loop takes as inputs, in this order
+NOISE_CHANNELS = ("theta", "dtheta", "alpha", "dalpha")
 
-def sampled_loop_poles(g: Gains, plant: Physical, ctrl: Physical = Physical(), n_modes: int = 3,
-                       h: float = 1e-3, friction_slope: float = 0.0) -> np.ndarray:
-    """Poles (log z / h, 1/s) of the N-mode plant under the law held over each step
-    of length h: ideal state sensing, estimates frozen at nominal, u_s inside its
-    boundary layer, the friction compensation cancelling the plant's Coulomb term
-    (``friction_slope = 0``, the hub sliding) or, with the compensation on the
-    reference velocity at rest, the plant's tanh friction acting as the damper
-    ``A_f lambda_v`` it is near zero speed (``friction_slope = 1``).  States: the
-    plant's, then s_f (old design) or the reference correction z, v (new design)."""
+
+@dataclass
+class SampledLoop:
+    """``x_{k+1} = Phi x_k + B n_k``, ``u_k = K x_k + D n_k``, hub rate ``C x_k``: the
+    loop over one step, n the estimate errors of NOISE_CHANNELS.  States: the plant's,
+    then s_f (old design) or z, v (new design), then the offset estimate d^."""
+    Phi: np.ndarray
+    B: np.ndarray
+    K: np.ndarray
+    D: np.ndarray
+    C: np.ndarray
+    h: float
+
+    def response(self, freq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Frequency responses [f, channel] from the estimate errors to u and to the
+        hub rate theta', at ``freq`` [Hz]."""
+        eye = np.eye(self.Phi.shape[0])
+        tu = np.empty((len(freq), self.B.shape[1]), complex)
+        tv = np.empty_like(tu)
+        for i, f in enumerate(freq):
+            x = np.linalg.solve(np.exp(2j * math.pi * f * self.h) * eye - self.Phi, self.B)
+            tu[i], tv[i] = self.K @ x + self.D, self.C @ x
+        return tu, tv
+
+
+def sampled_loop(g: Gains, plant: Physical, ctrl: Physical = Physical(), n_modes: int = 3, h: float = 1e-3,
+                 friction_slope: float = 0.0, compensation_slope: float = 0.0,
+                 offset_rate: float = 0.0) -> SampledLoop:
+    """The N-mode plant under the law held over each step of length h, linearised
+    about rest: estimates frozen at nominal except, with ``offset_rate`` (gamma_d),
+    the offset d^ (its law d^' = gamma_d s is linear), u_s inside its boundary layer.
+    ``friction_slope``: 0 the plant's Coulomb term saturated and cancelled by the
+    compensation (the hub sliding), 1 the plant's tanh friction in its linear range,
+    the damper ``A_f lambda_v``.  ``compensation_slope`` = 1 adds the compensation's
+    own linear range, ``-c_fric lambda_v theta^'/K_u``; with friction_slope 1 the two
+    cancel on the true hub rate and leave the compensation acting on the estimate's
+    error (the default design at rest), with friction_slope 0 it is the compensation
+    on the reference velocity (0 at rest, nothing added)."""
     modes = modal_model(plant, n_modes)
     lin = LinearPart(plant, modes, friction_slope)
     c = TTARCModel(ctrl, g)
     n, m = lin.n, 2 * lin.n
+    nx = m + 3
     pe = modes.phi_e / plant.l
-    x = {k: np.zeros(m + 2) for k in ("th", "al", "dth", "dal", "z", "v")}
+    x = {k: np.zeros(nx + len(NOISE_CHANNELS)) for k in ("th", "al", "dth", "dal", "z", "v", "d")}
     x["th"][0], x["dth"][n] = 1.0, 1.0
     x["al"][1:n], x["dal"][n + 1:m] = pe, pe
-    x["z"][m], x["v"][m + 1] = 1.0, 1.0
+    x["z"][m], x["v"][m + 1], x["d"][m + 2] = 1.0, 1.0, 1.0
+    plant_rate = x["dth"][:nx].copy()
+    for i, k in enumerate(("th", "dth", "al", "dal")):
+        x[k][nx + i] = 1.0   # the estimate = the state + its error
     k = c.nominal
     k_s = g.k_r + g.h_s / g.eps
     kf1, kf2, _ = c.fast_gains()
@@ -43,17 +79,19 @@ def sampled_loop_poles(g: Gains, plant: Physical, ctrl: Physical = Physical(), n
         dz = x["v"] - q
         ddz = -2 * w * x["v"] + 2 * w * q - w * w * x["z"] - cc * x["dal"]
         e, de = x["th"] + g.Gamma * x["al"] - x["z"], x["dth"] + g.Gamma * x["dal"] - dz
-        u_f = np.zeros(m + 2)
+        u_f = np.zeros_like(q)
     else:
-        ddz = np.zeros(m + 2)
+        ddz = np.zeros_like(x["th"])
         e, de = x["th"] + g.Gamma * x["al"], x["dth"] + g.Gamma * x["dal"]
         u_f = -g.mu_f * fast * (kf1 * x["al"] + kf2 * x["dal"])
     s = de + g.k1 * e
-    K = (-(k[1] * x["al"] + k[2] * x["dth"] + k[3] * x["dal"]) + ddz - g.k1 * de - k_s * s + u_f) / k[0]
+    fric = compensation_slope * ctrl.lambda_v * x["dth"]
+    K = (-(k[1] * x["al"] + k[2] * x["dth"] + k[3] * x["dal"] + k[4] * fric + x["d"]) + ddz - g.k1 * de - k_s * s
+         + u_f) / k[0]
     aug = np.zeros((m + 1, m + 1))
     aug[:m, :m], aug[:m, m] = lin.A, lin.b
     F = expm_taylor(aug * h)
-    Phi = np.zeros((m + 2, m + 2))
+    Phi = np.zeros((nx, nx + len(NOISE_CHANNELS)))
     Phi[:m, :m] = F[:m, :m]
     Phi[:m] += np.outer(F[:m, m], K)
     if g.fast_in_reference:
@@ -63,12 +101,27 @@ def sampled_loop_poles(g: Gains, plant: Physical, ctrl: Physical = Physical(), n
         i1 = (1 - E) / w + w * g1
         Phi[m] = E * ((1 + wh) * x["z"] + h * x["v"]) + (-i1 + 2 * w * g1) * q
         Phi[m + 1] = E * (-w * wh * x["z"] + (1 - wh) * x["v"]) + (w * w * g1 + 2 * w * h * E) * q
+        s_adapt = s
     else:
         decay = math.exp(-k_s * h)
         Phi[m] = (1 - decay) / k_s * u_f
         Phi[m, m] += decay
         Phi[m + 1, m + 1] = 1.0  # unused state, a pole at z = 1 that is dropped below
-    z = np.linalg.eigvals(Phi)
+        s_adapt = s - x["z"] * g.adapt_ignore_fast   # x["z"] is s_f's slot here
+    Phi[m + 2] = x["d"] + h * offset_rate * g.adapt_on * s_adapt
+    return SampledLoop(Phi[:, :nx], Phi[:, nx:], K[:nx], K[nx:], plant_rate, h)
+
+
+def sampled_loop_poles(g: Gains, plant: Physical, ctrl: Physical = Physical(), n_modes: int = 3,
+                       h: float = 1e-3, friction_slope: float = 0.0) -> np.ndarray:
+    """Poles (log z / h, 1/s) of :func:`sampled_loop` with ideal state sensing and the
+    offset frozen: with ``friction_slope = 0`` the friction compensation cancels the
+    plant's Coulomb term (the hub sliding); with 1, the compensation on the reference
+    velocity at rest, the plant's tanh friction acts as the damper ``A_f lambda_v`` it
+    is near zero speed.  States: the plant's, then s_f (old design) or the reference
+    correction z, v (new design)."""
+    loop = sampled_loop(g, plant, ctrl, n_modes, h, friction_slope)
+    z = np.linalg.eigvals(loop.Phi[:-1, :-1])   # the frozen offset: a pole at z = 1
     if not g.fast_in_reference:
         z = np.delete(z, np.argmin(np.abs(z - 1.0)))
     return np.log(z.astype(complex)) / h
