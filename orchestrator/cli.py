@@ -54,17 +54,7 @@ def _overrides(args):
                      start=_assignments(args.start, "--start", True),
                      map=_assignments(args.map, "--map", False),
                      scale=_assignments(args.scale, "--scale", True),
-                     seed=args.seed)
-
-
-def _native(args, scenario, overrides):
-    """With --native: every component whose FMU has a native twin uses it (--fmu still wins)."""
-    if not getattr(args, "native", False):
-        return overrides
-    from orchestrator.api import _scenario
-    from orchestrator.native import with_native
-
-    return with_native(overrides, _scenario(scenario, overrides))
+                     seed=args.seed, native=args.native)
 
 
 def _load(path: Path):
@@ -83,7 +73,7 @@ def _cmd_run(args) -> int:
     scenario = Path(args.scenario)
     out = check_output_dir(Path(args.out) if args.out else Path("results") / scenario.stem, "--out")
     src = _load(scenario)
-    result = run_scenario(src, _native(args, src, _overrides(args)), out_dir=out, quiet=args.quiet)
+    result = run_scenario(src, _overrides(args), out_dir=out, quiet=args.quiet)
     files = ", ".join(str(f) for f in result.files.values())
     if result.status != "ok":
         print(f"slfm: run failed: {result.error} (results up to the failure in {files})", file=sys.stderr)
@@ -99,7 +89,7 @@ def _cmd_check(args) -> int:
     from orchestrator.api import check_scenario
 
     src = _load(Path(args.scenario))
-    w = check_scenario(src, _native(args, src, _overrides(args)))
+    w = check_scenario(src, _overrides(args))
     if not args.quiet:
         exp = w.scenario.experiment
         delayed = "all" if exp.ordering == "jacobi" else (", ".join(f"{a} -> {b}" for a, b in w.delayed) or "none")
@@ -114,7 +104,7 @@ def _cmd_export_ssp(args) -> int:
     from orchestrator.ssp import export_ssp
 
     check_output_file(Path(args.out), "export-ssp out")
-    path = export_ssp(Path(args.scenario), Path(args.out), _native(args, Path(args.scenario), _overrides(args)))
+    path = export_ssp(Path(args.scenario), Path(args.out), _overrides(args))
     if not args.quiet:
         print(f"{args.scenario} -> {path}")
     return 0
@@ -126,7 +116,7 @@ def _cmd_export_fmu(args) -> int:
     from orchestrator.interface import wire
 
     src = Path(args.scenario)
-    sc = load_scenario(src, _native(args, src, _overrides(args)) or None)
+    sc = load_scenario(src, _overrides(args) or None)
     members = [c.strip() for c in args.components.split(",") if c.strip()]
     from components.fmi.build import BuildError
 
@@ -161,15 +151,9 @@ def _cmd_sweep(args) -> int:
     from orchestrator.sweep.report import write_report
 
     _check_sweep_args(args)
-    base = _overrides(args)
+    # --native's twins become --fmu overrides of every run (and of --reproduce's command)
     design, sc = load_design(Path(args.sweep), grid=args.grid, vary=args.vary, samples=args.samples,
-                             seed=args.sweep_seed, metrics=args.metrics, base_overrides=base)
-    if args.native:  # the twins become --fmu overrides of every run (and of --reproduce's command)
-        from orchestrator.native import with_native
-
-        base = with_native(base, sc)
-        design, sc = load_design(Path(args.sweep), grid=args.grid, vary=args.vary, samples=args.samples,
-                                 seed=args.sweep_seed, metrics=args.metrics, base_overrides=base)
+                             seed=args.sweep_seed, metrics=args.metrics, base_overrides=_overrides(args))
     stem = Path(args.sweep).stem
     out = Path(args.out) if args.out else Path("results") / "sweeps" / stem
     if args.dry_run is not None or args.reproduce is not None:

@@ -42,7 +42,7 @@ def versions() -> dict:
 
 def _as_given(ov: Overrides) -> dict:
     """The overrides as the metadata shows them: every value as text."""
-    return {k: (str(v) if k == "seed" else {kk: str(vv) for kk, vv in v.items()}) for k, v in ov.given().items()}
+    return {k: ({kk: str(vv) for kk, vv in v.items()} if isinstance(v, dict) else str(v)) for k, v in ov.given().items()}
 
 
 def _sha256(path: Path) -> str:

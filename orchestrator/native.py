@@ -9,6 +9,7 @@ mixed sets stay possible.
 from __future__ import annotations
 
 from collections.abc import Iterable
+from dataclasses import replace
 from pathlib import Path
 
 from .scenario import Overrides, Scenario
@@ -31,6 +32,7 @@ def native_fmus(sc: Scenario, keep: Iterable[str] = ()) -> dict[str, str]:
 
 
 def with_native(overrides: Overrides | dict, sc: Scenario) -> Overrides:
-    """``overrides`` with ``fmu`` extended by the native twins; its own ``fmu`` entries win."""
+    """``overrides`` with ``fmu`` extended by the native twins; its own ``fmu`` entries win.
+    The result's ``native`` is off: it is resolved, and applies to ``sc`` alone."""
     ov = Overrides.of(overrides, sc.path)
-    return Overrides.of({"fmu": native_fmus(sc, keep=ov.fmu)}).merged(ov)
+    return replace(Overrides.of({"fmu": native_fmus(sc, keep=ov.fmu)}).merged(ov), native=False)

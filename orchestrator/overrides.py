@@ -1,6 +1,6 @@
 """Applying :class:`~orchestrator.scenario.Overrides` to a Scenario: the
-command line's ``--fmu``, ``--map``, ``--param``, ``--start``, ``--scale``
-and ``--seed``, the API's keywords, a sweep run's values.  Values given as
+command line's ``--fmu``, ``--native``, ``--map``, ``--param``, ``--start``,
+``--scale`` and ``--seed``, the API's keywords, a sweep run's values.  Values given as
 text are read as a scenario file's are (scenario_values.py); every refusal
 names the flag, the reference and the value."""
 from __future__ import annotations
@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+from .native import with_native
 from .scenario import Overrides, Scenario, ScenarioError, suggest
 from .scenario_values import Reader, load_map, parse_cli_value, read_map, read_values
 
@@ -43,8 +44,13 @@ def _seed(given) -> int:
 
 
 def apply_overrides(sc: Scenario, overrides: Overrides) -> None:
-    """Apply ``overrides`` (or the API's mapping of the same names) to ``sc``, in place."""
+    """Apply ``overrides`` (or the API's mapping of the same names) to ``sc``, in place;
+    ``sc.overrides`` holds them resolved (``native`` as the ``fmu`` entries it stands for)."""
     ov = Overrides.of(overrides, sc.path)
+    if not isinstance(ov.native, bool):
+        raise ScenarioError(sc.path, "overrides.native", ov.native, "must be true or false")
+    if ov.native:   # the twins of the scenario's own FMUs, before any --fmu replaces one
+        ov = with_native(ov, sc)
     r = Reader(sc.path)
     if ov.seed is not None:
         sc.experiment.seed = _seed(ov.seed)

@@ -192,6 +192,8 @@ class Scenario:
         return self.path.stem
 
 
+_SCALARS = ("seed", "native")   # the fields of Overrides that are one value, not a table
+
 
 @dataclass(frozen=True)
 class Overrides:
@@ -200,7 +202,9 @@ class Overrides:
     {"comp.var": value as in a scenario file; text is read as a TOML value
     or a quantity}, ``map`` {component: a map file or a map table},
     ``scale`` {"comp.var": factor on the source that drives the input},
-    ``seed`` (replaces experiment.seed)."""
+    ``seed`` (replaces experiment.seed), ``native`` (every component whose
+    FMU has a native twin uses it, ``fmu`` entries still win; applying the
+    overrides turns it into ``fmu`` entries, orchestrator/native.py)."""
 
     fmu: dict = field(default_factory=dict)
     param: dict = field(default_factory=dict)
@@ -208,6 +212,7 @@ class Overrides:
     map: dict = field(default_factory=dict)
     scale: dict = field(default_factory=dict)
     seed: Any = None
+    native: bool = False
 
     @classmethod
     def of(cls, given, where="overrides") -> Overrides:
@@ -220,12 +225,14 @@ class Overrides:
         unknown = set(given) - set(names)
         if unknown:
             raise ScenarioError(where, "overrides", sorted(unknown), f"allowed: {', '.join(names)}")
-        return cls(**{k: (v if k == "seed" else dict(v or {})) for k, v in given.items()})
+        return cls(**{k: (v if k in _SCALARS else dict(v or {})) for k, v in given.items()})
 
     def merged(self, other: Overrides) -> Overrides:
         """These overrides with ``other``'s added; ``other`` wins where both set an entry."""
-        tables = {f.name: {**getattr(self, f.name), **getattr(other, f.name)} for f in fields(self) if f.name != "seed"}
-        return Overrides(**tables, seed=other.seed if other.seed is not None else self.seed)
+        tables = {f.name: {**getattr(self, f.name), **getattr(other, f.name)} for f in fields(self)
+                  if f.name not in _SCALARS}
+        return Overrides(**tables, seed=other.seed if other.seed is not None else self.seed,
+                         native=self.native or other.native)
 
     def given(self) -> dict:
         """The fields that are set, by name (the sweep's fingerprint, the run's metadata)."""

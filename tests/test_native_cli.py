@@ -40,6 +40,18 @@ def test_twins_of_the_paper_scenario():
     assert "plant" not in native_fmus(sc, keep=["plant"])
 
 
+def test_native_is_a_typed_override_resolved_in_the_core():
+    from orchestrator.api import Overrides, ScenarioError, check_scenario
+
+    w = check_scenario(SCENARIOS / "paper_soft.toml", Overrides(native=True, fmu={"imp": str(ROOT / "fmus" / "Impedance.fmu")}))
+    assert w.comps["plant"].info.path == (NATIVE_DIR / "FlexibleLinkPlant.fmu").resolve()
+    assert w.comps["imp"].info.path == (ROOT / "fmus" / "Impedance.fmu").resolve()   # --fmu still wins
+    ov = w.scenario.overrides   # what the metadata and a sweep's fingerprint show: the twins as fmu entries
+    assert not ov.native and ov.fmu["plant"] == str((NATIVE_DIR / "FlexibleLinkPlant.fmu").resolve())
+    with pytest.raises(ScenarioError, match="overrides.native = 'yes': must be true or false"):
+        check_scenario(SCENARIOS / "plant_pulse.toml", {"native": "yes"})
+
+
 def test_run_native_and_mixed(tmp_path):
     r = slfm("run", "scenarios/plant_pulse.toml", "--native", "--quiet", "--out", str(tmp_path / "n"))
     assert r.returncode == 0, r.stderr

@@ -336,6 +336,7 @@ def load_design(path, *, grid=None, vary=None, samples: int | None = None, seed:
     if twice:
         raise _err(path, "sweep", twice, "a variable is both a grid and a vary factor")
     sc = load_scenario(scenario, d.base_overrides or None)
+    d.base_overrides = sc.overrides   # resolved: --native as the --fmu entries it stands for
     resolve(d, sc)
     return d, sc
 
