@@ -70,17 +70,14 @@ class _Fail(Exception):
         self.i, self.call, self.k, self.r, self.status = i, call, k, r, status
 
 
-def simulate(wiring: Wiring, observers: list[Observer] | None = None, chunk: int = CHUNK,
-             slaves_from=None) -> tuple[Outcome, Recorder, Bus]:
-    """Run the wired scenario; never raises for an FMU failure or Ctrl-C
-    (status "failed" in the outcome, ``interrupted`` for Ctrl-C), always
-    gives every FMU instance back to ``slaves_from`` (default
-    :class:`FreshSlaves`: terminated and freed)."""
+def simulate(wiring: Wiring, bus: Bus, rec: Recorder, observers: list[Observer] | None = None,
+             chunk: int = CHUNK, slaves_from=None) -> Outcome:
+    """Run the wired scenario on its bus, recording into ``rec``; never raises
+    for an FMU failure or Ctrl-C (status "failed" in the outcome,
+    ``interrupted`` for Ctrl-C), always gives every FMU instance back to
+    ``slaves_from`` (default :class:`FreshSlaves`: terminated and freed)."""
     pool = slaves_from if slaves_from is not None else FreshSlaves()
     exp = wiring.scenario.experiment
-    bus = Bus(wiring)
-    columns = [f"{c}.{v.name}" for c, v in wiring.record]
-    rec = Recorder(columns, bus.record_slots, exp.n_steps, wiring.scenario.record.decimation)
     observers = list(observers or [])
     outcome = Outcome()
     extracted = Extracted()
@@ -92,7 +89,7 @@ def simulate(wiring: Wiring, observers: list[Observer] | None = None, chunk: int
             _initialise(wiring, bus, slaves)
             outcome.parameters = {name: s.reported_parameters() for name, s in slaves.items()}
             rec.take(bus.out, 0)
-            info = {"n_steps": exp.n_steps, "t0": exp.start, "h": exp.step, "columns": columns, "recorder": rec}
+            info = {"n_steps": exp.n_steps, "t0": exp.start, "h": exp.step, "columns": rec.columns, "recorder": rec}
             for ob in observers:
                 ob.started(info)
             started = True
@@ -121,7 +118,7 @@ def simulate(wiring: Wiring, observers: list[Observer] | None = None, chunk: int
                     ob.finished(outcome.status, outcome.error)
                 except Exception:  # noqa: BLE001 - an observer must not hide the run's own result
                     pass
-    return outcome, rec, bus
+    return outcome
 
 
 def _acquire(pool, wiring: Wiring, extracted: Extracted, slaves: dict[str, Slave]) -> None:

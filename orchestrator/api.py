@@ -24,32 +24,29 @@ from .overrides import apply_overrides
 from .results import Result
 from .run_observers import Observer
 from .scenario import Overrides, Scenario, ScenarioError
-from .scenario_file import load_scenario
+from .scenario_file import load_scenario, read_scenario
 
 __all__ = ["Overrides", "Result", "Scenario", "ScenarioError", "check_scenario", "load_scenario", "run_scenario"]
 
 
-def _overrides(path_or_scenario, overrides, fmu, param, start) -> Overrides:
-    """The API's overrides, typed: ``overrides`` (Overrides or a mapping of the same
-    names) with the keyword arguments added."""
-    where = path_or_scenario.path if isinstance(path_or_scenario, Scenario) else Path(path_or_scenario)
+def _scenario(path_or_scenario, overrides, fmu, param, start) -> Scenario:
+    """What a front end hands the master, in this order: the overrides typed
+    (``overrides``, Overrides or a mapping of the same names, with the keyword
+    arguments added), the Scenario (a file read, or a copy of the one given: the
+    caller's stays as it is), the overrides applied to it."""
+    given = isinstance(path_or_scenario, Scenario)
     keywords = Overrides(fmu=dict(fmu or {}), param=dict(param or {}), start=dict(start or {}))
-    return Overrides.of(overrides, where).merged(keywords)
-
-
-def _scenario(path_or_scenario, overrides: Overrides) -> Scenario:
-    if isinstance(path_or_scenario, Scenario):
-        sc = copy.deepcopy(path_or_scenario)
-        if overrides:
-            apply_overrides(sc, overrides)
-        return sc
-    return load_scenario(path_or_scenario, overrides or None)
+    ov = Overrides.of(overrides, path_or_scenario.path if given else Path(path_or_scenario)).merged(keywords)
+    sc = copy.deepcopy(path_or_scenario) if given else read_scenario(path_or_scenario)
+    if ov:   # none: a given Scenario keeps the overrides it was made with
+        apply_overrides(sc, ov)
+    return sc
 
 
 def check_scenario(path_or_scenario, overrides: Overrides | dict | None = None, *, fmu=None, param=None,
                    start=None) -> Wiring:
     """Validate the scenario and every FMU interface it uses, without stepping."""
-    return wire(_scenario(path_or_scenario, _overrides(path_or_scenario, overrides, fmu, param, start)))
+    return wire(_scenario(path_or_scenario, overrides, fmu, param, start))
 
 
 def run_scenario(path_or_scenario, overrides: Overrides | dict | None = None, out_dir=None, quiet: bool = True, *,
@@ -64,5 +61,5 @@ def run_scenario(path_or_scenario, overrides: Overrides | dict | None = None, ou
     also for a failed run.  ``quiet=False`` shows a progress bar on runs
     longer than about 2 s.  ``slaves_from`` lends the FMU instances (default:
     fresh ones, freed after the run; a sweep worker passes a ReusedSlaves)."""
-    sc = _scenario(path_or_scenario, _overrides(path_or_scenario, overrides, fmu, param, start))
+    sc = _scenario(path_or_scenario, overrides, fmu, param, start)
     return run(sc, out_dir, quiet, observers=observers, slaves_from=slaves_from)

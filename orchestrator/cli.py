@@ -70,10 +70,10 @@ def _cmd_run(args) -> int:
     from orchestrator.api import run_scenario
     from orchestrator.files import check_output_dir
 
+    overrides = _overrides(args)
     scenario = Path(args.scenario)
     out = check_output_dir(Path(args.out) if args.out else Path("results") / scenario.stem, "--out")
-    src = _load(scenario)
-    result = run_scenario(src, _overrides(args), out_dir=out, quiet=args.quiet)
+    result = run_scenario(_load(scenario), overrides, out_dir=out, quiet=args.quiet)
     files = ", ".join(str(f) for f in result.files.values())
     if result.status != "ok":
         print(f"slfm: run failed: {result.error} (results up to the failure in {files})", file=sys.stderr)
@@ -88,8 +88,8 @@ def _cmd_run(args) -> int:
 def _cmd_check(args) -> int:
     from orchestrator.api import check_scenario
 
-    src = _load(Path(args.scenario))
-    w = check_scenario(src, _overrides(args))
+    overrides = _overrides(args)
+    w = check_scenario(_load(Path(args.scenario)), overrides)
     if not args.quiet:
         exp = w.scenario.experiment
         delayed = "all" if exp.ordering == "jacobi" else (", ".join(f"{a} -> {b}" for a, b in w.delayed) or "none")

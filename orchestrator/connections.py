@@ -146,13 +146,6 @@ class Bus:
         self.n = n
         self.out = np.zeros(max(n, 1))
         self.out[self.src_hi:self.src_hi + len(const_values)] = const_values
-        # sources on the whole grid: row k holds every varying source at t_k
-        t = time_grid(exp.start, exp.step, exp.n_steps)
-        self.series = np.empty((exp.n_steps + 1, self.src_hi - self.src_lo))
-        for j, (_, d) in enumerate(varying):
-            self.series[:, j] = sample(d.source, t, exp.step)
-        if self.src_hi > self.src_lo:
-            self.out[self.src_lo:self.src_hi] = self.series[0]
         n_in = sum(1 for c in order for d in comps[c].inputs if d.var.type == "Real" and not d.constant)
         self.inp = np.zeros(max(n_in, 1))
         self.ports: list[Port] = []
@@ -164,6 +157,14 @@ class Bus:
         self.inp_c = (ctypes.c_double * len(self.inp)).from_buffer(self.inp)
         # record columns: an output's slot, or the slot of whatever drives an input
         self.record_slots = np.array([self.driver_slot(c, v) for c, v in wiring.record], dtype=np.intp)
+        self.record_columns = [f"{c}.{v.name}" for c, v in wiring.record]
+        # last, once the layout is done: the sources on the whole grid (row k: every varying source at t_k)
+        t = time_grid(exp.start, exp.step, exp.n_steps)
+        self.series = np.empty((exp.n_steps + 1, self.src_hi - self.src_lo))
+        for j, (_, d) in enumerate(varying):
+            self.series[:, j] = sample(d.source, t, exp.step)
+        if self.src_hi > self.src_lo:
+            self.out[self.src_lo:self.src_hi] = self.series[0]
 
     def _add(self, key: tuple[str, str], name: str) -> None:
         self.slot[key] = len(self.names)

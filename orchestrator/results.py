@@ -45,6 +45,16 @@ def structured(times: np.ndarray, columns: list[str], rows: np.ndarray) -> np.nd
     return data
 
 
+def recorded_data(rec, exp) -> np.ndarray:
+    """The rows a :class:`~orchestrator.run_observers.Recorder` took, with their
+    times on the grid of ``exp`` (an Experiment)."""
+    from .signals import time_grid
+
+    n = rec.n
+    times = time_grid(exp.start, exp.step, exp.n_steps)[rec.steps[:n]] if n else time_grid(exp.start, exp.step, 0)[:0]
+    return structured(times, rec.columns, rec.rows[:n])
+
+
 def _csv_lines(data: np.ndarray):
     names = data.dtype.names
     plain = data.view(np.float64).reshape(len(data), len(names)) if len(data) else np.empty((0, len(names)))

@@ -49,22 +49,30 @@ def grid_steps(start: float, stop: float, step: float) -> int:
 
 
 # -- the parser ----------------------------------------------------------------------
-def load_scenario(path, overrides: Overrides | None = None) -> Scenario:
-    """Read and check a scenario file; ``overrides`` as for :func:`run_scenario`."""
+def read_scenario(path) -> Scenario:
+    """Read and check a scenario file: its Scenario, as written."""
     from .files import read_text
 
     path = Path(path)
-    return parse_scenario(read_text(path, "scenario file"), path, overrides)
+    return parse_scenario(read_text(path, "scenario file"), path)
 
 
-def parse_scenario(text: str, path, overrides: Overrides | None = None, *, confine=None) -> Scenario:
+def load_scenario(path, overrides: Overrides | None = None) -> Scenario:
+    """Read and check a scenario file, then apply ``overrides`` (as for :func:`run_scenario`)."""
+    sc = read_scenario(path)
+    if overrides:
+        apply_overrides(sc, overrides)
+    return sc
+
+
+def parse_scenario(text: str, path, *, confine=None) -> Scenario:
     """A scenario file's text (read from ``path``) as a checked Scenario
     (``confine`` as for :func:`build_scenario`)."""
     path = Path(path)
-    return build_scenario(decode_toml(text, path), path, text, overrides, confine=confine)
+    return build_scenario(decode_toml(text, path), path, text, confine=confine)
 
 
-def build_scenario(doc: dict, path, text: str, overrides: Overrides | None = None, *, confine=None) -> Scenario:
+def build_scenario(doc: dict, path, text: str, *, confine=None) -> Scenario:
     """A scenario document (the tables of a scenario file, as tomllib decodes them)
     as a checked Scenario; every front end's document passes the same checks.
     ``text`` is what the run's metadata keeps as the scenario's content;
@@ -82,8 +90,6 @@ def build_scenario(doc: dict, path, text: str, overrides: Overrides | None = Non
     record = _record(r, r.table(doc.get("record", {}), "record"))
     sc = Scenario(path=path, text=text, experiment=exp, components=comps, connections=conns,
                   sources=sources, record=record)
-    if overrides:
-        apply_overrides(sc, overrides)
     _check_names(r, sc)
     return sc
 
@@ -168,6 +174,13 @@ def _connections(r: Reader, lst) -> list[Connection]:
     return out
 
 
+_SOURCE_KEYS = {"constant": ("type", "value", "unit"),
+                "step": ("type", "time", "before", "after", "unit"),
+                "table": ("type", "times", "values", "interpolation", "unit"),
+                "csv": ("type", "file", "interpolation", "unit")}
+_SOURCE_REQUIRED = {"constant": ("value",), "step": ("time", "after"), "table": ("times", "values"), "csv": ("file",)}
+
+
 def _sources(r: Reader, t: dict, base: Path) -> list[Source]:
     out = []
     for target, spec in t.items():
@@ -176,74 +189,87 @@ def _sources(r: Reader, t: dict, base: Path) -> list[Source]:
         if not isinstance(spec, dict):
             v, unit = r.number(spec, key)
             out.append(Source(ref, "constant", key, value=v, unit=unit))
-            continue
-        typ = spec.get("type")
-        if typ not in SOURCE_TYPES:
-            raise r.err(f"{key}.type", typ, f"must be one of {', '.join(SOURCE_TYPES)}{suggest(str(typ), SOURCE_TYPES)}")
-        allowed = {"constant": ("type", "value", "unit"),
-                   "step": ("type", "time", "before", "after", "unit"),
-                   "table": ("type", "times", "values", "interpolation", "unit"),
-                   "csv": ("type", "file", "interpolation", "unit")}[typ]
-        required = {"constant": ("value",), "step": ("time", "after"), "table": ("times", "values"),
-                    "csv": ("file",)}[typ]
-        r.keys(spec, key, allowed, required)
-        unit = spec.get("unit")
-        if unit is not None and not isinstance(unit, str):
-            raise r.err(f"{key}.unit", unit, "must be a unit string such as 'deg'")
-        src = Source(ref, typ, key, interpolation=spec.get("interpolation", "previous"))
-        units = set()
-
-        def num(value, k, unit=unit, units=units, key=key):
-            v, u = r.number(value, k, unit_of=unit)
-            if unit is not None and isinstance(value, str):
-                declared = r._convert(1.0, unit, f"{key}.unit", unit)[1]
-                if u != declared:
-                    raise r.err(k, value, f"is in {u!r} but {key}.unit = {unit!r} is in {declared!r}")
-            units.add(u)
-            return v
-
-        def when(value, k):
-            v, u = r.number(value, k)
-            if u not in (None, "s"):
-                raise r.err(k, value, f"must be a time, not in {u}")
-            return v
-
-        if src.interpolation not in INTERPOLATIONS:
-            raise r.err(f"{key}.interpolation", src.interpolation,
-                        f"must be one of {', '.join(INTERPOLATIONS)}{suggest(str(src.interpolation), INTERPOLATIONS)}")
-        if typ == "constant":
-            src.value = num(spec["value"], f"{key}.value")
-        elif typ == "step":
-            src.time = when(spec["time"], f"{key}.time")
-            src.before = num(spec.get("before", 0.0), f"{key}.before")
-            src.after = num(spec["after"], f"{key}.after")
-        elif typ == "table":
-            times, values = spec["times"], spec["values"]
-            for k, lst in (("times", times), ("values", values)):
-                if not isinstance(lst, list) or not lst:
-                    raise r.err(f"{key}.{k}", lst, "must be a non-empty array")
-            if len(times) != len(values):
-                raise r.err(f"{key}.values", values, f"has {len(values)} entries, times has {len(times)}")
-            src.times = [when(x, f"{key}.times[{i}]") for i, x in enumerate(times)]
-            src.values = [num(x, f"{key}.values[{i}]") for i, x in enumerate(values)]
-            _check_times(r, src.times, f"{key}.times")
         else:
-            if not isinstance(spec["file"], str):
-                raise r.err(f"{key}.file", spec["file"], "must be a path string")
-            src.file = base / spec["file"]
-            if r.confine is not None and not _inside(src.file, r.confine):
-                # an archive's scenario: a path out of it is neither read nor shown
-                raise r.err(f"{key}.file", _NOVALUE, "a CSV source must lie inside the archive")
-            src.times, src.values = _read_csv(r, src.file, f"{key}.file", spec["file"])
-            if unit is not None:
-                src.values = [r._convert(v, unit, f"{key}.unit", unit)[0] for v in src.values]
-                units.add(to_si(1.0, unit)[1])
-        units.discard(None)
-        if len(units) > 1:
-            raise r.err(key, spec, f"mixes units {sorted(units)}")
-        src.unit = units.pop() if units else None
-        out.append(src)
+            out.append(_source(r, ref, key, spec, base))
     return out
+
+
+def _source(r: Reader, ref: tuple[str, str], key: str, spec: dict, base: Path) -> Source:
+    """One source table, checked in the file's key order (the order of the messages)."""
+    typ = spec.get("type")
+    if typ not in SOURCE_TYPES:
+        raise r.err(f"{key}.type", typ, f"must be one of {', '.join(SOURCE_TYPES)}{suggest(str(typ), SOURCE_TYPES)}")
+    r.keys(spec, key, _SOURCE_KEYS[typ], _SOURCE_REQUIRED[typ])
+    unit = spec.get("unit")
+    if unit is not None and not isinstance(unit, str):
+        raise r.err(f"{key}.unit", unit, "must be a unit string such as 'deg'")
+    src = Source(ref, typ, key, interpolation=spec.get("interpolation", "previous"))
+    units = set()
+
+    def num(value, k):
+        v, u = r.number(value, k, unit_of=unit)
+        if unit is not None and isinstance(value, str):
+            declared = r._convert(1.0, unit, f"{key}.unit", unit)[1]
+            if u != declared:
+                raise r.err(k, value, f"is in {u!r} but {key}.unit = {unit!r} is in {declared!r}")
+        units.add(u)
+        return v
+
+    if src.interpolation not in INTERPOLATIONS:
+        raise r.err(f"{key}.interpolation", src.interpolation,
+                    f"must be one of {', '.join(INTERPOLATIONS)}{suggest(str(src.interpolation), INTERPOLATIONS)}")
+    if typ == "csv":
+        _csv_values(r, src, spec, base, unit, units)
+    else:
+        _written_values(r, src, spec, num)
+    units.discard(None)
+    if len(units) > 1:
+        raise r.err(key, spec, f"mixes units {sorted(units)}")
+    src.unit = units.pop() if units else None
+    return src
+
+
+def _when(r: Reader, value, k: str) -> float:
+    v, u = r.number(value, k)
+    if u not in (None, "s"):
+        raise r.err(k, value, f"must be a time, not in {u}")
+    return v
+
+
+def _written_values(r: Reader, src: Source, spec: dict, num) -> None:
+    """A constant, step or table source's values, as the file writes them."""
+    key = src.key
+    if src.type == "constant":
+        src.value = num(spec["value"], f"{key}.value")
+    elif src.type == "step":
+        src.time = _when(r, spec["time"], f"{key}.time")
+        src.before = num(spec.get("before", 0.0), f"{key}.before")
+        src.after = num(spec["after"], f"{key}.after")
+    else:
+        times, values = spec["times"], spec["values"]
+        for k, lst in (("times", times), ("values", values)):
+            if not isinstance(lst, list) or not lst:
+                raise r.err(f"{key}.{k}", lst, "must be a non-empty array")
+        if len(times) != len(values):
+            raise r.err(f"{key}.values", values, f"has {len(values)} entries, times has {len(times)}")
+        src.times = [_when(r, x, f"{key}.times[{i}]") for i, x in enumerate(times)]
+        src.values = [num(x, f"{key}.values[{i}]") for i, x in enumerate(values)]
+        _check_times(r, src.times, f"{key}.times")
+
+
+def _csv_values(r: Reader, src: Source, spec: dict, base: Path, unit: str | None, units: set) -> None:
+    """A CSV source's values, from its file (inside the archive, for an archive's scenario)."""
+    key = src.key
+    if not isinstance(spec["file"], str):
+        raise r.err(f"{key}.file", spec["file"], "must be a path string")
+    src.file = base / spec["file"]
+    if r.confine is not None and not _inside(src.file, r.confine):
+        # an archive's scenario: a path out of it is neither read nor shown
+        raise r.err(f"{key}.file", _NOVALUE, "a CSV source must lie inside the archive")
+    src.times, src.values = _read_csv(r, src.file, f"{key}.file", spec["file"])
+    if unit is not None:
+        src.values = [r._convert(v, unit, f"{key}.unit", unit)[0] for v in src.values]
+        units.add(to_si(1.0, unit)[1])
 
 
 def _check_times(r, times, key):
