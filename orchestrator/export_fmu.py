@@ -156,7 +156,6 @@ def export_fmu(sc: Scenario, members: list[str], out: Path, model_name: str = "C
         raise ScenarioError(sc.path, "--container", container, f"expected one of {', '.join(CONTAINERS)}")
     from fmpy import read_model_description
     from fmpy.container_fmu.config import Component
-    from fmpy.model_description import CoSimulation, DefaultExperiment, ModelDescription, ModelVariable, Unknown
 
     wiring = wire(sc)
     p = plan(sc, wiring, members)
@@ -167,6 +166,25 @@ def export_fmu(sc: Scenario, members: list[str], out: Path, model_name: str = "C
     comps = {m: Component(name=m, filename=Path(wiring.comps[m].info.path), modelDescription=mds[m])
              for m in members}
     inner = {m: {v.name: v for v in mds[m].modelVariables} for m in members}
+    md = _description(sc, wiring, mds, model_name, container)
+    mappings = _interface(md, p, comps, inner)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if container == "slfm":
+        _write_slfm(md, p, mappings, inner, wiring, out)
+    else:
+        _write_fmpy(md, p, mappings, inner, comps, out)
+    scenario_file = out.with_suffix(".toml")
+    scenario_file.write_text(rest_scenario(sc, p, out, model_name.lower()))
+    return out, scenario_file, p
+
+
+def _description(sc: Scenario, wiring, mds: dict, model_name: str, container: str):
+    """The container's modelDescription without its variables: names, the GUID (from the
+    members' files), the fixed step and the experiment, the members' units."""
+    from fmpy.model_description import CoSimulation, DefaultExperiment, ModelDescription
+
+    members = list(mds)
     digest = hashlib.sha256()
     for m in members:
         digest.update(m.encode())
@@ -186,33 +204,26 @@ def export_fmu(sc: Scenario, members: list[str], out: Path, model_name: str = "C
         for u in mds[m].unitDefinitions:
             units.setdefault(u.name, u)
     md.unitDefinitions = [units[k] for k in sorted(units)]
+    return md
+
+
+def _interface(md, p: Plan, comps: dict, inner: dict) -> dict:
+    """The container's variables (time, then the plan's parameters, inputs and outputs)
+    into ``md``; each one's member variable, by container variable."""
+    from fmpy.model_description import ModelVariable, Unknown
+
     time = ModelVariable(name="time", valueReference=0, type="Real", causality="independent",
                          variability="continuous", description="simulation time")
     variables, mappings = [time], {}
-    for m, name, val in p.parameters:
-        v = _variable(f"{m}.{name}", len(variables), "parameter", inner[m][name], start=val)
-        variables.append(v)
-        mappings[v] = [(comps[m], inner[m][name])]
-    for m, name in p.inputs:
-        v = _variable(f"{m}.{name}", len(variables), "input", inner[m][name])
-        variables.append(v)
-        mappings[v] = [(comps[m], inner[m][name])]
-    for m, name in p.outputs:
-        v = _variable(f"{m}.{name}", len(variables), "output", inner[m][name])
-        variables.append(v)
-        mappings[v] = [(comps[m], inner[m][name])]
+    for causality, refs in (("parameter", p.parameters), ("input", p.inputs), ("output", p.outputs)):
+        for m, name, *start in refs:   # a parameter's (member, name, value); a port's (member, name)
+            v = _variable(f"{m}.{name}", len(variables), causality, inner[m][name], start=start[0] if start else None)
+            variables.append(v)
+            mappings[v] = [(comps[m], inner[m][name])]
     md.modelVariables = variables
     md.outputs = [Unknown(index=i + 1, variable=v) for i, v in enumerate(variables) if v.causality == "output"]
     md.initialUnknowns = list(md.outputs)
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    if container == "slfm":
-        _write_slfm(md, p, mappings, inner, wiring, out)
-    else:
-        _write_fmpy(md, p, mappings, inner, comps, out)
-    scenario_file = out.with_suffix(".toml")
-    scenario_file.write_text(rest_scenario(sc, p, out, model_name.lower()))
-    return out, scenario_file, p
+    return mappings
 
 
 _TYPE_CODE = {"Real": "R", "Integer": "I", "Enumeration": "I", "Boolean": "B"}

@@ -40,57 +40,61 @@ def run_contract(dut: Dut) -> tuple[list, list[Panel]]:
         return [run_failed(n, "the run", res) for n in names], []
     t = column(res, "time")
     y, dy, ddy = (column(res, f"trajectory.{v}") for v in ("y_d", "dy_d", "ddy_d"))
-    out = []
-
-    def lacking(*need):
-        lack = [n for n in need if n not in vals]
-        return f"needs {', '.join(lack)}, which the FMU does not declare (give --param NAME=VALUE)" if lack else None
-
     # derivatives first: they need nothing declared
     span = max(float(np.ptp(y)), 1e-12)
     e_y = float(np.max(np.abs(y - y[0] - _integral(t, dy)))) / span
     vspan = max(float(np.ptp(dy)), 1e-12)
     e_v = float(np.max(np.abs(dy - dy[0] - _integral(t, ddy)))) / vspan
     what_d = "y_d - y_d(0) against the integral of dy_d, and dy_d against that of ddy_d (max, relative to the range)"
-    out.append(check("derivatives", what_d, max(e_y, e_v), max(e_y, e_v) <= DERIV_TOL, f"<= {DERIV_TOL:g}"))
-    what_l = "levels: y_d = y_low before the first move, y_high after it, y_low after the second (max error)"
-    why = lacking("y_low", "y_high", "t_first", "half_period")
-    if why:
-        out.append(not_checked("levels", what_l, why))
-    else:
-        t1, hp = vals["t_first"], vals["half_period"]
-        before = t < t1 - 1e-12
-        hold1 = (t > t1 + 0.5 * hp) & (t < t1 + hp - 1e-12)
-        hold2 = (t > t1 + 1.5 * hp) & (t < t1 + 2 * hp - 1e-12)
-        errs = [np.abs(y[m] - lvl) for m, lvl in ((before, vals["y_low"]), (hold1, vals["y_high"]),
-                                                  (hold2, vals["y_low"])) if m.any()]
-        err = float(max(np.max(e) for e in errs)) if errs else math.inf
-        out.append(check("levels", what_l, err, err <= LEVEL_TOL, f"<= {LEVEL_TOL:g} rad", "rad"))
+    out = [check("derivatives", what_d, max(e_y, e_v), max(e_y, e_v) <= DERIV_TOL, f"<= {DERIV_TOL:g}"),
+           _levels(t, y, vals)]
     for prop, x, lim, unit in (("v_limit", dy, "v_max", "rad/s"), ("a_limit", ddy, "a_max", "rad/s2")):
         what = f"max |{'dy_d' if prop == 'v_limit' else 'ddy_d'}| within {lim}"
         if lim not in vals:
-            out.append(not_checked(prop, what, lacking(lim)))
+            out.append(not_checked(prop, what, _lacking(vals, lim)))
             continue
         peak = float(np.max(np.abs(x)))
         out.append(check(prop, what, peak, peak <= vals[lim] * (1 + LIMIT_TOL), f"<= {vals[lim]:.6g} {unit}", unit))
-    what_t = ("timing: first move starts at t_first and lasts the shortest time the limits allow "
-              "(worst error of start and duration)")
-    why = lacking(*PARAMS)
-    if why:
-        out.append(not_checked("timing", what_t, why))
-    else:
-        moving = np.abs(dy) > 1e-9
-        D = abs(vals["y_high"] - vals["y_low"])
-        first = t < vals["t_first"] + 0.5 * vals["half_period"]
-        idx = np.flatnonzero(moving & first)
-        if D == 0 or not len(idx):
-            out.append(check("timing", what_t, None, False, f"<= {TIME_TOL:g} steps", "s",
-                             why="no move seen in the first half period"))
-        else:
-            start, end = t[idx[0]] - STEP, t[idx[-1]] + STEP   # the last samples at rest on either side
-            want = move_duration(D, vals["v_max"], vals["a_max"])
-            err = max(abs(start - vals["t_first"]), abs((end - start) - want))
-            out.append(check("timing", what_t, err, err <= TIME_TOL * STEP, f"<= {TIME_TOL * STEP:g} s", "s",
-                             why=f"start {start:.4f} s, duration {end - start:.4f} s vs {want:.4f} s"))
+    out.append(_timing(t, dy, vals))
     panel = Panel("reference wave", "rad, rad/s, rad/s2 / 10", [("y_d", t, y), ("dy_d", t, dy), ("ddy_d / 10", t, ddy / 10)])
     return out, [panel]
+
+
+def _lacking(vals: dict, *need) -> str | None:
+    lack = [n for n in need if n not in vals]
+    return f"needs {', '.join(lack)}, which the FMU does not declare (give --param NAME=VALUE)" if lack else None
+
+
+def _levels(t, y, vals: dict):
+    what = "levels: y_d = y_low before the first move, y_high after it, y_low after the second (max error)"
+    why = _lacking(vals, "y_low", "y_high", "t_first", "half_period")
+    if why:
+        return not_checked("levels", what, why)
+    t1, hp = vals["t_first"], vals["half_period"]
+    before = t < t1 - 1e-12
+    hold1 = (t > t1 + 0.5 * hp) & (t < t1 + hp - 1e-12)
+    hold2 = (t > t1 + 1.5 * hp) & (t < t1 + 2 * hp - 1e-12)
+    errs = [np.abs(y[m] - lvl) for m, lvl in ((before, vals["y_low"]), (hold1, vals["y_high"]),
+                                              (hold2, vals["y_low"])) if m.any()]
+    err = float(max(np.max(e) for e in errs)) if errs else math.inf
+    return check("levels", what, err, err <= LEVEL_TOL, f"<= {LEVEL_TOL:g} rad", "rad")
+
+
+def _timing(t, dy, vals: dict):
+    what = ("timing: first move starts at t_first and lasts the shortest time the limits allow "
+            "(worst error of start and duration)")
+    why = _lacking(vals, *PARAMS)
+    if why:
+        return not_checked("timing", what, why)
+    moving = np.abs(dy) > 1e-9
+    D = abs(vals["y_high"] - vals["y_low"])
+    first = t < vals["t_first"] + 0.5 * vals["half_period"]
+    idx = np.flatnonzero(moving & first)
+    if D == 0 or not len(idx):
+        return check("timing", what, None, False, f"<= {TIME_TOL:g} steps", "s",
+                     why="no move seen in the first half period")
+    start, end = t[idx[0]] - STEP, t[idx[-1]] + STEP   # the last samples at rest on either side
+    want = move_duration(D, vals["v_max"], vals["a_max"])
+    err = max(abs(start - vals["t_first"]), abs((end - start) - want))
+    return check("timing", what, err, err <= TIME_TOL * STEP, f"<= {TIME_TOL * STEP:g} s", "s",
+                 why=f"start {start:.4f} s, duration {end - start:.4f} s vs {want:.4f} s")

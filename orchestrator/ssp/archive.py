@@ -158,7 +158,15 @@ def check_annotation(text: str | None, path, where: str) -> dict:
         if not ok:
             raise bad(k, v, {"num": "must be a finite number", "names": "must be a list of names"}.get(
                 want, f"must be a JSON {getattr(want, '__name__', want)}"))
-    for target, spec in doc.get("sources", {}).items():
+    _check_sources(doc.get("sources", {}), bad)
+    _check_maps(doc.get("maps", {}), bad)
+    _check_record(doc.get("record"), bad)
+    return doc
+
+
+def _check_sources(sources: dict, bad) -> None:
+    """Every source carried inline, of a type an archive holds: an archive names no file."""
+    for target, spec in sources.items():
         k = f'sources."{target}"'
         if not isinstance(spec, dict):
             raise bad(k, spec, "must be a JSON object")
@@ -170,7 +178,11 @@ def check_annotation(text: str | None, path, where: str) -> dict:
         for kk, v in spec.items():
             if not _is_value(v):
                 raise bad(f"{k}.{kk}", v, "must be a number, a string or a list of them")
-    for comp, entries in doc.get("maps", {}).items():
+
+
+def _check_maps(maps: dict, bad) -> None:
+    """Every map entry an FMU variable's name with a finite factor (not 0) and offset."""
+    for comp, entries in maps.items():
         if not isinstance(entries, dict):
             raise bad(f"maps.{comp}", entries, "must be a JSON object")
         for contract, m in entries.items():
@@ -187,16 +199,18 @@ def check_annotation(text: str | None, path, where: str) -> dict:
             unknown = set(m) - {"name", "factor", "offset", "unit"}
             if unknown:
                 raise bad(k, sorted(unknown), "unknown keys (known: name, factor, offset, unit)")
-    rec = doc.get("record")
-    if rec is not None:
-        if set(rec) - {"variables", "decimation"}:
-            raise bad("record", sorted(rec), "keys must be variables and decimation")
-        if not isinstance(rec.get("variables", []), list) or not all(isinstance(x, str) for x in rec.get("variables", [])):
-            raise bad("record.variables", rec.get("variables"), "must be a list of 'component.variable'")
-        dec = rec.get("decimation", 1)
-        if isinstance(dec, bool) or not isinstance(dec, int):
-            raise bad("record.decimation", dec, "must be an integer")
-    return doc
+
+
+def _check_record(rec, bad) -> None:
+    if rec is None:
+        return
+    if set(rec) - {"variables", "decimation"}:
+        raise bad("record", sorted(rec), "keys must be variables and decimation")
+    if not isinstance(rec.get("variables", []), list) or not all(isinstance(x, str) for x in rec.get("variables", [])):
+        raise bad("record.variables", rec.get("variables"), "must be a list of 'component.variable'")
+    dec = rec.get("decimation", 1)
+    if isinstance(dec, bool) or not isinstance(dec, int):
+        raise bad("record.decimation", dec, "must be an integer")
 
 
 def number_attr(el, attr: str, path, where: str, default=None):

@@ -104,32 +104,49 @@ def _ssd(sc: Scenario, w: Wiring, resources) -> etree._Element:
     elements = etree.SubElement(system, q("ssd", "Elements"))
     recorded_out = {(c, v.name) for c, v in w.record if v.causality == "output"}
     for name in w.order:
-        cw = w.comps[name]
-        comp = etree.SubElement(elements, q("ssd", "Component"), name=name,
-                                type="application/x-fmu-sharedlibrary", source=f"resources/{resources[name][1]}")
-        # connectors: what connections reference (SSP needs no others), plus the
-        # recorded outputs, so a tool that records connectors records those
-        ports = [d.var for d in cw.inputs if not d.constant]
-        ports += [v for v in cw.outputs if (name, v.name) in recorded_out or _is_connected(sc, name, v.name)]
-        if ports:
-            cs = etree.SubElement(comp, q("ssd", "Connectors"))
-            for v in ports:
-                con = etree.SubElement(cs, q("ssd", "Connector"), name=_fmu_name(v), kind=v.causality)
-                etree.SubElement(con, q("ssc", v.type if v.type in ("Real", "Integer", "Boolean", "String") else "Real"))
-        values = [(v, to_fmu(v, val)) for v, val, _ in cw.parameters]
-        values += [(v, to_fmu(v, val)) for v, val, _ in cw.start]
-        values += [(d.var, to_fmu(d.var, d.source.value)) for d in cw.inputs if d.constant]
-        if values:
-            pb = etree.SubElement(etree.SubElement(comp, q("ssd", "ParameterBindings")), q("ssd", "ParameterBinding"))
-            pv = etree.SubElement(pb, q("ssd", "ParameterValues"))
-            ps = etree.SubElement(pv, q("ssv", "ParameterSet"), version="1.0", name=f"{name}_parameters")
-            params = etree.SubElement(ps, q("ssv", "Parameters"))
-            seen = {}
-            for v, val in values:
-                seen[_fmu_name(v)] = (v, val)   # a constant source overrides a start value, as in the master
-            for fname, (v, val) in seen.items():
-                p = etree.SubElement(params, q("ssv", "Parameter"), name=fname)
-                etree.SubElement(p, q("ssv", v.type), value=_typed_text(v.type, val))
+        _component(elements, sc, w.comps[name], resources[name][1], recorded_out)
+    _connections(system, sc, w, varying)
+    etree.SubElement(root, q("ssd", "DefaultExperiment"), startTime=num(exp.start), stopTime=num(exp.stop))
+    anns = etree.SubElement(root, q("ssd", "Annotations"))
+    ann = etree.SubElement(anns, q("ssc", "Annotation"), type=ANNOTATION)
+    body = etree.SubElement(ann, q("slfm", "Scenario"), nsmap={"slfm": NS["slfm"]})
+    body.text = json.dumps(_annotation(sc, w, varying), indent=1)
+    return root
+
+
+def _component(elements, sc: Scenario, cw, resource: str, recorded_out: set) -> None:
+    """One ssd:Component: its connectors and its values (one inline ParameterSet)."""
+    name = cw.name
+    comp = etree.SubElement(elements, q("ssd", "Component"), name=name,
+                            type="application/x-fmu-sharedlibrary", source=f"resources/{resource}")
+    # connectors: what connections reference (SSP needs no others), plus the
+    # recorded outputs, so a tool that records connectors records those
+    ports = [d.var for d in cw.inputs if not d.constant]
+    ports += [v for v in cw.outputs if (name, v.name) in recorded_out or _is_connected(sc, name, v.name)]
+    if ports:
+        cs = etree.SubElement(comp, q("ssd", "Connectors"))
+        for v in ports:
+            con = etree.SubElement(cs, q("ssd", "Connector"), name=_fmu_name(v), kind=v.causality)
+            etree.SubElement(con, q("ssc", v.type if v.type in ("Real", "Integer", "Boolean", "String") else "Real"))
+    values = [(v, to_fmu(v, val)) for v, val, _ in cw.parameters]
+    values += [(v, to_fmu(v, val)) for v, val, _ in cw.start]
+    values += [(d.var, to_fmu(d.var, d.source.value)) for d in cw.inputs if d.constant]
+    if values:
+        pb = etree.SubElement(etree.SubElement(comp, q("ssd", "ParameterBindings")), q("ssd", "ParameterBinding"))
+        pv = etree.SubElement(pb, q("ssd", "ParameterValues"))
+        ps = etree.SubElement(pv, q("ssv", "ParameterSet"), version="1.0", name=f"{name}_parameters")
+        params = etree.SubElement(ps, q("ssv", "Parameters"))
+        seen = {}
+        for v, val in values:
+            seen[_fmu_name(v)] = (v, val)   # a constant source overrides a start value, as in the master
+        for fname, (v, val) in seen.items():
+            p = etree.SubElement(params, q("ssv", "Parameter"), name=fname)
+            etree.SubElement(p, q("ssv", v.type), value=_typed_text(v.type, val))
+
+
+def _connections(system, sc: Scenario, w: Wiring, varying: list) -> None:
+    """ssd:Connections: the scenario's (with their composed LinearTransformation where a
+    mapped end converts), then the system inputs of the time-varying sources."""
     cons = etree.SubElement(system, q("ssd", "Connections"))
     vars_of = {n: cw.info.vars for n, cw in w.comps.items()}
     for conn in sc.connections:
@@ -147,12 +164,6 @@ def _ssd(sc: Scenario, w: Wiring, resources) -> etree._Element:
                          endElement=c, endConnector=_fmu_name(d.var))
     if not len(cons):
         system.remove(cons)
-    etree.SubElement(root, q("ssd", "DefaultExperiment"), startTime=num(exp.start), stopTime=num(exp.stop))
-    anns = etree.SubElement(root, q("ssd", "Annotations"))
-    ann = etree.SubElement(anns, q("ssc", "Annotation"), type=ANNOTATION)
-    body = etree.SubElement(ann, q("slfm", "Scenario"), nsmap={"slfm": NS["slfm"]})
-    body.text = json.dumps(_annotation(sc, w, varying), indent=1)
-    return root
 
 
 def _is_connected(sc: Scenario, comp: str, var: str) -> bool:

@@ -131,15 +131,12 @@ def make_executor(kind: str, workers: int | None, scheduler: str | None, warm_jo
     return LocalPool(workers, warm_job)
 
 
-def run_sweep(design: Design, sc: Scenario, out_dir, *, executor: str = "local", workers: int | None = None,
-              scheduler: str | None = None, save_runs: bool = False, retry_failed: bool = False,
-              fresh: bool = False, observers: list[SweepObserver] | None = None,
-              max_inflight: int | None = None) -> SweepResult:
-    from ..files import OutputError, atomic_write, check_output_dir
+def _open_table(design: Design, sc: Scenario, out: Path, kind: str, mcols: list[str], cols: list[str],
+                fresh: bool) -> tuple[Table, list[Run]]:
+    """The sweep's table in ``out`` and its runs, once its plots are checked against the
+    metrics and its ``sweep.json`` (the fingerprint a resume is checked against) is written."""
+    from ..files import OutputError, atomic_write
 
-    out = check_output_dir(Path(out_dir), "--out")
-    kind, mcols, n_windows, recorded = metric_columns(design, sc)
-    cols = columns_of(design, mcols)
     for i, plot in enumerate(design.plots):
         for m in plot["values"]:
             if m not in mcols:
@@ -162,6 +159,19 @@ def run_sweep(design: Design, sc: Scenario, out_dir, *, executor: str = "local",
         atomic_write(meta_path, lambda f: f.write(meta.encode("utf-8")))
     except OSError as exc:
         raise OutputError(f"cannot write {meta_path}: {exc.strerror}; no run was started") from None
+    return table, runs
+
+
+def run_sweep(design: Design, sc: Scenario, out_dir, *, executor: str = "local", workers: int | None = None,
+              scheduler: str | None = None, save_runs: bool = False, retry_failed: bool = False,
+              fresh: bool = False, observers: list[SweepObserver] | None = None,
+              max_inflight: int | None = None) -> SweepResult:
+    from ..files import check_output_dir
+
+    out = check_output_dir(Path(out_dir), "--out")
+    kind, mcols, n_windows, recorded = metric_columns(design, sc)
+    cols = columns_of(design, mcols)
+    table, runs = _open_table(design, sc, out, kind, mcols, cols, fresh)
     have = table.read()
     keep = {i for i, r in have.items() if not (retry_failed and r[cols.index("status")] != "ok")}
     todo = [r for r in runs if r.index not in keep]
@@ -183,8 +193,8 @@ def run_sweep(design: Design, sc: Scenario, out_dir, *, executor: str = "local",
             ob.started({"n_runs": len(runs), "n_todo": len(todo), "table": table.path,
                         "executor": ex.describe(), "workers": ex.pool.workers if ex.pool else 0})
         if todo:
-            computed = _loop(ex, todo, base, table, observers, max_inflight or 2 * ex.pool.workers,
-                                     lambda: make_executor(executor, workers, scheduler, base))
+            computed = _Loop(ex, todo, base, table, observers, max_inflight or 2 * ex.pool.workers,
+                             lambda: make_executor(executor, workers, scheduler, base)).run()
     except KeyboardInterrupt:
         status = "interrupted"
         raise
@@ -217,49 +227,67 @@ def _job(base: worker.Job, r: Run) -> worker.Job:
     return worker.Job(**{**base.__dict__, "index": r.index, "seed": r.seed, "overrides": r.overrides})
 
 
-def _loop(holder: _Holder, todo: list[Run], base: worker.Job, table: Table, observers, inflight: int, restart):
-    queue = list(reversed(todo))
-    solo: list[Run] = []      # runs lost with a broken pool: run one at a time to find the culprit
-    suspects: set[int] = set()
-    pending: dict = {}
-    computed = 0
-    stopping = False
+class _Loop:
+    """The submit/collect loop: at most ``inflight`` runs pending; a first Ctrl-C lets the
+    running ones finish, a second ends at once; a broken pool is replaced (``restart``)
+    and the runs it held run again alone, to find the one that kills its worker."""
 
-    def submit():
-        while not stopping:
-            if solo:
-                if pending:
+    def __init__(self, holder: _Holder, todo: list[Run], base: worker.Job, table: Table, observers,
+                 inflight: int, restart):
+        self.holder, self.base, self.table, self.observers = holder, base, table, observers
+        self.inflight, self.restart = inflight, restart
+        self.queue = list(reversed(todo))
+        self.solo: list[Run] = []      # runs lost with a broken pool: run one at a time to find the culprit
+        self.suspects: set[int] = set()
+        self.pending: dict = {}
+        self.computed = 0
+        self.stopping = False
+
+    def run(self) -> int:
+        self.submit()
+        while self.pending:
+            try:
+                done, _ = self.holder.pool.wait(list(self.pending), timeout=1.0)
+            except KeyboardInterrupt:
+                if self.stopping:
+                    raise
+                self.stopping = True   # let the running ones finish; a second Ctrl-C ends at once
+                for f in list(self.pending):
+                    if f.cancel():
+                        del self.pending[f]
+                continue
+            lost = self.collect(done)
+            if lost:
+                self.replace_pool(lost)
+            self.submit()
+        if self.stopping:
+            raise KeyboardInterrupt("sweep interrupted")
+        return self.computed
+
+    def submit(self) -> None:
+        while not self.stopping:
+            if self.solo:
+                if self.pending:
                     return
-                r = solo.pop()
-            elif queue and len(pending) < inflight:
-                r = queue.pop()
+                r = self.solo.pop()
+            elif self.queue and len(self.pending) < self.inflight:
+                r = self.queue.pop()
             else:
                 return
-            pending[holder.pool.submit(worker.run, _job(base, r))] = r
+            self.pending[self.holder.pool.submit(worker.run, _job(self.base, r))] = r
 
-    def record(r: Run, row: dict):
-        nonlocal computed
+    def record(self, r: Run, row: dict) -> None:
         row = {**row, **r.values, "run": r.index, "seed": r.seed}
-        table.append(row)
-        computed += 1
-        for ob in observers:
+        self.table.append(row)
+        self.computed += 1
+        for ob in self.observers:
             ob.row(row)
 
-    submit()
-    while pending:
-        try:
-            done, _ = holder.pool.wait(list(pending), timeout=1.0)
-        except KeyboardInterrupt:
-            if stopping:
-                raise
-            stopping = True   # let the running ones finish; a second Ctrl-C ends at once
-            for f in list(pending):
-                if f.cancel():
-                    del pending[f]
-            continue
+    def collect(self, done) -> list[Run]:
+        """The rows of the finished runs recorded; the runs lost with a broken pool."""
         lost = []
         for f in done:
-            r = pending.pop(f)
+            r = self.pending.pop(f)
             try:
                 row = f.result()
             except BrokenProcessPool:
@@ -267,28 +295,26 @@ def _loop(holder: _Holder, todo: list[Run], base: worker.Job, table: Table, obse
                 continue
             except Exception as exc:  # noqa: BLE001 - e.g. Dask's KilledWorker: the run's own failure
                 row = {"status": "error", "error": f"{type(exc).__name__}: {exc}", "wall_time_s": None}
-            record(r, row)
-        if lost:
-            # a worker process died (an FMU crashed it) and took the pool with it: every run it
-            # held is lost.  Each is run again alone in a fresh pool; one that kills its worker
-            # while alone is the culprit and recorded as such; the others get their rows.
-            alone = len(lost) == 1 and not pending and lost[0].index in suspects
-            lost += list(pending.values())
-            pending.clear()
-            holder.pool.close(cancel=True)
-            holder.pool = None
-            holder.pool = restart()
-            if alone:
-                record(lost[0], {"status": "error", "error": "the worker process died during this run "
-                                 "(run alone, after a first loss)", "wall_time_s": None})
-            else:
-                for r in sorted(lost, key=lambda r: r.index, reverse=True):
-                    suspects.add(r.index)
-                    solo.append(r)
-        submit()
-    if stopping:
-        raise KeyboardInterrupt("sweep interrupted")
-    return computed
+            self.record(r, row)
+        return lost
+
+    def replace_pool(self, lost: list[Run]) -> None:
+        # a worker process died (an FMU crashed it) and took the pool with it: every run it
+        # held is lost.  Each is run again alone in a fresh pool; one that kills its worker
+        # while alone is the culprit and recorded as such; the others get their rows.
+        alone = len(lost) == 1 and not self.pending and lost[0].index in self.suspects
+        lost += list(self.pending.values())
+        self.pending.clear()
+        self.holder.pool.close(cancel=True)
+        self.holder.pool = None
+        self.holder.pool = self.restart()
+        if alone:
+            self.record(lost[0], {"status": "error", "error": "the worker process died during this run "
+                                  "(run alone, after a first loss)", "wall_time_s": None})
+        else:
+            for r in sorted(lost, key=lambda r: r.index, reverse=True):
+                self.suspects.add(r.index)
+                self.solo.append(r)
 
 
 def reproduce(design: Design, index: int, out_dir=None):
