@@ -46,7 +46,8 @@ def _scenario(path_or_scenario, overrides, fmu, param, start) -> Scenario:
 def check_scenario(path_or_scenario, overrides: Overrides | dict | None = None, *, fmu=None, param=None,
                    start=None) -> Wiring:
     """Validate the scenario and every FMU interface it uses, without stepping."""
-    return wire(_scenario(path_or_scenario, overrides, fmu, param, start))
+    sc = _scenario(path_or_scenario, overrides, fmu, param, start)
+    return wire(sc)
 
 
 def run_scenario(path_or_scenario, overrides: Overrides | dict | None = None, out_dir=None, quiet: bool = True, *,

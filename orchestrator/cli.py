@@ -89,7 +89,8 @@ def _cmd_check(args) -> int:
     from orchestrator.api import check_scenario
 
     overrides = _overrides(args)
-    w = check_scenario(_load(Path(args.scenario)), overrides)
+    src = _load(Path(args.scenario))
+    w = check_scenario(src, overrides)
     if not args.quiet:
         exp = w.scenario.experiment
         delayed = "all" if exp.ordering == "jacobi" else (", ".join(f"{a} -> {b}" for a, b in w.delayed) or "none")
@@ -103,8 +104,9 @@ def _cmd_export_ssp(args) -> int:
     from orchestrator.files import check_output_file
     from orchestrator.ssp import export_ssp
 
+    overrides = _overrides(args)
     check_output_file(Path(args.out), "export-ssp out")
-    path = export_ssp(Path(args.scenario), Path(args.out), _overrides(args))
+    path = export_ssp(Path(args.scenario), Path(args.out), overrides)
     if not args.quiet:
         print(f"{args.scenario} -> {path}")
     return 0
@@ -150,10 +152,10 @@ def _cmd_sweep(args) -> int:
     from orchestrator.sweep import SweepProgress, load_design, run_sweep
     from orchestrator.sweep.report import write_report
 
+    base = _overrides(args)   # --native's twins become --fmu overrides of every run (and of --reproduce's command)
     _check_sweep_args(args)
-    # --native's twins become --fmu overrides of every run (and of --reproduce's command)
     design, sc = load_design(Path(args.sweep), grid=args.grid, vary=args.vary, samples=args.samples,
-                             seed=args.sweep_seed, metrics=args.metrics, base_overrides=_overrides(args))
+                             seed=args.sweep_seed, metrics=args.metrics, base_overrides=base)
     stem = Path(args.sweep).stem
     out = Path(args.out) if args.out else Path("results") / "sweeps" / stem
     if args.dry_run is not None or args.reproduce is not None:
