@@ -56,7 +56,7 @@ def run_scenario(path_or_scenario, overrides: Overrides | dict | None = None, ou
     """Run a scenario (a path or a :class:`Scenario`).
 
     ``overrides``: :class:`~orchestrator.scenario.Overrides`, or the same as a mapping
-    ``{"fmu": {comp: path}, "param": {"comp.var": value}, "start": {...}, ...}``
+    ``{"fmu": {comp: path}, "param": {"comp.var": value}, "start": {...}, ..., "native": True}``
     (``fmu``, ``param``, ``start`` also as keyword arguments).
     Files (``<stem>.csv``, ``<stem>.json``) are written to ``out_dir`` if given,
     also for a failed run.  ``quiet=False`` shows a progress bar on runs
