@@ -97,7 +97,9 @@ def simulate(wiring: Wiring, bus: Bus, rec: Recorder, observers: list[Observer] 
         except _Fail as f:
             rec.n = f.r
             outcome.steps_done = f.k
-            raise RunFailure(_explain(f, bus, slaves, wiring, rec)) from None
+            if f.i < 0:   # the finite check failed: the point with the non-finite output is kept too
+                rec.extra_row(bus.out, f.k + 1)
+            raise RunFailure(_explain(f, bus, slaves, wiring)) from None
         except FmuCallError as exc:
             raise RunFailure(f"{exc} (during initialisation at t = {exp.start!r} s)") from None
     except RunFailure as exc:
@@ -212,7 +214,7 @@ def _compile(bus: Bus, slaves: dict[str, Slave], wiring: Wiring, rec: Recorder):
     return kernel
 
 
-def _explain(f: _Fail, bus: Bus, slaves: dict[str, Slave], wiring: Wiring, rec: Recorder) -> str:
+def _explain(f: _Fail, bus: Bus, slaves: dict[str, Slave], wiring: Wiring) -> str:
     exp = wiring.scenario.experiment
     t_k = grid_time(exp.start, exp.step, f.k)
     t_k1 = grid_time(exp.start, exp.step, f.k + 1)
@@ -224,8 +226,6 @@ def _explain(f: _Fail, bus: Bus, slaves: dict[str, Slave], wiring: Wiring, rec: 
         comp, var = name.split(".", 1)
         stepped = f.i < 0 or wiring.order.index(comp) < f.i
         when = t_k1 if (f.i < 0 or stepped) else t_k
-        if f.i < 0:
-            rec.extra_row(bus.out, f.k + 1)
         msg = (f"FMU {comp} ({wiring.comps[comp].info.path.name}): output {var} = {float(vals[bad[0]])!r} "
                f"at t = {when!r} s")
         if bad.size > 1:
