@@ -44,6 +44,8 @@ from xml.etree.ElementTree import Element, SubElement, tostring
 
 from .me import add_to as me_add_to
 from .me import declared as me_declared
+from .packing import BuildError, zip_entry
+from .win64 import add_win64_binary
 
 COMPONENTS_DIR = Path(__file__).resolve().parents[1]
 NATIVE_DIR = COMPONENTS_DIR / "native"
@@ -56,13 +58,6 @@ CATALOG: dict[str, str] = {
     "ForceObserver": "observer.fmu",
     "TTARC": "ttarc.fmu",
 }
-
-_ZIP_DATE = (2020, 1, 1, 0, 0, 0)
-
-
-class BuildError(RuntimeError):
-    pass
-
 
 def pythonfmu_dir() -> Path:
     """The installed pythonfmu package, found through its distribution rather
@@ -233,10 +228,7 @@ def shipped_sources(module: str) -> list[Path]:
 
 
 def _add(zf: zipfile.ZipFile, arcname: str, data: bytes) -> None:
-    info = zipfile.ZipInfo(arcname, date_time=_ZIP_DATE)
-    info.compress_type = zipfile.ZIP_DEFLATED
-    info.external_attr = 0o644 << 16
-    zf.writestr(info, data)
+    zf.writestr(zip_entry(arcname), data)
 
 
 def build_fmu(model: str, dest_dir: Path, loader: Path, digest: str | None = None,
@@ -519,8 +511,6 @@ def build_native(block: str, dest_dir: Path, fmi_version: str = "2.0") -> Path:
             for f in sorted(src.iterdir()):
                 _add(zf, f"sources/{f.name}", f.read_bytes())
         tmp.replace(target)
-    from components.fmi.win64 import add_win64_binary  # it builds on this module
-
     return add_win64_binary(target)  # from sources/ alone, as a Windows tool would
 
 

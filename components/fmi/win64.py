@@ -23,7 +23,7 @@ from pathlib import Path
 from fmpy import read_model_description
 from fmpy.model_description import read_build_description
 
-from components.fmi.build import _ZIP_DATE, BuildError
+from components.fmi.packing import BuildError, zip_entry
 
 CROSS_CC = "x86_64-w64-mingw32-gcc"
 PLATFORM = "win64"  # FMI 2.0's name of the platform; FMI 3.0 names it by its tuple
@@ -105,9 +105,7 @@ def add_win64_binary(fmu: Path) -> Path:
             entries = [i for i in src.infolist() if i.filename != arcname]
             # beside the other binaries, so that the zip reads in the usual order
             at = max((k + 1 for k, i in enumerate(entries) if i.filename.startswith("binaries/")), default=1)
-            new = zipfile.ZipInfo(arcname, date_time=_ZIP_DATE)
-            new.compress_type = zipfile.ZIP_DEFLATED
-            new.external_attr = 0o644 << 16
+            new = zip_entry(arcname)
             for k, info in enumerate(entries):
                 if k == at:
                     dst.writestr(new, dll)
