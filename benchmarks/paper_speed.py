@@ -60,13 +60,13 @@ def instrumented_run(scenario: Path, fmu: dict) -> tuple[dict[str, float], int]:
     buckets: dict[str, list] = {}
     original = algorithm._compile
 
-    def compile_timed(bus, slaves, wiring, rec):
+    def compile_timed(plan, slaves, exp):
         for name, s in slaves.items():
             b = buckets.setdefault(name, [0.0])
             for attr in ("setReal", "setRealRaw", "doStep", "doStepRaw", "getReal", "getRealRaw", "setInteger",
                          "getInteger", "setBoolean", "getBoolean"):
                 setattr(s, attr, _Timed(getattr(s, attr), b))
-        return original(bus, slaves, wiring, rec)
+        return original(plan, slaves, exp)
 
     algorithm._compile = compile_timed
     try:

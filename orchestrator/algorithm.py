@@ -26,9 +26,13 @@ Stepping, on the grid t_k = t0 + k*h (k an integer, never ``t += h``)
 
 The algorithm only schedules: :class:`GaussSeidel` and :class:`Jacobi` are
 two strategies behind one interface (``arrange``), which order the
-components' stages of the per-step loop.  A stage's text comes from the bus
-(connections.py: every value move, every key) and the slave (slave.py: every
-FMI call, its ctypes functions); the algorithm binds neither.  For speed the
+components' stages of the per-step loop.  What it runs is laid out before it
+starts (a :class:`Plan`, master.py): each component's stage from the bus
+(connections.py: every value move, every key), the lines after them from the
+bus and the recorder, the first row, the failure's message; the FMI calls
+come from the slave (slave.py: its ctypes functions).  The algorithm binds
+no value and no FMI call, and turns back to none of them: it calls what it
+was handed.  For speed the
 loop is generated as Python source once per run, everything bound as a local.
 The master checks each returned status and, once per step, every Real output
 it reads for NaN/inf.
@@ -36,15 +40,16 @@ it reads for NaN/inf.
 from __future__ import annotations
 
 import ctypes
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from .connections import Bus
-from .interface import Wiring, to_fmu
-from .run_observers import Observer, Recorder
+from .connections import Stage
+from .interface import Wiring
+from .run_observers import Observer
 from .signals import grid_time
-from .slave import Extracted, FmuCallError, Slave
+from .slave import STATUS, Extracted, FmuCallError, Slave
 from .slave_pool import FreshSlaves
 
 CHUNK = 1000  # steps between observer calls
@@ -55,10 +60,35 @@ class RunFailure(Exception):
 
 
 @dataclass
+class Failure:
+    """Where the per-step loop stopped, as the algorithm saw it."""
+
+    index: int        # the stage whose call failed; -1: the finite check
+    call: str
+    k: int            # the step from t_k to t_{k+1}
+    label: str = ""   # the returned status, as the FMI version names it
+    detail: str = ""  # the FMU's last message
+
+
+@dataclass
+class Plan:
+    """What the algorithm runs, laid out before it starts (master.py)."""
+
+    stages: list[Stage]                 # per component in the order (connections.Bus.stages)
+    tail: list[str]                     # after every stage: the sources, the finite check, the record
+    env: dict                           # the names the stages' and the tail's lines use
+    first_row: Callable[[], int]        # the record at t0; returns the rows taken
+    explain: Callable[[Failure], str]   # a failure's one-line message
+    info: dict = field(default_factory=dict)   # told to the observers at the start, beside the grid
+
+
+@dataclass
 class Outcome:
     status: str = "ok"
     error: str | None = None
     steps_done: int = 0
+    rows: int = 0                       # rows recorded (the kernel's count)
+    failure: Failure | None = None
     parameters: dict = field(default_factory=dict)
     fmu_log: dict = field(default_factory=dict)
     interrupted: bool = False
@@ -70,12 +100,12 @@ class _Fail(Exception):
         self.i, self.call, self.k, self.r, self.status = i, call, k, r, status
 
 
-def simulate(wiring: Wiring, bus: Bus, rec: Recorder, observers: list[Observer] | None = None,
+def simulate(wiring: Wiring, plan: Plan, observers: list[Observer] | None = None,
              chunk: int = CHUNK, slaves_from=None) -> Outcome:
-    """Run the wired scenario on its bus, recording into ``rec``; never raises
-    for an FMU failure or Ctrl-C (status "failed" in the outcome,
-    ``interrupted`` for Ctrl-C), always gives every FMU instance back to
-    ``slaves_from`` (default :class:`FreshSlaves`: terminated and freed)."""
+    """Run the wired scenario as ``plan`` lays it out; never raises for an FMU
+    failure or Ctrl-C (status "failed" in the outcome, ``interrupted`` for
+    Ctrl-C), always gives every FMU instance back to ``slaves_from`` (default
+    :class:`FreshSlaves`: terminated and freed)."""
     pool = slaves_from if slaves_from is not None else FreshSlaves()
     exp = wiring.scenario.experiment
     observers = list(observers or [])
@@ -86,20 +116,17 @@ def simulate(wiring: Wiring, bus: Bus, rec: Recorder, observers: list[Observer] 
     try:
         try:
             _acquire(pool, wiring, extracted, slaves)
-            _initialise(wiring, bus, slaves)
+            _initialise(exp, plan.stages, slaves)
             outcome.parameters = {name: s.reported_parameters() for name, s in slaves.items()}
-            rec.take(bus.out, 0)
-            info = {"n_steps": exp.n_steps, "t0": exp.start, "h": exp.step, "columns": rec.columns, "recorder": rec}
+            outcome.rows = plan.first_row()
             for ob in observers:
-                ob.started(info)
+                ob.started({"n_steps": exp.n_steps, "t0": exp.start, "h": exp.step, **plan.info})
             started = True
-            _step(_compile(bus, slaves, wiring, rec), exp, rec, chunk, outcome, observers)
+            _step(_compile(plan, slaves, exp), exp, chunk, outcome, observers)
         except _Fail as f:
-            rec.n = f.r
-            outcome.steps_done = f.k
-            if f.i < 0:   # the finite check failed: the point with the non-finite output is kept too
-                rec.extra_row(bus.out, f.k + 1)
-            raise RunFailure(_explain(f, bus, slaves, wiring)) from None
+            outcome.rows, outcome.steps_done = f.r, f.k
+            outcome.failure = _failure(f, plan.stages, slaves)
+            raise RunFailure(plan.explain(outcome.failure)) from None
         except FmuCallError as exc:
             raise RunFailure(f"{exc} (during initialisation at t = {exp.start!r} s)") from None
     except RunFailure as exc:
@@ -135,14 +162,14 @@ def _acquire(pool, wiring: Wiring, extracted: Extracted, slaves: dict[str, Slave
             raise RunFailure(f"FMU {name} ({cw.info.path.name}): cannot load: {exc}") from None
 
 
-def _step(kernel, exp, rec: Recorder, chunk: int, outcome: Outcome, observers: list[Observer]) -> None:
+def _step(kernel, exp, chunk: int, outcome: Outcome, observers: list[Observer]) -> None:
     """Every step, in chunks with the observers told between them."""
     k = 0
     # inf * 0 in the finite check is expected to be NaN: no warning for it
     with np.errstate(invalid="ignore", over="ignore"):
         while k < exp.n_steps:
             k_end = min(k + chunk, exp.n_steps)
-            rec.n = kernel(k, k_end, rec.n)
+            outcome.rows = kernel(k, k_end, outcome.rows)
             k = k_end
             outcome.steps_done = k
             t = grid_time(exp.start, exp.step, k)
@@ -150,25 +177,24 @@ def _step(kernel, exp, rec: Recorder, chunk: int, outcome: Outcome, observers: l
                 ob.advanced(k - 1, t)
 
 
-def _initialise(wiring: Wiring, bus: Bus, slaves: dict[str, Slave]) -> None:
-    exp = wiring.scenario.experiment
+def _initialise(exp, stages: list[Stage], slaves: dict[str, Slave]) -> None:
     # the last step ends at t_0 + n*h, which may exceed the written stop time in
     # its last bit: an FMU that enforces its stop time must not refuse it
     stop = max(exp.stop, grid_time(exp.start, exp.step, exp.n_steps))
-    for port in bus.ports:
-        s, cw = slaves[port.name], wiring.comps[port.name]
-        s.set_grouped([(v.type, v.vr, to_fmu(v, val)) for v, val, _ in cw.parameters])
+    for st in stages:
+        s = slaves[st.port.name]
+        s.set_grouped(st.parameters)
         s.setup(exp.start, stop)
         s.enter_init()
-        s.set_grouped(port.constants)
+        s.set_grouped(st.constants)
     ready: set[str] = set()
-    for port in bus.ports:
-        s = slaves[port.name]
+    for st in stages:
+        s = slaves[st.port.name]
         # an input that closes a loop (driven from later in the order) keeps its start value at t0
-        s.set_grouped(bus.initial_inputs(port, ready))
+        s.set_grouped(st.inputs_at_t0(ready))
         s.exit_init()
-        ready.add(port.name)
-        bus.read_outputs(s, port)
+        ready.add(st.port.name)
+        st.outputs_at_t0(s)
 
 
 class GaussSeidel:
@@ -190,17 +216,28 @@ class Jacobi:
 ALGORITHMS = {"gauss-seidel": GaussSeidel, "jacobi": Jacobi}
 
 
-def _compile(bus: Bus, slaves: dict[str, Slave], wiring: Wiring, rec: Recorder):
+def _calls(st: Stage, slave: Slave, env: dict) -> list[str]:
+    """A stage's calls: the slave's inputs and step, then each type's output
+    call with the bus's moves out of it right after."""
+    sets, step, gets = slave.kernel_lines(st.port, env)
+    calls = sets + step
+    for typ in ("Real", "Integer", "Boolean"):
+        if typ in gets:
+            calls += [gets[typ]] + st.scatter.get(typ, [])
+    return calls
+
+
+def _compile(plan: Plan, slaves: dict[str, Slave], exp):
     """The per-step loop as a Python function with everything bound to locals:
-    the bus's stages (per component: the moves into its inputs, then the
-    slave's calls with the moves out of its outputs) in the order of the
-    scenario's algorithm; then the sources, the finite check and the record."""
-    exp = wiring.scenario.experiment
+    the stages (per component: the moves into its inputs, then the slave's
+    calls with the moves out of its outputs) in the order of the scenario's
+    algorithm; then the plan's tail (sources, finite check, record)."""
     # the step's time and size as C doubles shared by every doStep (a raw call converts no argument)
-    env: dict = {"O": bus.out_c, "I": bus.inp_c, "t0": exp.start, "h": exp.step, "Fail": _Fail,
-                 "Tc": ctypes.c_double(), "Hc": ctypes.c_double(exp.step), "ONE": ctypes.c_int(1)}
-    lines = ["Tc.value = t0 + k * h", *ALGORITHMS[exp.ordering].arrange(bus.stages(slaves, env)), "k1 = k + 1"]
-    lines += bus.source_lines(env) + bus.finite_check_lines(env) + rec.kernel_lines(bus.out, env)
+    env = dict(plan.env)
+    env.update({"t0": exp.start, "h": exp.step, "Fail": _Fail,
+                "Tc": ctypes.c_double(), "Hc": ctypes.c_double(exp.step), "ONE": ctypes.c_int(1)})
+    stages = [(st.gather, _calls(st, slaves[st.port.name], env)) for st in plan.stages]
+    lines = ["Tc.value = t0 + k * h", *ALGORITHMS[exp.ordering].arrange(stages), "k1 = k + 1", *plan.tail]
     names = sorted(env)
     src = (f"def kernel(k_begin, k_end, r, {', '.join(f'{n}={n}' for n in names)}):\n"
            "    nxt = r * dec\n"
@@ -214,31 +251,11 @@ def _compile(bus: Bus, slaves: dict[str, Slave], wiring: Wiring, rec: Recorder):
     return kernel
 
 
-def _explain(f: _Fail, bus: Bus, slaves: dict[str, Slave], wiring: Wiring) -> str:
-    exp = wiring.scenario.experiment
-    t_k = grid_time(exp.start, exp.step, f.k)
-    t_k1 = grid_time(exp.start, exp.step, f.k + 1)
-    vals = bus.out[:bus.n_real_out]
-    bad = np.flatnonzero(~np.isfinite(vals))
-    if bad.size:
-        # a non-finite output is the root cause even if a downstream FMU then refused it
-        name = bus.names[bad[0]]
-        comp, var = name.split(".", 1)
-        stepped = f.i < 0 or wiring.order.index(comp) < f.i
-        when = t_k1 if (f.i < 0 or stepped) else t_k
-        msg = (f"FMU {comp} ({wiring.comps[comp].info.path.name}): output {var} = {float(vals[bad[0]])!r} "
-               f"at t = {when!r} s")
-        if bad.size > 1:
-            msg += f" (also non-finite: {', '.join(bus.names[j] for j in bad[1:4])})"
-        if f.i >= 0:
-            msg += f"; then {bus.ports[f.i].name}: {f.call} failed"
-        return msg
-    p = bus.ports[f.i]
-    s = slaves[p.name]
+def _failure(f: _Fail, stages: list[Stage], slaves: dict[str, Slave]) -> Failure:
+    """What only the algorithm can tell of a failure, before the slaves are given back."""
+    if f.i < 0:
+        return Failure(-1, f.call, f.k)
+    s = slaves[stages[f.i].port.name]
     s.state = "failed"
-    detail = s.last_message()
-    from .slave import STATUS
-
     label = s.api + (STATUS[f.status].capitalize() if 0 <= f.status < len(STATUS) else f"status {f.status}")
-    return (f"FMU {p.name} ({wiring.comps[p.name].info.path.name}): {f.call} returned {label} "
-            f"in the step from t = {t_k!r} s to {t_k1!r} s" + (f": {detail}" if detail else ""))
+    return Failure(f.i, f.call, f.k, label, s.last_message())

@@ -25,15 +25,19 @@ after ``fmi2GetReal`` (``O[s] = O[s]*a + b``), so the buffer and every record
 column hold contract (SI) values; an input's move becomes ``I[i] = (O[s] - b)/a``.
 
 The bus is the one place that knows this layout: it builds every value's key
-(:func:`output_key`, :func:`source_key`), does the initial exchange's moves,
-and writes the per-step kernel's move lines; the FMI calls between them are
-the slave's (slave.py), their order the algorithm's (algorithm.py).
+(:func:`output_key`, :func:`source_key`) and hands the algorithm each
+component's part as a :class:`Stage` (the values set once, the initial
+exchange's moves, the per-step kernel's move lines) and the lines after every
+stage (sources, finite check); the FMI calls between the moves are the
+slave's (slave.py), their order the algorithm's (algorithm.py).
 """
 from __future__ import annotations
 
 import ctypes
 from array import array
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 
@@ -72,6 +76,21 @@ class Port:
     constants: list[tuple[str, int, object]] = field(default_factory=list)
     # the driven (non-constant) inputs: (input, out slot of its driver, upstream component or None)
     driven: list[tuple[VarInfo, int, str | None]] = field(default_factory=list)
+
+
+@dataclass
+class Stage:
+    """One component's part of a run, as the bus lays it out: the values set
+    once, the initial exchange, the per-step kernel's moves.  The algorithm
+    orders the stages and calls them; it binds no value itself."""
+
+    port: Port
+    parameters: list[tuple[str, int, object]]   # before fmi2SetupExperiment: (type, vr, FMU value)
+    constants: list[tuple[str, int, object]]    # in initialisation mode
+    gather: list[str]                           # the kernel's moves into its inputs
+    scatter: dict[str, list[str]]               # by type, the moves out of its outputs once read
+    inputs_at_t0: Callable[[set[str]], list]    # the driven inputs whose drivers are ready
+    outputs_at_t0: Callable                     # from its slave, after it left initialisation mode
 
 
 def output_key(comp: str, var: str) -> tuple[str, str]:
@@ -219,7 +238,19 @@ class Bus:
     def real_output_names(self) -> list[str]:
         return self.names[: self.n_real_out]
 
-    # -- the initial exchange ------------------------------------------------------
+    # -- every component's stage, handed to the algorithm ---------------------------
+    def stages(self, env: dict) -> list[Stage]:
+        """Per component in order, what the bus moves for it (the kernel's lines
+        use the names bound in ``env``)."""
+        env.update({"O": self.out_c, "I": self.inp_c})
+        stages = []
+        for p in self.ports:
+            cw = self.wiring.comps[p.name]
+            stages.append(Stage(p, [(v.type, v.vr, to_fmu(v, val)) for v, val, _ in cw.parameters], p.constants,
+                                self.gather_lines(p, env), self.scatter_lines(p, env),
+                                partial(self.initial_inputs, p), partial(self.read_outputs, p=p)))
+        return stages
+
     def initial_inputs(self, p: Port, ready: set[str]) -> list[tuple[str, int, object]]:
         """(type, vr, FMU value) of ``p``'s driven inputs whose driver has a value
         at t0: a source, or an output of a component in ``ready``."""
@@ -240,21 +271,6 @@ class Bus:
                     self.out[sl] = buf[j]
 
     # -- the per-step kernel's moves (names bound in ``env``) ------------------------
-    def stages(self, slaves: dict, env: dict) -> list[tuple[list[str], list[str]]]:
-        """Per component in order, its stage of the kernel: (the moves into its
-        inputs, then its slave's calls with each type's moves out of its outputs
-        right after that type is read)."""
-        stages = []
-        for p in self.ports:
-            sets, step, gets = slaves[p.name].kernel_lines(p, env)
-            scatter = self.scatter_lines(p, env)
-            calls = sets + step
-            for typ in ("Real", "Integer", "Boolean"):
-                if typ in gets:
-                    calls += [gets[typ]] + scatter[typ]
-            stages.append((self.gather_lines(p, env), calls))
-        return stages
-
     def gather_lines(self, p: Port, env: dict) -> list[str]:
         """Into ``p``'s input buffers, from the slots that drive them."""
         i = p.index

@@ -9,10 +9,12 @@ from __future__ import annotations
 
 import time
 from datetime import UTC, datetime
+from functools import partial
 from pathlib import Path
 
-from .algorithm import simulate
+from .algorithm import Plan, simulate
 from .connections import Bus
+from .failures import explain
 from .files import OutputError, check_output_file
 from .interface import wire
 from .metadata import metadata
@@ -30,13 +32,22 @@ def run(sc: Scenario, out_dir=None, quiet: bool = True, *, observers: list[Obser
     if out_dir is not None:
         for ext in ("csv", "json"):   # the directory, and no directory where a result file goes
             check_output_file(Path(out_dir) / f"{sc.name}.{ext}", "out_dir")
+    # what the algorithm runs, asked of the bus and the observers before it starts
     bus = Bus(wiring)
+    env: dict = {}
+    stages, tail = bus.stages(env), bus.source_lines(env) + bus.finite_check_lines(env)
     rec = Recorder(bus.record_columns, bus.record_slots, sc.experiment.n_steps, sc.record.decimation)
+    tail += rec.kernel_lines(bus.out, env)
     timer = StepTimer()
     obs = [timer] + list(observers or [])
     if not quiet:
         obs.append(ProgressBar(label=sc.name))
-    outcome = simulate(wiring, bus, rec, obs, slaves_from=slaves_from)
+    plan = Plan(stages, tail, env, first_row=partial(rec.first_row, bus.out), explain=partial(explain, bus, wiring),
+                info={"columns": rec.columns, "recorder": rec})
+    outcome = simulate(wiring, plan, obs, slaves_from=slaves_from)
+    failed_check = outcome.failure is not None and outcome.failure.index < 0
+    # a failed finite check: the point that holds the non-finite output is kept too
+    rec.close(outcome.rows, bus.out, outcome.failure.k + 1 if failed_check else None)
     meta = metadata(sc, wiring, outcome, rec, timer.metrics(), started_at)
     result = Result(data=recorded_data(rec, sc.experiment), meta=meta, status=outcome.status, error=outcome.error)
     meta["wall_time_s"] = time.perf_counter() - t_wall
@@ -50,3 +61,4 @@ def run(sc: Scenario, out_dir=None, quiet: bool = True, *, observers: list[Obser
     if outcome.interrupted:
         raise KeyboardInterrupt(outcome.error)
     return result
+

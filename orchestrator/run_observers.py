@@ -51,12 +51,24 @@ class Recorder(Observer):
                 "    r += 1",
                 "    nxt += dec"]
 
+    def first_row(self, out: np.ndarray) -> int:
+        """The row at t_0 (after initialisation); the rows taken, which the kernel carries on."""
+        self.take(out, 0)
+        return self.n
+
     def take(self, out: np.ndarray, k: int) -> None:
         """Record the current buffer as row ``n`` (outside the fast loop)."""
         if self.n < self.n_rows_max:
             np.take(out, self.slots, out=self.rows[self.n], mode="clip")
             self.steps[self.n] = k
             self.n += 1
+
+    def close(self, rows: int, out: np.ndarray, extra: int | None = None) -> None:
+        """The run is over: ``rows`` rows were taken (the kernel's count), and
+        at point ``extra`` (where a run failed, off the grid) one more from ``out``."""
+        self.n = rows
+        if extra is not None:
+            self.extra_row(out, extra)
 
     def extra_row(self, out: np.ndarray, k: int) -> None:
         """A row off the decimation grid (the point where a run failed)."""

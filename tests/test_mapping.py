@@ -130,7 +130,7 @@ def test_linear_map_through_connections(tmp_path, fmus):
 
 
 def test_kernel_has_one_multiply_add_per_mapped_value(tmp_path, fmus):
-    from orchestrator.algorithm import _compile
+    from orchestrator.algorithm import Plan, _compile
     from orchestrator.connections import Bus
     from orchestrator.interface import wire
 
@@ -148,7 +148,10 @@ def test_kernel_has_one_multiply_add_per_mapped_value(tmp_path, fmus):
             self.setInteger = self.getInteger = self.setBoolean = self.getBoolean = None
 
     rec = Recorder([], bus.record_slots, w.scenario.experiment.n_steps, 1)
-    src = _compile(bus, {n: _S() for n in w.order}, w, rec).source
+    env: dict = {}
+    stages = bus.stages(env)
+    plan = Plan(stages, bus.source_lines(env) + rec.kernel_lines(bus.out, env), env, first_row=None, explain=None)
+    src = _compile(plan, {n: _S() for n in w.order}, w.scenario.experiment).source
     assert "/ 2.0" in src and "- 0.5" in src and "* 0.25 + -1.0" in src
     assert "map" not in src  # no lookups per step
 
