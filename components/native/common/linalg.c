@@ -3,6 +3,20 @@
 #include <math.h>
 #include <string.h>
 
+/* max over k of the sum over l of |a[k*stride_k + l*stride_l]|, summed in l's
+   order: the 1-norm (column sums: stride_k = 1, stride_l = n) or the infinity
+   norm (row sums: stride_k = n, stride_l = 1) of the row-major n x n matrix a. */
+static double max_abs_sum(int n, const double *a, int stride_k, int stride_l)
+{
+    double norm = 0.0;
+    for (int k = 0; k < n; k++) {
+        double s = 0.0;
+        for (int l = 0; l < n; l++) s += fabs(a[k * stride_k + l * stride_l]);
+        if (s > norm) norm = s;
+    }
+    return norm;
+}
+
 int linalg_solve(int n, double *a, double *b, int nrhs)
 {
     for (int k = 0; k < n; k++) {
@@ -61,12 +75,7 @@ int linalg_expm(int n, const double *a, double *out)
     double A[MAXE * MAXE] = {0}, A2[MAXE * MAXE] = {0}, A4[MAXE * MAXE] = {0}, A6[MAXE * MAXE] = {0},
            T[MAXE * MAXE] = {0};
     double U[MAXE * MAXE] = {0}, V[MAXE * MAXE] = {0}, P[MAXE * MAXE] = {0}, Q[MAXE * MAXE] = {0};
-    double norm = 0.0;
-    for (int j = 0; j < n; j++) {
-        double s = 0.0;
-        for (int i = 0; i < n; i++) s += fabs(a[i * n + j]);
-        if (s > norm) norm = s;
-    }
+    double norm = max_abs_sum(n, a, 1, n); /* the 1-norm: column sums */
     if (!isfinite(norm)) return -1;
     int sq = 0;
     if (norm > theta13) sq = (int)ceil(log2(norm / theta13));
@@ -103,12 +112,7 @@ int linalg_expm_taylor(int n, const double *a, double *out)
 {
     enum { MAXE = LINALG_MAX_N };
     if (n < 1 || n > MAXE) return -1;
-    double norm = 0.0;
-    for (int i = 0; i < n; i++) {
-        double s = 0.0;
-        for (int j = 0; j < n; j++) s += fabs(a[i * n + j]);
-        if (s > norm) norm = s;
-    }
+    double norm = max_abs_sum(n, a, n, 1); /* the infinity norm: row sums, as components/linalg.py */
     if (!isfinite(norm)) return -1;
     int sq = norm > 0.25 ? (int)ceil(log2(norm / 0.25)) : 0;
     if (sq < 0) sq = 0;

@@ -280,8 +280,26 @@ fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference vr[], si
     return (fmi3Status)fmi2SetInteger(W->c, vr, nvr, (const fmi2Integer *)v);
 }
 
-/* fmi3Boolean is one byte, fmi2Boolean an int: converted in blocks */
+/* fmi3Boolean is one byte, fmi2Boolean an int: converted in blocks, before a
+   set (from ``set``) or after a get (into ``get``); the other one is NULL */
 #define BOOL_BLOCK 64
+static fmi3Status booleans(Wrap *w, const fmi3ValueReference vr[], size_t nvr, fmi3Boolean get[],
+                           const fmi3Boolean set[])
+{
+    fmi2Boolean buf[BOOL_BLOCK];
+    for (size_t k = 0; k < nvr; k += BOOL_BLOCK) {
+        size_t m = nvr - k < BOOL_BLOCK ? nvr - k : BOOL_BLOCK;
+        const fmi3ValueReference *at = vr ? vr + k : NULL;
+        if (set)
+            for (size_t j = 0; j < m; j++) buf[j] = set[k + j] ? fmi2True : fmi2False;
+        fmi2Status st = set ? fmi2SetBoolean(w->c, at, m, buf) : fmi2GetBoolean(w->c, at, m, buf);
+        if (st > fmi2Warning) return (fmi3Status)st;
+        if (get)
+            for (size_t j = 0; j < m; j++) get[k + j] = buf[j] ? fmi3True : fmi3False;
+    }
+    return fmi3OK;
+}
+
 fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Boolean v[],
                           size_t nv)
 {
@@ -289,14 +307,7 @@ fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], 
     if (counts(W, "fmi3GetBoolean", nvr, nv) != fmi3OK) return fmi3Error;
     if (nvr == 0) return fmi3OK;
     if (!v) return (fmi3Status)fmi2GetBoolean(W->c, vr, nvr, NULL);
-    fmi2Boolean buf[BOOL_BLOCK];
-    for (size_t k = 0; k < nvr; k += BOOL_BLOCK) {
-        size_t m = nvr - k < BOOL_BLOCK ? nvr - k : BOOL_BLOCK;
-        fmi2Status st = fmi2GetBoolean(W->c, vr ? vr + k : NULL, m, buf);
-        if (st > fmi2Warning) return (fmi3Status)st;
-        for (size_t j = 0; j < m; j++) v[k + j] = buf[j] ? fmi3True : fmi3False;
-    }
-    return fmi3OK;
+    return booleans(W, vr, nvr, v, NULL);
 }
 
 fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const fmi3Boolean v[],
@@ -306,14 +317,7 @@ fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], 
     if (counts(W, "fmi3SetBoolean", nvr, nv) != fmi3OK) return fmi3Error;
     if (nvr == 0) return fmi3OK;
     if (!v) return (fmi3Status)fmi2SetBoolean(W->c, vr, nvr, NULL);
-    fmi2Boolean buf[BOOL_BLOCK];
-    for (size_t k = 0; k < nvr; k += BOOL_BLOCK) {
-        size_t m = nvr - k < BOOL_BLOCK ? nvr - k : BOOL_BLOCK;
-        for (size_t j = 0; j < m; j++) buf[j] = v[k + j] ? fmi2True : fmi2False;
-        fmi2Status st = fmi2SetBoolean(W->c, vr ? vr + k : NULL, m, buf);
-        if (st > fmi2Warning) return (fmi3Status)st;
-    }
-    return fmi3OK;
+    return booleans(W, vr, nvr, NULL, v);
 }
 
 /* types no native block has: any value reference is unknown (an empty call is fine) */
