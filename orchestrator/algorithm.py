@@ -32,8 +32,8 @@ starts (a :class:`Plan`, master.py): each component's stage from the bus
 bus and the recorder, the first row, the failure's message; the FMI calls
 come from the slave (slave.py: its ctypes functions).  The algorithm binds
 no value and no FMI call, and turns back to none of them: it calls what it
-was handed.  For speed the
-loop is generated as Python source once per run, everything bound as a local.
+was handed.  For speed the loop is generated as Python source once per run,
+everything bound as a local.
 The master checks each returned status and, once per step, every Real output
 it reads for NaN/inf.
 """
