@@ -183,7 +183,6 @@ def parse_cli_value(text: str):
         return text
 
 
-
 # -- a scenario document, every value checked alone -------------------------------
 # [sweep] is read by `slfm sweep` (orchestrator/sweep/design.py); a run ignores it
 TOP_KEYS = ("experiment", "components", "connections", "sources", "record", "sweep")
@@ -220,14 +219,14 @@ def read_document(doc: dict, path: Path, confine: Path | None = None) -> Documen
     r = Reader(path, confine)
     r.keys(doc, "", TOP_KEYS, required=("experiment", "components"))
     base = path.resolve().parent
-    return Document(experiment=_experiment(r, r.table(doc["experiment"], "experiment")),
+    return Document(experiment=_experiment_values(r, r.table(doc["experiment"], "experiment")),
                     components=_components(r, r.table(doc["components"], "components"), base),
                     connections=_connections(r, doc.get("connections", [])),
                     sources=_sources(r, r.table(doc.get("sources", {}), "sources"), base),
                     record=_record(r, r.table(doc.get("record", {}), "record")))
 
 
-def _experiment(r: Reader, t: dict) -> ExperimentValues:
+def _experiment_values(r: Reader, t: dict) -> ExperimentValues:
     r.keys(t, "experiment", ("start", "stop", "step", "ordering", "order", "seed"), required=("stop", "step"))
     vals = {}
     for name in ("start", "stop", "step"):
