@@ -46,6 +46,7 @@ from . import state_format
 from .units import check_unit, unit_definition
 
 _TYPES = {float: Real, int: Integer, bool: Boolean}
+_INF = math.inf
 
 
 @dataclass(frozen=True)
@@ -142,6 +143,7 @@ class SlfmSlave(Fmi2Slave):
         self._by_vr: dict[str, dict[int, str]] = {t: {} for t in ("Real", "Integer", "Boolean", "String")}
         for vr, sv in self.vars.items():
             self._by_vr[_TYPE_NAME[type(sv)]][vr] = sv.name
+        self._real_names = self._by_vr["Real"]  # the hot get path's table, one lookup less
         self._settable = {mode: {t: {vr: n for vr, n in names.items() if self._spec[n].kind in kinds}
                                  for t, names in self._by_vr.items()}
                           for mode, kinds in _SETTABLE.items()}
@@ -155,6 +157,7 @@ class SlfmSlave(Fmi2Slave):
         self._fmi_mode = mode
         # the hot set path looks names up in this; an empty dict refuses everything
         self._set_real = self._settable[mode]["Real"]
+        self._stepping = mode == STEP
 
     # -- variables -----------------------------------------------------------------
     @staticmethod
@@ -260,22 +263,24 @@ class SlfmSlave(Fmi2Slave):
             self._fail(f"at {where}", exc)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
+        # called at every communication step: the finiteness tests are comparisons with
+        # infinity (false for NaN, as isfinite is), without a function call each
         try:
             if self.failed:
                 return False
-            if self._fmi_mode != STEP:
+            if not self._stepping:
                 self._out_of_mode("fmi2DoStep", "only after fmi2ExitInitializationMode")
                 return False
-            if not (step_size > 0.0 and math.isfinite(step_size)):
+            if not 0.0 < step_size < _INF:
                 self._refuse("fmi2DoStep", f"communication step size h = {step_size!r}: "
                                            "it must be positive and finite")
                 return False
-            if not math.isfinite(current_time):
+            if not -_INF < current_time < _INF:
                 self._refuse("fmi2DoStep", f"currentCommunicationPoint = {current_time!r} is not finite")
                 return False
             for name in self._inputs:
                 v = getattr(self, name)
-                if not math.isfinite(v):
+                if not -_INF < v < _INF:
                     raise BlockError(f"input {name} = {v!r} is not finite")
             self.step(current_time, step_size)
         except KeyboardInterrupt:
@@ -303,7 +308,7 @@ class SlfmSlave(Fmi2Slave):
     # which says why and changes nothing.
     def get_real(self, vrs):
         try:
-            names = self._by_vr["Real"]
+            names = self._real_names
             return [float(getattr(self, names[vr])) for vr in vrs]
         except KeyboardInterrupt:
             self._interrupted("fmi2GetReal")
@@ -314,12 +319,12 @@ class SlfmSlave(Fmi2Slave):
     def set_real(self, vrs, values):
         try:
             names = self._set_real
-            pairs = [(names[vr], value) for vr, value in zip(vrs, values)]
+            targets = [names[vr] for vr in vrs]  # every reference checked before anything is set
         except KeyboardInterrupt:
             return self._interrupted("fmi2SetReal")
         except Exception:  # noqa: BLE001
             return self._refuse_set("Real", vrs)
-        for name, value in pairs:
+        for name, value in zip(targets, values):
             setattr(self, name, value)
 
     def get_integer(self, vrs):

@@ -62,6 +62,7 @@ class ImpedanceModel:
         self._disc: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self.z = np.zeros(2)
         self.f_e = 0.0
+        self._z_of, self._z_floats = None, (0.0, 0.0)  # see _floats
 
     def _discrete(self, h: float) -> tuple[np.ndarray, np.ndarray]:
         d = self._disc.get(h)
@@ -80,26 +81,38 @@ class ImpedanceModel:
         if not h > 0:
             raise ValueError(f"step size h = {h!r} must be > 0")
         self.f_e = float(f_e)
-        if self.f_e == 0.0 and not self.z.any():
+        e, de = self._floats()
+        if self.f_e == 0.0 and e == 0.0 and de == 0.0:
             return  # at rest with no force: stays at rest (keeps e exactly 0.0, never -0.0)
         E, g = self._discrete(h)
-        self.z = E @ self.z + g * self.f_e
+        # np.dot: the same BLAS gemv as @ with less call overhead
+        self.z = np.dot(E, self.z) + g * self.f_e
+
+    def _floats(self) -> tuple[float, float]:
+        """``z`` as two floats, converted once per state: every step reads them four times.
+        Each step rebinds ``z`` (nothing writes into it), so its identity says when to convert."""
+        z = self.z
+        if z is not self._z_of:
+            self._z_of, self._z_floats = z, tuple(z.tolist())
+        return self._z_floats
 
     @property
     def e(self) -> float:
-        return float(self.z[0])
+        return self._floats()[0]
 
     @property
     def de(self) -> float:
-        return float(self.z[1])
+        return self._floats()[1]
 
     @property
     def dde(self) -> float:
         """``e''`` from the ODE at the current state and the force just applied."""
-        return (self.f_e / self.l - self.B_d * self.z[1] - self.K_d * self.z[0]) / self.M_d
+        e, de = self._floats()
+        return (self.f_e / self.l - self.B_d * de - self.K_d * e) / self.M_d
 
     def reference(self, y_d: float, dy_d: float, ddy_d: float) -> tuple[float, float, float]:
-        return y_d + self.e, dy_d + self.de, ddy_d + float(self.dde)
+        e, de = self._floats()
+        return y_d + e, dy_d + de, ddy_d + self.dde
 
     def get_state(self) -> dict:
         return {"z": self.z.copy(), "f_e": self.f_e}

@@ -65,7 +65,7 @@ class ForceObserver(SlfmSlave):
 
     def _publish(self) -> None:
         m = self.model
-        self.dtheta_hat, self.theta_hat, self.dalpha_hat, self.alpha_hat, self.f_e_hat = m.ekf.x.ravel().tolist()
+        self.dtheta_hat, self.theta_hat, self.dalpha_hat, self.alpha_hat, self.f_e_hat = m.estimate()
         self.contact = 1.0 if m.contact else 0.0
         self.y_e_hat, self.K_e_hat = m.y_e_hat, m.K_e_hat
         self.f_e_std = m.f_e_std

@@ -317,6 +317,7 @@ class ObserverModel:
         # an RLS restart forgets what it knew: wide prior on K_e [N/m] and on K_e (y_e - y_on) [N/m rad]
         self.rls_P0 = (100.0**2, 0.0, 10.0**2)
         self.rls_P = (1.0, 0.0, 1.0)
+        self._x_of, self._x_list = None, []  # estimate(): ekf.x as floats, and the array they are of
 
     # -- transition -------------------------------------------------------------
     def _rhs(self, v: np.ndarray, u: float) -> tuple[np.ndarray, np.ndarray]:
@@ -386,13 +387,13 @@ class ObserverModel:
             ekf.update(np.array([[theta_meas], [alpha_meas]]), HJacobian=lambda _x: H, Hx=lambda x: H @ x)
         else:
             self._fast_predict_update(plan, float(u), float(theta_meas), float(alpha_meas))
-        self._environment(h, ekf.x.ravel().tolist())
+        self._environment(h, self.estimate())
 
     def _fast_predict_update(self, plan: _Plan, u: float, z0: float, z1: float) -> None:
         """filterpy's ``predict()`` then ``update(z, H)`` for our constant ``H``, leaving the
         filter's attributes as those would (module doc: why, and what differs)."""
         ekf, dot, array = self.ekf, np.dot, np.array  # np.dot: less call overhead than @ here
-        v, F = self._propagate(ekf.x.ravel().tolist(), u, plan)
+        v, F = self._propagate(self.estimate(), u, plan)
         x = v.reshape(5, 1)
         P = dot(dot(F, ekf.P), F.T) + plan.Q
         ekf.F, ekf.x_prior, ekf.P_prior = F, x, P
@@ -483,6 +484,15 @@ class ObserverModel:
             self.y_e_hat = self.y_on + t1 / t0
 
     # -- outputs ------------------------------------------------------------------
+    def estimate(self) -> list[float]:
+        """``ekf.x`` as five floats, converted once per estimate: a step reads them three
+        times (its start, the environment estimator, the facade). Every step rebinds
+        ``ekf.x`` (nothing writes into it), so the array's identity says when to convert."""
+        x = self.ekf.x
+        if x is not self._x_of:
+            self._x_of, self._x_list = x, x.ravel().tolist()
+        return self._x_list
+
     @property
     def x(self) -> np.ndarray:
         return self.ekf.x[:, 0]
@@ -493,7 +503,7 @@ class ObserverModel:
 
     @property
     def f_e_std(self) -> float:
-        return math.sqrt(max(0.0, float(self.ekf.P[4, 4])))
+        return math.sqrt(max(0.0, self.ekf.P.item(24)))
 
     @property
     def dy_hat(self) -> float:

@@ -48,10 +48,7 @@ class FlexibleLinkPlant(SlfmSlave):
 
     def _publish(self) -> None:
         m = self.model
-        self.theta, self.dtheta = m.theta, m.dtheta
-        self.alpha, self.dalpha = m.alpha, m.dalpha
-        self.y = self.theta + self.alpha
-        self.f_e = m.f_e
+        self.theta, self.dtheta, self.alpha, self.dalpha, self.y, self.f_e = m.outputs()
         self.theta_meas, self.alpha_meas = m.theta_meas, m.alpha_meas
         self.u_applied = m.u_applied
         self.energy = m.energy()

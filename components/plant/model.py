@@ -147,7 +147,7 @@ class PlantModel:
         self._z_of = None  # the state vector self._z was computed from
         self._z = (0.0, 0.0)
         self._mass = self.modes.mass_matrix()
-        self._omega2 = self.modes.omega**2
+        self._half_omega2 = 0.5 * self.modes.omega**2  # the factor of energy()'s (0.5 omega^2) @ q^2
         self.x[0] = theta_0
         # a generator the native plant reproduces bit for bit (see noise.py)
         self.rng = Xoshiro256(int(seed))
@@ -203,7 +203,7 @@ class PlantModel:
         within it: the tanh switches over ~1/lambda_v rad/s, often in less
         than a step, and a fixed step through that loses the scheme's order."""
         slope = self._slope_index
-        i = slope(float(x[self.lin.n]))
+        i = slope(x.item(self.lin.n))
         x_new, (v2, w2, r2) = self._substep(self._scheme(h, i), self.lins[i].friction_damping, x, self.u_applied)
         # the three stage speeds in turn, as any() over them would (no generator: a third of the cost)
         if depth < MAX_REFINE and (slope(v2) != i or slope(w2) != i or slope(r2) != i):
@@ -218,7 +218,10 @@ class PlantModel:
         hh = 0.5 * h
         A_f, lam = self.p.A_f, self._lambda_v
         tanh, atan, contact = math.tanh, math.atan, self.contact_force
-        th, z, dth, p0, p1, p2, q0, q1, q2 = (s.M9 @ x).tolist()
+        # np.dot: the same BLAS gemv as @ with less call overhead
+        th, z, dth, p0, p1, p2, q0, q1, q2 = np.dot(s.M9, x).tolist()
+        # without an environment every contact force is 0.0: no atan to evaluate
+        free = self.K_e == 0.0
         G2, G, a1, a2, d1, d2 = s.G2, s.G, s.E2d1, s.E2d2, s.d1, s.d2
         # functionals of E(h/2) x + G(h/2) u and of E(h) x + G(h) u
         p0 += G2[0] * u
@@ -228,30 +231,30 @@ class PlantModel:
         q1 += G[1] * u
         q2 += G[2] * u
         f1 = -A_f * tanh(lam * dth) + damping * dth
-        c1 = contact(th + atan(z))
+        c1 = 0.0 if free else contact(th + atan(z))
         v0, v1, v2 = p0 + hh * (f1 * a1[0] + c1 * a2[0]), p1 + hh * (f1 * a1[1] + c1 * a2[1]), p2 + hh * (f1 * a1[2] + c1 * a2[2])
         f2 = -A_f * tanh(lam * v2) + damping * v2
-        c2 = contact(v0 + atan(v1))
+        c2 = 0.0 if free else contact(v0 + atan(v1))
         w0, w1, w2 = p0 + hh * (f2 * d1[0] + c2 * d2[0]), p1 + hh * (f2 * d1[1] + c2 * d2[1]), p2 + hh * (f2 * d1[2] + c2 * d2[2])
         f3 = -A_f * tanh(lam * w2) + damping * w2
-        c3 = contact(w0 + atan(w1))
+        c3 = 0.0 if free else contact(w0 + atan(w1))
         r0, r1, r2 = q0 + h * (f3 * a1[0] + c3 * a2[0]), q1 + h * (f3 * a1[1] + c3 * a2[1]), q2 + h * (f3 * a1[2] + c3 * a2[2])
         f4 = -A_f * tanh(lam * r2) + damping * r2
-        c4 = contact(r0 + atan(r1))
+        c4 = 0.0 if free else contact(r0 + atan(r1))
         w = h / 6.0
         buf = self._buf
         buf[:-7] = x
         buf[-7:] = (u, w * f1, w * c1, 2 * w * (f2 + f3), 2 * w * (c2 + c3), w * f4, w * c4)
-        return s.P @ buf, (v2, w2, r2)
+        return np.dot(s.P, buf), (v2, w2, r2)
 
     # -- outputs ---------------------------------------------------------------------
     @property
     def theta(self) -> float:
-        return float(self.x[0])
+        return self.x.item(0)
 
     @property
     def dtheta(self) -> float:
-        return float(self.x[self.lin.n])
+        return self.x.item(self.lin.n)
 
     def tip_z(self) -> tuple[float, float]:
         """``z = sum(phi_e q)/l`` and its rate, cached per state vector: the
@@ -281,12 +284,22 @@ class PlantModel:
     def f_e(self) -> float:
         return self.contact_force(self.y)
 
+    def outputs(self) -> tuple[float, float, float, float, float, float]:
+        """``(theta, dtheta, alpha, dalpha, y, f_e)`` in one pass: what the properties of the
+        same names give, for a facade that publishes them all after every step."""
+        x = self.x
+        theta = x.item(0)
+        z, dz = self.tip_z()
+        alpha = math.atan(z)
+        y = theta + alpha
+        return theta, x.item(self.lin.n), alpha, dz / (1.0 + z * z), y, self.contact_force(y)
+
     def energy(self) -> float:
         """Mechanical energy: kinetic of hub and link plus modal strain energy [J]."""
         n = self.lin.n
         v = self.x[n:]
         q = self.x[1:n]
-        return float(0.5 * v @ self._mass @ v + 0.5 * self._omega2 @ (q * q))
+        return float(0.5 * v @ self._mass @ v + self._half_omega2 @ (q * q))
 
     def measure(self) -> None:
         s = self.sensors

@@ -22,10 +22,6 @@ import math
 _M64 = (1 << 64) - 1
 
 
-def _rotl(x: int, k: int) -> int:
-    return ((x << k) | (x >> (64 - k))) & _M64
-
-
 def splitmix64(x: int) -> tuple[int, int]:
     """One SplitMix64 output and the new counter."""
     x = (x + 0x9E3779B97F4A7C15) & _M64
@@ -46,26 +42,27 @@ class Xoshiro256:
             s.append(z)
         self.state = tuple(s)
 
-    def next(self) -> int:
-        s0, s1, s2, s3 = self.state
-        result = (_rotl((s1 * 5) & _M64, 7) * 9) & _M64
-        t = (s1 << 17) & _M64
-        s2 ^= s0
-        s3 ^= s1
-        s1 ^= s2
-        s0 ^= s3
-        s2 ^= t
-        s3 = _rotl(s3, 45)
-        self.state = (s0, s1, s2, s3)
-        return result
-
-    def uniform_pm1(self) -> float:
-        return 2.0 * ((self.next() >> 11) * (1.0 / 9007199254740992.0)) - 1.0
-
     def standard_normal(self) -> float:
+        # xoshiro256** steps written out on locals: this runs at every plant step, and
+        # a method call per 64-bit output cost more than the arithmetic
+        s0, s1, s2, s3 = self.state
+        u = None
         while True:
-            u = self.uniform_pm1()
-            v = self.uniform_pm1()
-            s = u * u + v * v
+            r = (s1 * 5) & _M64
+            r = ((((r << 7) | (r >> 57)) & _M64) * 9) & _M64
+            t = (s1 << 17) & _M64
+            s2 ^= s0
+            s3 ^= s1
+            s1 ^= s2
+            s0 ^= s3
+            s2 ^= t
+            s3 = ((s3 << 45) | (s3 >> 19)) & _M64
+            x = 2.0 * ((r >> 11) * (1.0 / 9007199254740992.0)) - 1.0  # uniform in (-1, 1)
+            if u is None:
+                u = x
+                continue
+            s = u * u + x * x
             if 0.0 < s < 1.0:
+                self.state = (s0, s1, s2, s3)
                 return u * math.sqrt(-2.0 * math.log(s) / s)
+            u = None

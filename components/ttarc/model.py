@@ -245,7 +245,8 @@ class TTARCModel:
         return out
 
     def adapt(self, h: float, phi: np.ndarray, s: float) -> None:
-        np.clip(self.theta_hat + h * self.rates * phi * s, self.lo, self.hi, out=self.theta_hat)
+        # the method, not np.clip: the same ufunc without two Python wrappers, once a step
+        (self.theta_hat + h * self.rates * phi * s).clip(self.lo, self.hi, out=self.theta_hat)
 
     # -- FMU state --------------------------------------------------------------
     def get_state(self) -> dict:
