@@ -30,6 +30,7 @@ RK4 sees only the rest.  A block builds one scheme per step length and share.
 from __future__ import annotations
 
 import bisect
+import functools
 import itertools
 import math
 
@@ -44,10 +45,10 @@ _SLOPE_MIDPOINTS = [-(a + b) / 2 for a, b in itertools.pairwise(FRICTION_SLOPES)
 NO_SLOPE = len(FRICTION_SLOPES) - 1  # the index of share 0: all of the friction in the RK4
 
 
-def nearest_slope(neg_sech2: float) -> int:
-    """Index in FRICTION_SLOPES of the share closest to ``sech^2``, given as ``-sech^2``
-    (each block computes it its own way: ``-1/cosh^2`` or ``tanh^2 - 1``)."""
-    return bisect.bisect_left(_SLOPE_MIDPOINTS, neg_sech2)
+# nearest_slope(-sech^2): index in FRICTION_SLOPES of the share closest to sech^2, given as
+# -sech^2 (each block computes it its own way: -1/cosh^2 or tanh^2 - 1).  A partial, not a
+# function: the bisection is called several times a step, and this adds no Python frame.
+nearest_slope = functools.partial(bisect.bisect_left, _SLOPE_MIDPOINTS)
 
 
 def substeps(h: float, max_substep: float) -> int:

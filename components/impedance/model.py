@@ -85,8 +85,8 @@ class ImpedanceModel:
         if self.f_e == 0.0 and e == 0.0 and de == 0.0:
             return  # at rest with no force: stays at rest (keeps e exactly 0.0, never -0.0)
         E, g = self._discrete(h)
-        # np.dot: the same BLAS gemv as @ with less call overhead
-        self.z = np.dot(E, self.z) + g * self.f_e
+        # ndarray.dot: the BLAS gemv of @, with less call overhead
+        self.z = E.dot(self.z) + g * self.f_e
 
     def _floats(self) -> tuple[float, float]:
         """``z`` as two floats, converted once per state: every step reads them four times.

@@ -184,9 +184,8 @@ class _Lawson:
         a3, b3 = k * a2, 1.0 + k
         m = hb * d3
         w4 = h6 * d4
-        r = np.dot(np.array([v0, v1, v2, v3, v4, u, h6 * r1, h3 * (r2 + r3), h6 * r4, h6 * d1,
-                             h3 * (d2 * a2 + d3 * a3), h3 * (d2 + d3 * b3), w4 * m * a3, w4 * m * b3, w4, 1.0]),
-                   self.T)
+        r = np.array([v0, v1, v2, v3, v4, u, h6 * r1, h3 * (r2 + r3), h6 * r4, h6 * d1,
+                      h3 * (d2 * a2 + d3 * a3), h3 * (d2 + d3 * b3), w4 * m * a3, w4 * m * b3, w4, 1.0]).dot(self.T)
         return r[:5], r[5:].reshape(5, 5)
 
 
@@ -354,7 +353,7 @@ class ObserverModel:
             else:
                 scheme = plan.schemes[NO_SLOPE]
             x, Fs = scheme(v, u)
-            F = Fs if F is None else np.dot(Fs, F)
+            F = Fs if F is None else Fs.dot(F)
             if i + 1 < plan.n:
                 v = x.tolist()
         return x, F
@@ -392,10 +391,11 @@ class ObserverModel:
     def _fast_predict_update(self, plan: _Plan, u: float, z0: float, z1: float) -> None:
         """filterpy's ``predict()`` then ``update(z, H)`` for our constant ``H``, leaving the
         filter's attributes as those would (module doc: why, and what differs)."""
-        ekf, dot, array = self.ekf, np.dot, np.array  # np.dot: less call overhead than @ here
+        # ndarray.dot: the BLAS calls of @ and np.dot, with the least call overhead
+        ekf, array = self.ekf, np.array
         v, F = self._propagate(self.estimate(), u, plan)
         x = v.reshape(5, 1)
-        P = dot(dot(F, ekf.P), F.T) + plan.Q
+        P = F.dot(ekf.P).dot(F.T) + plan.Q
         ekf.F, ekf.x_prior, ekf.P_prior = F, x, P
         # H P H^T + R and z - H x with H selecting entries 1 and 3, as floats (small arrays are
         # built flat and reshaped: a nested list costs numpy three times as much)
@@ -406,11 +406,11 @@ class ObserverModel:
         det = s00 * s11 - s01 * s10
         SI = array([s11 / det, -s01 / det, -s10 / det, s00 / det]).reshape(2, 2)
         PHT = P[:, 1::2]                   # P H^T
-        K = dot(PHT, SI)
+        K = PHT.dot(SI)
         z = array([z0, z1]).reshape(2, 1)
         y = array([z0 - v.item(1), z1 - v.item(3)]).reshape(2, 1)
-        x = x + dot(K, y)
-        P = P - dot(K, PHT.T)              # (I - K H) P: the Joseph form's value for the optimal K
+        x = x + K.dot(y)
+        P = P - K.dot(PHT.T)               # (I - K H) P: the Joseph form's value for the optimal K
         # that form leaves rounding's antisymmetric part undamped (it grew to the size of P
         # within seconds in a test run): symmetrise
         P = 0.5 * (P + P.T)

@@ -218,8 +218,8 @@ class PlantModel:
         hh = 0.5 * h
         A_f, lam = self.p.A_f, self._lambda_v
         tanh, atan, contact = math.tanh, math.atan, self.contact_force
-        # np.dot: the same BLAS gemv as @ with less call overhead
-        th, z, dth, p0, p1, p2, q0, q1, q2 = np.dot(s.M9, x).tolist()
+        # ndarray.dot: the BLAS call of @ and np.dot, with the least call overhead
+        th, z, dth, p0, p1, p2, q0, q1, q2 = s.M9.dot(x).tolist()
         # without an environment every contact force is 0.0: no atan to evaluate
         free = self.K_e == 0.0
         G2, G, a1, a2, d1, d2 = s.G2, s.G, s.E2d1, s.E2d2, s.d1, s.d2
@@ -245,7 +245,7 @@ class PlantModel:
         buf = self._buf
         buf[:-7] = x
         buf[-7:] = (u, w * f1, w * c1, 2 * w * (f2 + f3), 2 * w * (c2 + c3), w * f4, w * c4)
-        return np.dot(s.P, buf), (v2, w2, r2)
+        return s.P.dot(buf), (v2, w2, r2)
 
     # -- outputs ---------------------------------------------------------------------
     @property
@@ -263,7 +263,7 @@ class PlantModel:
         if self._z_of is not x:
             n = self.lin.n
             pe = self._phi_tip
-            self._z = (float(pe @ x[1:n]), float(pe @ x[n + 1:]))
+            self._z = (float(pe.dot(x[1:n])), float(pe.dot(x[n + 1:])))
             self._z_of = x
         return self._z
 
@@ -299,7 +299,8 @@ class PlantModel:
         n = self.lin.n
         v = self.x[n:]
         q = self.x[1:n]
-        return float(0.5 * v @ self._mass @ v + self._half_omega2 @ (q * q))
+        # ndarray.dot: the BLAS calls of @, with less call overhead
+        return float((0.5 * v).dot(self._mass).dot(v) + self._half_omega2.dot(q * q))
 
     def measure(self) -> None:
         s = self.sensors

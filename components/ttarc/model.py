@@ -201,7 +201,7 @@ class TTARCModel:
     def evaluate(self, y_r, dy_r, ddy_r, theta, dtheta, alpha, dalpha, f_e) -> tuple[Output, np.ndarray]:
         """The control law at one instant; returns the output and the regressor, changes nothing."""
         g = self.g
-        th = self.theta_hat
+        th = self.theta_hat.tolist()  # floats: the same IEEE arithmetic as numpy scalars, cheaper
         y_G = theta + g.Gamma * alpha
         e = y_G - y_r
         de = dtheta + g.Gamma * dalpha - dy_r
@@ -223,7 +223,7 @@ class TTARCModel:
         u = min(umax, max(-umax, u_req))
         s_adapt = s - self.s_f if g.adapt_ignore_fast else s
         out = Output(u=u, e=e, s=s, u_slow=u_slow, u_fast=u_fast, y_G=y_G,
-                     saturated=int(u != u_req), s_adapt=s_adapt, estimates=th.copy())
+                     saturated=int(u != u_req), s_adapt=s_adapt, estimates=self.theta_hat.copy())
         phi = np.array([u, alpha, dtheta, dalpha, fric, f_e, 1.0])
         return out, phi
 
