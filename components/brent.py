@@ -7,7 +7,8 @@ is scipy's compiled ``scipy.optimize._zeros`` extension, which needs nothing
 from the rest of the package.  It is loaded here from its file, without its
 package, and called with the arguments ``scipy.optimize.brentq`` passes it, so
 the roots are the same, bit for bit.  Where that cannot be done (another scipy
-layout), ``scipy.optimize.brentq`` itself is used.
+layout, or a ``_brentq`` that does not answer a known root in the form this module
+expects: checked once, when it is loaded), ``scipy.optimize.brentq`` itself is used.
 """
 from __future__ import annotations
 
@@ -42,7 +43,18 @@ def _load_compiled():
         loader = importlib.machinery.ExtensionFileLoader(name, str(path))
         mod = importlib.util.module_from_spec(importlib.util.spec_from_file_location(name, path, loader=loader))
         loader.exec_module(mod)
-    return getattr(mod, "_brentq", None)
+    fn = getattr(mod, "_brentq", None)
+    return fn if fn is not None and _answers(fn) else None
+
+
+def _answers(fn) -> bool:
+    """Whether ``fn`` takes scipy.optimize.brentq's arguments and returns a float root: a
+    private function may change with scipy's version, and a wrong call must not reach a block."""
+    try:
+        root = fn(lambda x: x - 0.25, 0.0, 1.0, XTOL, RTOL, MAXITER, (), False, True)
+    except Exception:  # noqa: BLE001 - any failure: the public function instead
+        return False
+    return type(root) is float and root == 0.25
 
 
 def _finite_or_raise(f):

@@ -86,3 +86,13 @@ def test_brentq_is_scipys_bit_for_bit_and_refuses_as_it_does():
         brentq(math.cos, 1.0, 2.0, xtol=0.0)
     with pytest.raises(ValueError):  # no sign change
         brentq(lambda x: 1.0 + x * x, 0.0, 1.0)
+
+
+def test_a_private_brentq_of_another_form_is_not_used():
+    from components import brent
+
+    assert brent._load_compiled() is not None, "this scipy's _brentq answers as expected"
+    # another signature, another return type, a wrong root: each falls back to the public function
+    assert not brent._answers(lambda f, a, b: 0.25)
+    assert not brent._answers(lambda *args: (0.25, None))
+    assert not brent._answers(lambda *args: 0.5)
