@@ -139,6 +139,11 @@ class SlfmSlave(Fmi2Slave):
         for v in self.variables:
             setattr(self, v.name, v.type(v.start))
             self.register_variable(self._fmi_variable(v))
+        # every variable is a plain instance attribute: the per-step paths read and write
+        # the instance dict directly, which a property or class attribute would bypass
+        clash = [v.name for v in self.variables if hasattr(type(self), v.name)]
+        if clash:
+            raise TypeError(f"{type(self).__name__}: variables {clash} are also class attributes")
         # value reference -> name, per FMI type; and what each mode lets a host set
         self._by_vr: dict[str, dict[int, str]] = {t: {} for t in ("Real", "Integer", "Boolean", "String")}
         for vr, sv in self.vars.items():
@@ -278,8 +283,9 @@ class SlfmSlave(Fmi2Slave):
             if not -_INF < current_time < _INF:
                 self._refuse("fmi2DoStep", f"currentCommunicationPoint = {current_time!r} is not finite")
                 return False
+            values = self.__dict__
             for name in self._inputs:
-                v = getattr(self, name)
+                v = values[name]
                 if not -_INF < v < _INF:
                     raise BlockError(f"input {name} = {v!r} is not finite")
             self.step(current_time, step_size)
@@ -303,13 +309,14 @@ class SlfmSlave(Fmi2Slave):
     # pythonfmu calls these once per FMI call with the whole value-reference
     # list; its own versions go through a type check and a getter lambda per
     # variable.  A name lookup per value reference is several times cheaper,
-    # and these run a few times per communication step in every FMU.  Any
-    # miss (an unknown reference, or one not settable now) takes the slow path,
-    # which says why and changes nothing.
+    # and these run a few times per communication step in every FMU (the values
+    # are read from and written to the instance dict: no getattr/setattr call
+    # each).  Any miss (an unknown reference, or one not settable now) takes
+    # the slow path, which says why and changes nothing.
     def get_real(self, vrs):
         try:
-            names = self._real_names
-            return [float(getattr(self, names[vr])) for vr in vrs]
+            names, values = self._real_names, self.__dict__
+            return [float(values[names[vr]]) for vr in vrs]
         except KeyboardInterrupt:
             self._interrupted("fmi2GetReal")
         except Exception:  # noqa: BLE001
@@ -324,8 +331,7 @@ class SlfmSlave(Fmi2Slave):
             return self._interrupted("fmi2SetReal")
         except Exception:  # noqa: BLE001
             return self._refuse_set("Real", vrs)
-        for name, value in zip(targets, values):
-            setattr(self, name, value)
+        self.__dict__.update(zip(targets, values))
 
     def get_integer(self, vrs):
         return self._get_other("Integer", int, vrs, 0)

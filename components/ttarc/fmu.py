@@ -124,6 +124,5 @@ class TTARC(SlfmSlave):
         self.s_adapt = o.s_adapt
         self.saturated = int(o.saturated)
         estimates = o.estimates.tolist()  # float64 -> float: the values of float(v)
-        for name, v in zip(_HAT_NAMES, estimates):
-            setattr(self, name, v)
+        self.__dict__.update(zip(_HAT_NAMES, estimates))  # plain attributes (fmi/base.py)
         self.K_f1, self.K_f2, _ = self.model.fast_gains(estimates[0])
