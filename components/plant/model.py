@@ -141,6 +141,7 @@ class PlantModel:
         self.sensors = sensors
         self.max_substep = max_substep
         self._schemes: dict[tuple[float, int], ExpRK4] = {}
+        self._substeps: dict[float, int] = {}  # substeps(h, max_substep) per step size
         self.x = np.zeros(2 * self.lin.n)
         self._buf = np.zeros(2 * self.lin.n + 7)  # [x, u, stage terms] for the final product
         self._phi_tip = self.modes.phi_e / p.l
@@ -193,7 +194,11 @@ class PlantModel:
         umax = self.p.u_max
         self.u_applied = umax if u > umax else (-umax if u < -umax else float(u))
         self.K_e, self.y_e = float(K_e), float(y_e)
-        n_sub = substeps(h, self.max_substep)
+        n_sub = self._substeps.get(h)
+        if n_sub is None:
+            if len(self._substeps) > 16:  # a master with a wildly varying step must not grow this forever
+                self._substeps.clear()
+            n_sub = self._substeps[h] = substeps(h, self.max_substep)
         for _ in range(n_sub):
             self.x = self._advance(self.x, h / n_sub, 0)
         self.measure()
@@ -204,7 +209,8 @@ class PlantModel:
         than a step, and a fixed step through that loses the scheme's order."""
         slope = self._slope_index
         i = slope(x.item(self.lin.n))
-        x_new, (v2, w2, r2) = self._substep(self._scheme(h, i), self.lins[i].friction_damping, x, self.u_applied)
+        s = self._schemes.get((h, i)) or self._scheme(h, i)
+        x_new, (v2, w2, r2) = self._substep(s, self.lins[i].friction_damping, x, self.u_applied)
         # the three stage speeds in turn, as any() over them would (no generator: a third of the cost)
         if depth < MAX_REFINE and (slope(v2) != i or slope(w2) != i or slope(r2) != i):
             x_mid = self._advance(x, h / 2, depth + 1)

@@ -186,6 +186,7 @@ class TTARCModel:
         self.nominal = nominal_parameters(self.m, gains.Gamma)
         self.lo, self.hi = parameter_bounds(self.m, gains.Gamma, gains.theta_uncertainty, gains.d_max)
         self.rates = np.array(gains.rates, dtype=float) * gains.adapt_on
+        self._h_rates = (math.nan, self.rates)  # (h, h * rates) of the last step size
         self.zeta5 = float(self.m.zeta[5])
         self.K_cl = self.m.K_cl(gains.Gamma)
         self.theta_hat = self.nominal.copy()
@@ -245,8 +246,11 @@ class TTARCModel:
         return out
 
     def adapt(self, h: float, phi: np.ndarray, s: float) -> None:
+        # h * rates: the same product every step of one size, made once
+        if h != self._h_rates[0]:
+            self._h_rates = (h, h * self.rates)
         # the method, not np.clip: the same ufunc without two Python wrappers, once a step
-        (self.theta_hat + h * self.rates * phi * s).clip(self.lo, self.hi, out=self.theta_hat)
+        (self.theta_hat + self._h_rates[1] * phi * s).clip(self.lo, self.hi, out=self.theta_hat)
 
     # -- FMU state --------------------------------------------------------------
     def get_state(self) -> dict:
