@@ -2,9 +2,10 @@
 
 Prints, for the Python set, the native set (every component with a native twin
 in fmus/native/, as ``slfm run --native``) and the native plant alone, side by side:
-  - the wall time of the stepping loop alone (best of N in-process runs) and of
-    the whole ``slfm run`` process (start-up, FMU loading and result writing
-    included), with the real-time factor of each;
+  - the wall time of the stepping loop alone (best of N in-process runs), its
+    CPU time per step (the figure a loaded machine disturbs least), and the wall
+    time of the whole ``slfm run`` process (start-up, FMU loading and result
+    writing included), with the real-time factor of each;
   - microseconds per communication step inside each FMU and in the master
     itself.  The split comes from a separate instrumented run in which every
     FMU entry point the loop calls is wrapped with a timer; the master's share
@@ -21,7 +22,11 @@ avoided since, scipy.stats by filterpy, cannot be switched back on):
   - our master (Jacobi) against ``fmpy.ssp.simulate_ssp`` on the exported
     scenario (``--ssp``; whole calls, FMU loading included).
 
-    .venv/bin/python benchmarks/paper_speed.py [scenario] [--runs N] [--fmu comp=path ...] [--ssp]
+``--before DIR`` adds, to every one of those figures, the Python FMUs of DIR
+(a copy of an earlier tree's fmus/, same file names), run in turn with this
+tree's: a before/after comparison in one run, on the same machine state.
+
+    .venv/bin/python benchmarks/paper_speed.py [scenario] [--runs N] [--fmu comp=path ...] [--ssp] [--before DIR]
 """
 from __future__ import annotations
 
@@ -127,20 +132,29 @@ def one_step_copy(scenario: Path, dest: Path) -> Path:
     return out
 
 
-def one_step_processes(scenario: Path, runs: int) -> dict[str, list[float]]:
-    """Whole ``slfm run`` processes of one step of the Python set, after- and before-style alternately."""
+def one_step_processes(scenario: Path, runs: int, before: dict | None = None) -> dict[str, list[float]]:
+    """Whole ``slfm run`` processes of one step of the Python set, after- and before-style
+    (and with the ``before`` FMUs) alternately."""
     times: dict[str, list[float]] = {"after": [], "before-style": []}
+    if before:
+        times["--before"] = []
     with tempfile.TemporaryDirectory(prefix="slfm_one_step_") as td:
         one = one_step_copy(scenario, Path(td))
         _process(one, {}, {})  # the cache filled, as after any earlier run
+        if before:
+            _process(one, before, {})
         for _ in range(runs):
             times["after"].append(_process(one, {}, {}))
             times["before-style"].append(_process(one, {}, BEFORE_STYLE))
+            if before:
+                times["--before"].append(_process(one, before, {}))
     return times
 
 
-def ssp_comparison(scenario: Path, runs: int) -> dict[str, list[float]]:
-    """Our master (Jacobi) and fmpy.ssp.simulate_ssp on the exported scenario, alternately."""
+def ssp_comparison(scenario: Path, runs: int, fmu: dict | None = None) -> dict[str, list[float]]:
+    """Our master (Jacobi) and fmpy.ssp.simulate_ssp on the exported scenario (with ``fmu``
+    in it, if given), alternately."""
+    from orchestrator.scenario import Overrides
     from orchestrator.ssp import export_ssp, read_ssp
 
     sys.path.insert(0, str(ROOT / "tests"))
@@ -148,7 +162,7 @@ def ssp_comparison(scenario: Path, runs: int) -> dict[str, list[float]]:
 
     times: dict[str, list[float]] = {"ours": [], "fmpy": []}
     with tempfile.TemporaryDirectory(prefix="slfm_ssp_") as td:
-        ssp = export_ssp(scenario, Path(td) / (scenario.stem + ".ssp"))
+        ssp = export_ssp(scenario, Path(td) / (scenario.stem + ".ssp"), Overrides(fmu=dict(fmu or {})))
         for _ in range(runs):
             sc = read_ssp(ssp)
             sc.experiment.ordering = "jacobi"
@@ -161,6 +175,17 @@ def ssp_comparison(scenario: Path, runs: int) -> dict[str, list[float]]:
     return times
 
 
+def before_set(scenario: Path, folder: Path) -> dict[str, str]:
+    """Each component's FMU of the scenario, by file name, from ``folder``."""
+    from orchestrator.api import check_scenario
+
+    w = check_scenario(scenario)
+    missing = [str(folder / cw.info.path.name) for cw in w.comps.values() if not (folder / cw.info.path.name).is_file()]
+    if missing:
+        raise SystemExit(f"--before {folder}: no {', '.join(missing)}")
+    return {name: str(folder / cw.info.path.name) for name, cw in w.comps.items()}
+
+
 def _ratios(xs: list[float], ys: list[float]) -> str:
     r = sorted(x / y for x, y in zip(xs, ys))
     return f"median {r[len(r) // 2]:.2f} (min {r[0]:.2f}, max {r[-1]:.2f})"
@@ -170,17 +195,43 @@ def _spread(xs: list[float]) -> str:
     return f"{min(xs):.3f} (median {sorted(xs)[len(xs) // 2]:.3f}, max {max(xs):.3f})"
 
 
+class _LoopCpu:
+    """The CPU time of this thread inside the master's stepping loop (algorithm._step), which
+    a loaded machine inflates far less than the wall time: the time slices other processes
+    take are not counted."""
+
+    def __init__(self):
+        self.seconds = 0.0
+
+    def __enter__(self):
+        self.original = original = algorithm._step
+
+        def timed(*args, **kwargs):
+            t0 = time.thread_time()
+            try:
+                return original(*args, **kwargs)
+            finally:
+                self.seconds = time.thread_time() - t0
+
+        algorithm._step = timed
+        return self
+
+    def __exit__(self, *exc):
+        algorithm._step = self.original
+
+
 def _loops_and_processes(scenario: Path, sets: dict[str, tuple[dict, dict]], runs: int) -> dict[str, dict]:
     """For each set (label -> (fmu, env)), ``runs`` stepping loops in-process, whole ``slfm run``
     processes and instrumented runs.  The sets take turns run by run (A B A B ...), so that a
     change of the machine's load falls on all of them alike."""
-    res = {label: {"loops": [], "walls": [], "procs": [], "inside": {}} for label in sets}
+    res = {label: {"loops": [], "cpus": [], "walls": [], "procs": [], "inside": {}} for label in sets}
     for _ in range(runs):
         for label, (fmu, env) in sets.items():
-            with _Env(env):
+            with _Env(env), _LoopCpu() as cpu:
                 r = run_scenario(scenario, fmu=fmu)
             assert r.status == "ok", r.error
             res[label]["loops"].append(r.meta["metrics"]["stepping_wall_time_s"])
+            res[label]["cpus"].append(cpu.seconds)
             res[label]["walls"].append(r.meta["wall_time_s"])
             exp = r.meta["experiment"]
             res[label].update(n=exp["n_steps"], h=exp["step"])
@@ -274,19 +325,25 @@ def main() -> int:
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--fmu", action="append", default=[], help="comp=path, as for slfm run (a fourth set)")
     ap.add_argument("--ssp", action="store_true", help="also our master against fmpy.ssp.simulate_ssp")
+    ap.add_argument("--before", type=Path, help="a folder of earlier Python FMUs (an fmus/ copy), run in turn")
     args = ap.parse_args()
     scenario = Path(args.scenario)
     sc = load_scenario(scenario)
-    one = one_step_processes(scenario, args.runs)
+    before = before_set(scenario, args.before) if args.before else None
+    one = one_step_processes(scenario, args.runs, before)
     print(f"one-step slfm run of {scenario.name} (Python set), seconds, best of {args.runs}, alternated:")
     for label, ts in one.items():
         print(f"  {label:14s} {_spread(ts)}")
     print(f"  after / before-style, pair by pair: {_ratios(one['after'], one['before-style'])}")
+    if before:
+        print(f"  after / --before, pair by pair: {_ratios(one['after'], one['--before'])}")
     sets = {"python": {}, "python before": {}, "native": with_native({}, sc).fmu}
     if "plant" in sets["native"]:
         sets["native plant"] = {"plant": sets["native"]["plant"]}
     if args.fmu:
         sets["--fmu"] = dict(a.split("=", 1) for a in args.fmu)
+    if before:
+        sets["--before"] = before
     results = _loops_and_processes(
         scenario, {label: (fmu, BEFORE_STYLE if label == "python before" else {}) for label, fmu in sets.items()},
         args.runs)
@@ -296,14 +353,18 @@ def main() -> int:
     print(f"{scenario.name}: {n} steps of {h} s = {sim_time:g} s simulated; best of {args.runs}")
     print(f"  native set: {', '.join(sorted(sets['native'])) or 'none'} native, "
           f"{', '.join(sorted(set(sc.components) - set(sets['native']))) or 'none'} Python")
-    print(f"  {'set':14s} {'loop s':>8s} {'x real':>7s} {'us/step':>8s} {'process s':>10s} {'x real':>7s}")
+    print(f"  {'set':14s} {'loop s':>8s} {'x real':>7s} {'us/step':>8s} {'cpu us/step':>12s} {'process s':>10s} "
+          f"{'x real':>7s}")
     for label, res in results.items():
-        loop, proc = min(res["loops"]), min(res["procs"])
-        print(f"  {label:14s} {loop:8.3f} {sim_time / loop:7.1f} {loop / n * 1e6:8.1f} {proc:10.3f} "
-              f"{sim_time / proc:7.1f}")
+        loop, proc, cpu = min(res["loops"]), min(res["procs"]), min(res["cpus"])
+        print(f"  {label:14s} {loop:8.3f} {sim_time / loop:7.1f} {loop / n * 1e6:8.1f} {cpu / n * 1e6:12.1f} "
+              f"{proc:10.3f} {sim_time / proc:7.1f}")
     a, b = results["python"], results["python before"]
     for what, name in (("loops", "loop"), ("procs", "process")):
         print(f"  python / python before, {name} pair by pair: {_ratios(a[what], b[what])}")
+    if before:
+        for what, name in (("loops", "loop"), ("cpus", "loop CPU"), ("procs", "process")):
+            print(f"  python / --before, {name} pair by pair: {_ratios(a[what], results['--before'][what])}")
     for label, res in results.items():
         _print_split(label, res)
     print("  (python before: every FMI call through pythonfmu and no FMU cache, the before-style of issue 15)")
@@ -311,12 +372,13 @@ def main() -> int:
     print("  the native set in the C host of tests/c/host.c, closed loop: "
           + (f"{us:.2f} us per step ({what})" if us is not None else f"skipped: {what}"))
     if args.ssp:
-        t = ssp_comparison(scenario, args.runs)
-        print(f"exported {scenario.stem}.ssp, whole calls, seconds, best of {args.runs}, alternated:")
-        print(f"  our master, jacobi       {_spread(t['ours'])}")
-        print(f"  fmpy.ssp.simulate_ssp    {_spread(t['fmpy'])}")
-        print(f"  fmpy / ours: {min(t['fmpy']) / min(t['ours']):.2f} best against best; "
-              f"pair by pair {_ratios(t['fmpy'], t['ours'])}")
+        for label, fmu in (("", None), (" (--before FMUs)", before)) if before else (("", None),):
+            t = ssp_comparison(scenario, args.runs, fmu)
+            print(f"exported {scenario.stem}.ssp{label}, whole calls, seconds, best of {args.runs}, alternated:")
+            print(f"  our master, jacobi       {_spread(t['ours'])}")
+            print(f"  fmpy.ssp.simulate_ssp    {_spread(t['fmpy'])}")
+            print(f"  fmpy / ours: {min(t['fmpy']) / min(t['ours']):.2f} best against best; "
+                  f"pair by pair {_ratios(t['fmpy'], t['ours'])}")
     return 0
 
 
