@@ -161,3 +161,18 @@ def test_non_finite_force_is_an_error_at_that_step(driver, path):
     with pytest.raises(FMICallException) as info:
         d.step(1e-3, f_e=float("nan"))
     assert info.value.status == 3 and "f_e" in d.log_text()
+
+
+def test_reference_follows_a_restored_state():
+    """The filter's float copy of its state is keyed on the state array: a restored
+    state (set_state rebinds it) gives the reference it gave when it was saved."""
+    from components.impedance.model import ImpedanceModel
+
+    m = ImpedanceModel()
+    m.step(1e-3, 0.5)
+    saved, ref = m.get_state(), m.reference(0.1, 0.0, 0.0)
+    for _ in range(20):
+        m.step(1e-3, 0.5)
+    assert m.reference(0.1, 0.0, 0.0) != ref
+    m.set_state(saved)
+    assert m.reference(0.1, 0.0, 0.0) == ref and (m.e, m.de) == tuple(saved["z"].tolist())

@@ -261,3 +261,21 @@ def test_negative_stiffness_input_is_refused(plant_fmu, driver):
     with pytest.raises(FMICallException):
         d.step(1e-3, env_K_e=-1.0)
     assert "env_K_e = -1.0" in d.log_text()
+
+
+def test_outputs_in_one_pass_are_the_properties_and_follow_a_restored_state():
+    """PlantModel.outputs() (what the facade publishes) against the properties, in contact,
+    and after set_state rebinds the state vector (its tip-deflection cache must follow)."""
+    m = PlantModel(Physical(), seed=5)
+    touched = False
+    for k in range(400):
+        m.step(1e-3, -3.0 if k < 300 else 3.0, 50.0, -0.05)  # the wall is below y_e (env_dir -1)
+        touched = touched or m.f_e != 0.0
+        assert m.outputs() == (m.theta, m.dtheta, m.alpha, m.dalpha, m.y, m.f_e)
+    assert touched, "the run reached the wall"
+    saved, out = m.get_state(), m.outputs()
+    for _ in range(50):
+        m.step(1e-3, 1.0, 50.0, -0.05)
+    assert m.outputs() != out
+    m.set_state(saved)
+    assert m.outputs() == out
