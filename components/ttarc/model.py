@@ -186,6 +186,7 @@ class TTARCModel:
         self.nominal = nominal_parameters(self.m, gains.Gamma)
         self.lo, self.hi = parameter_bounds(self.m, gains.Gamma, gains.theta_uncertainty, gains.d_max)
         self.rates = np.array(gains.rates, dtype=float) * gains.adapt_on
+        self._h_rates = (math.nan, self.rates)  # (h, h * rates) of the last step size
         self.zeta5 = float(self.m.zeta[5])
         self.K_cl = self.m.K_cl(gains.Gamma)
         self.theta_hat = self.nominal.copy()
@@ -201,7 +202,7 @@ class TTARCModel:
     def evaluate(self, y_r, dy_r, ddy_r, theta, dtheta, alpha, dalpha, f_e) -> tuple[Output, np.ndarray]:
         """The control law at one instant; returns the output and the regressor, changes nothing."""
         g = self.g
-        th = self.theta_hat
+        th = self.theta_hat.tolist()  # floats: the same IEEE arithmetic as numpy scalars, cheaper
         y_G = theta + g.Gamma * alpha
         e = y_G - y_r
         de = dtheta + g.Gamma * dalpha - dy_r
@@ -223,7 +224,7 @@ class TTARCModel:
         u = min(umax, max(-umax, u_req))
         s_adapt = s - self.s_f if g.adapt_ignore_fast else s
         out = Output(u=u, e=e, s=s, u_slow=u_slow, u_fast=u_fast, y_G=y_G,
-                     saturated=int(u != u_req), s_adapt=s_adapt, estimates=th.copy())
+                     saturated=int(u != u_req), s_adapt=s_adapt, estimates=self.theta_hat.copy())
         phi = np.array([u, alpha, dtheta, dalpha, fric, f_e, 1.0])
         return out, phi
 
@@ -245,7 +246,11 @@ class TTARCModel:
         return out
 
     def adapt(self, h: float, phi: np.ndarray, s: float) -> None:
-        np.clip(self.theta_hat + h * self.rates * phi * s, self.lo, self.hi, out=self.theta_hat)
+        # h * rates: the same product every step of one size, made once
+        if h != self._h_rates[0]:
+            self._h_rates = (h, h * self.rates)
+        # the method, not np.clip: the same ufunc without two Python wrappers, once a step
+        (self.theta_hat + self._h_rates[1] * phi * s).clip(self.lo, self.hi, out=self.theta_hat)
 
     # -- FMU state --------------------------------------------------------------
     def get_state(self) -> dict:
