@@ -56,6 +56,20 @@ def driver():
 
 
 @pytest.fixture(scope="session", autouse=True)
+def _shared_runs(tmp_path_factory):
+    """One cache of shared runs (shared_runs.py) for the whole session: under
+    pytest-xdist, in the session's base directory that every worker's sits in."""
+    import os
+
+    import shared_runs
+
+    base = tmp_path_factory.getbasetemp()
+    shared_runs.configure((base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base) / "shared-runs")
+    yield
+    shared_runs.configure(None)
+
+
+@pytest.fixture(scope="session", autouse=True)
 def _own_temporary_directory(tmp_path_factory):
     """Each test process unpacks into a temporary directory of its own, so that a check of what a
     command left behind there (the catalogue's) sees only its own process under parallel workers."""

@@ -3,7 +3,6 @@ how to drive one FMU through fmpy on given inputs."""
 from __future__ import annotations
 
 import copy
-import functools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -12,6 +11,7 @@ import numpy as np
 from conftest import FMU_DIR, ROOT, fmu_file
 from fmpy import read_model_description
 from fmu_driver import FmuDriver
+from shared_runs import scenario_files, shared_result
 
 from components.fmi.build import native_blocks, native_model_name
 
@@ -93,11 +93,10 @@ class Recorded:
     steps: int
 
 
-@functools.lru_cache(maxsize=None)
 def run_set(scenario: str, native: bool = False, param: tuple = ()):
     """scenarios/<scenario>.toml on the Python set or (``native``) the native set
     (orchestrator/native.py), with ``param`` ((ref, value), ...) overrides, recording
-    every input and output of every component; cached for the session."""
+    every input and output of every component; made once per session (shared_runs.py)."""
     from orchestrator.api import run_scenario
     from orchestrator.native import native_fmus
     from orchestrator.scenario import Record
@@ -105,13 +104,19 @@ def run_set(scenario: str, native: bool = False, param: tuple = ()):
 
     fmu_file("FlexibleLinkPlant")  # every FMU, built if stale
     sc = load_scenario(SCENARIOS / f"{scenario}.toml")
-    pats = []
-    for name, comp in sc.components.items():
-        md = read_model_description(str(comp.fmu))
-        pats += [(name, v.name) for v in md.modelVariables if v.causality in ("input", "output")]
-    sc = copy.deepcopy(sc)
-    sc.record = Record(pats, 1, "record")
-    result = run_scenario(sc, fmu=native_fmus(sc) if native else None, param=dict(param) or None)
+    fmus = native_fmus(sc) if native else None
+
+    def compute():
+        pats = []
+        for name, comp in sc.components.items():
+            md = read_model_description(str(comp.fmu))
+            pats += [(name, v.name) for v in md.modelVariables if v.causality in ("input", "output")]
+        recording = copy.deepcopy(sc)
+        recording.record = Record(pats, 1, "record")
+        return run_scenario(recording, fmu=fmus, param=dict(param) or None)
+
+    files = [*scenario_files(sc), *(Path(p) for p in (fmus or {}).values())]
+    result = shared_result(("run_set", scenario, native, tuple(param)), compute, files)
     assert result.status == "ok", result.error
     return result
 

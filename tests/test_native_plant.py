@@ -343,13 +343,13 @@ def test_native_plant_swapped_into_paper_soft_agrees_over_the_whole_run(python_f
     quantiser is off here: with it on, a 1e-13 rad difference can land theta
     on the other side of a count boundary (a 1.5e-3 rad jump of theta_meas),
     after which the two closed loops legitimately part (seen at 8.15 s)."""
+    from native_support import run_set
+
     from orchestrator.api import run_scenario
 
-    for m in ("Trajectory", "Impedance", "TTARC", "ForceObserver"):
-        fmu_file(m)
     scenario = Path(__file__).resolve().parents[1] / "scenarios" / "paper_soft.toml"
     param = {"plant.theta_resolution": 0.0}
-    a = run_scenario(scenario, param=param)
+    a = run_set("paper_soft", False, tuple(param.items()))   # the all-Python run, shared (shared_runs.py)
     b = run_scenario(scenario, param=param, fmu={"plant": str(native_fmu)})
     assert a.status == b.status == "ok"
     for col in ("plant.theta", "plant.alpha", "plant.y"):

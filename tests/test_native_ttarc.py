@@ -213,14 +213,16 @@ def test_in_the_python_loop(native):
     """paper_soft with the native TTARC among the Python FMUs, encoder quantiser
     off, against the all-Python run.  Closed, the loop keeps the two together
     (what the replay above amplifies, the plant's response corrects)."""
+    from native_support import run_set
+
     from orchestrator.api import run_scenario
 
     cols = ("plant.theta", "plant.alpha", "plant.y", "ttarc.u", "obs.f_e_hat")
-    runs = []
-    for fmu in ({}, {"ttarc": str(native)}):
-        r = run_scenario(ROOT / "scenarios" / "paper_soft.toml", fmu=fmu, param={"plant.theta_resolution": 0.0})
-        assert r.status == "ok", r.error
-        runs.append(np.column_stack([r.data[c] for c in cols]))
+    runs = [np.column_stack([run_set("paper_soft", False, (("plant.theta_resolution", 0.0),)).data[c] for c in cols])]
+    r = run_scenario(ROOT / "scenarios" / "paper_soft.toml", fmu={"ttarc": str(native)},
+                     param={"plant.theta_resolution": 0.0})
+    assert r.status == "ok", r.error
+    runs.append(np.column_stack([r.data[c] for c in cols]))
     err = dict(zip(cols, np.max(np.abs(runs[0] - runs[1]), axis=0)))
     show("paper_soft closed loop, quantiser off, native TTARC in the Python set", err)
     assert max(err["plant.theta"], err["plant.alpha"], err["plant.y"]) <= 1e-12, err

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from shared_runs import scenario_run
 
 from orchestrator.analysis.metrics import contact_metrics, contact_windows, free_motion_metrics
 from orchestrator.analysis.variants import with_ideal_force
@@ -23,9 +24,9 @@ def runs(plant_fmu):
         fmu_file(m)
     out = {}
     for name in ("paper_soft", "paper_stiff"):
-        out[name] = run_scenario(SC / f"{name}.toml")
+        out[name] = scenario_run(SC / f"{name}.toml")   # shared with the other files that need it
         out[name + "_ideal"] = run_scenario(with_ideal_force(load_scenario(SC / f"{name}.toml")))
-    out["free_motion"] = run_scenario(SC / "free_motion.toml")
+    out["free_motion"] = scenario_run(SC / "free_motion.toml")
     return out
 
 
@@ -81,6 +82,7 @@ def test_free_motion_has_no_force_and_no_contact(runs):
 
 
 def test_same_scenario_and_seed_give_bit_identical_results(runs):
+    """A fresh run in this process against the shared one (made by whichever worker asked first)."""
     again = run_scenario(SC / "paper_soft.toml")
     a, b = runs["paper_soft"].data, again.data
     for name in a.dtype.names:

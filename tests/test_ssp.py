@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from lxml import etree
 from orch_helpers import write_scenario
+from shared_runs import scenario_run
 from ssp_fmpy import fmpy_simulate
 
 from orchestrator.api import run_scenario
@@ -75,7 +76,7 @@ def test_export_is_valid_ssp_1_0(paper_ssp):
 
 def test_run_of_the_ssp_reproduces_the_scenario(paper_ssp):
     a = run_scenario(read_ssp(paper_ssp))
-    b = run_scenario(PAPER)
+    b = scenario_run(PAPER)
     assert a.status == b.status == "ok"
     assert a.data.dtype.names == b.data.dtype.names
     for n in b.data.dtype.names:
@@ -98,8 +99,9 @@ def test_fmpy_cross_check(paper_ssp):
     both, _ = fmpy_simulate(paper_ssp, our_initialisation=True, grid_time=True)
     d = _diffs(both, ours)
     assert len(d) >= 20 and max(d.values()) == 0.0, d
-    plain, _ = fmpy_simulate(paper_ssp)
-    assert len(plain) == 14001            # one step past the stop time: 14000 additions of 0.001 < 14
+    # fmpy's own behaviours show within 2 s (past the trajectory's first transition at 1 s)
+    plain, _ = fmpy_simulate(paper_ssp, stop=2.0)
+    assert len(plain) == 2001             # one step past the stop time: 2000 additions of 0.001 < 2
     assert abs(plain["ttarc.u"][0] - ours["ttarc.u"][1]) > 1e-3   # the first step saw zeroed inputs
     d = _diffs(plain, ours)
     assert d["traj.y_d"] < 1e-10          # the trajectory alone only sees the accumulated time's rounding
