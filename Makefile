@@ -76,7 +76,7 @@ sweeps: sweep-gamma sweep-robust
 # one worker per core (pytest-xdist); a test file stays on one worker, so its
 # module fixtures (recorded runs, built FMUs) are made once
 test: fmus fmi-sim
-	$(BIN)/python -m pytest -q -n auto --dist loadfile
+	$(BIN)/python -m pytest -q -n auto --dist loadfile --no-loadscope-reorder
 
 lint: $(STAMP)
 	$(BIN)/ruff check components orchestrator tests benchmarks

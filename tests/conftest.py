@@ -56,17 +56,17 @@ def driver():
 
 
 @pytest.fixture(scope="session", autouse=True)
-def _shared_runs(tmp_path_factory):
-    """One cache of shared runs (shared_runs.py) for the whole session: under
+def _session_cache(tmp_path_factory):
+    """One session cache (session_cache.py) for the whole session: under
     pytest-xdist, in the session's base directory that every worker's sits in."""
     import os
 
-    import shared_runs
+    import session_cache
 
     base = tmp_path_factory.getbasetemp()
-    shared_runs.configure((base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base) / "shared-runs")
+    session_cache.configure((base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base) / "session-cache")
     yield
-    shared_runs.configure(None)
+    session_cache.configure(None)
 
 
 @pytest.fixture(scope="session", autouse=True)
@@ -79,3 +79,23 @@ def _own_temporary_directory(tmp_path_factory):
     tempfile.tempdir = str(tmp_path_factory.mktemp("tmp"))
     yield
     tempfile.tempdir = before
+
+
+# Test files by their CPU time on two workers, heaviest first (docs/testing.md,
+# "Order"): with `--dist loadfile --no-loadscope-reorder` (the Makefile's test
+# target) a worker that is free takes the next file in this order, so the long
+# files start early and the short ones fill the end.  The order changes how fast,
+# never what: a file's tests keep their order, and a file not listed runs after these.
+HEAVY_FIRST = (
+    "test_native_sources.py", "test_sweep.py", "test_native_observer.py", "test_sweep_executors.py",
+    "test_native_ttarc.py", "test_sweep_cli.py", "test_paper.py", "test_fmu_interrupt.py", "test_ssp.py",
+    "test_observer.py", "test_fmi3.py", "test_conform.py", "test_win64.py", "test_native_plant.py",
+    "test_catalogue_fmu.py", "test_native_set.py", "test_native_layer.py", "test_export_fmu.py",
+    "test_catalogue_cli.py", "test_fmi_sim.py", "test_foreign_host.py", "test_catalogue_ssp.py",
+    "test_orchestrator_parser.py", "test_native_blocks.py",
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {name: i for i, name in enumerate(HEAVY_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))   # sort is stable: order within a file kept

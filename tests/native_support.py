@@ -11,7 +11,7 @@ import numpy as np
 from conftest import FMU_DIR, ROOT, fmu_file
 from fmpy import read_model_description
 from fmu_driver import FmuDriver
-from shared_runs import scenario_files, shared_result
+from session_cache import scenario_files, shared_result
 
 from components.fmi.build import native_blocks, native_model_name
 
@@ -96,7 +96,7 @@ class Recorded:
 def run_set(scenario: str, native: bool = False, param: tuple = ()):
     """scenarios/<scenario>.toml on the Python set or (``native``) the native set
     (orchestrator/native.py), with ``param`` ((ref, value), ...) overrides, recording
-    every input and output of every component; made once per session (shared_runs.py)."""
+    every input and output of every component; made once per session (session_cache.py)."""
     from orchestrator.api import run_scenario
     from orchestrator.native import native_fmus
     from orchestrator.scenario import Record

@@ -313,11 +313,10 @@ def test_noise_generator_matches_python(model_lib, seed):
     assert c == p and tuple(s) == r.state
 
 
-def test_build_is_reproducible(tmp_path):
-    """Same sources, same bytes: the GUID is a hash of the sources and the modelDescription."""
-    a = build_native("plant", tmp_path / "a").read_bytes()
-    b = build_native("plant", tmp_path / "b").read_bytes()
-    assert a == b
+def test_build_is_reproducible(native_fmu, tmp_path):
+    """Same sources, same bytes: the GUID is a hash of the sources and the modelDescription.
+    A build here, in another directory, against the one `make fmus` (or the fixture) made."""
+    assert build_native("plant", tmp_path / "a").read_bytes() == native_fmu.read_bytes()
 
 
 @pytest.mark.parametrize("which", ["native", "python"])
@@ -349,7 +348,7 @@ def test_native_plant_swapped_into_paper_soft_agrees_over_the_whole_run(python_f
 
     scenario = Path(__file__).resolve().parents[1] / "scenarios" / "paper_soft.toml"
     param = {"plant.theta_resolution": 0.0}
-    a = run_set("paper_soft", False, tuple(param.items()))   # the all-Python run, shared (shared_runs.py)
+    a = run_set("paper_soft", False, tuple(param.items()))   # the all-Python run, shared (session_cache.py)
     b = run_scenario(scenario, param=param, fmu={"plant": str(native_fmu)})
     assert a.status == b.status == "ok"
     for col in ("plant.theta", "plant.alpha", "plant.y"):

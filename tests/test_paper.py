@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from shared_runs import scenario_run
+from session_cache import scenario_run
 
 from orchestrator.analysis.metrics import contact_metrics, contact_windows, free_motion_metrics
 from orchestrator.analysis.variants import with_ideal_force

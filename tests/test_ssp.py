@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from lxml import etree
 from orch_helpers import write_scenario
-from shared_runs import scenario_run
+from session_cache import scenario_run
 from ssp_fmpy import fmpy_simulate
 
 from orchestrator.api import run_scenario

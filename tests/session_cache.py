@@ -1,5 +1,6 @@
-"""Scenario runs made once per test session and shared by every test file and
-every pytest-xdist worker that asks for the same run (docs/testing.md).
+"""What several test files need and make the same way, made once per test
+session and shared by every pytest-xdist worker (docs/testing.md): scenario runs,
+and directories of built files (the orchestrator's test FMUs).
 
 A 14 s paper run of the Python FMUs costs about 2 s of CPU, and several files
 need the same few: the native-twin tests replay what the Python blocks saw,
@@ -8,11 +9,11 @@ scenario, same overrides, same FMU files give bit-identical results (the
 project's own promise, checked by test_paper.py's fresh rerun), so one run can
 stand for all of them.
 
-The first worker to ask computes the run under an exclusive lock on the cache
-entry and stores it (data as .npy without pickles, the rest as the JSON the
-result file would hold); a worker asking meanwhile blocks on that lock and then
-reads the stored run.  Every caller, the computing one included, gets the
-stored copy, read-only, so a test sees the same object whichever worker made it.
+The first worker to ask makes the entry under an exclusive lock on it and stores
+it (a run's data as .npy without pickles, the rest as the JSON its result file
+would hold); a worker asking meanwhile blocks on that lock and then reads what was
+stored.  Every caller, the making one included, gets the stored copy, read-only,
+so a test sees the same thing whichever worker made it.
 """
 from __future__ import annotations
 
@@ -21,6 +22,7 @@ import fcntl
 import hashlib
 import json
 import os
+import shutil
 from collections.abc import Callable
 from pathlib import Path
 
@@ -48,15 +50,32 @@ def shared_result(key: tuple, compute: Callable[[], Result], files: list[Path]) 
     digest = hashlib.sha256(repr((key, stamp)).encode()).hexdigest()[:32]
     if digest in _MEMO:
         return _MEMO[digest]
-    if _DIR is None:   # outside a pytest session (conftest.py configures it): this process only
-        import tempfile
-
-        configure(Path(tempfile.mkdtemp(prefix="slfm-shared-runs-")))
+    _ensure_configured()
     with _locked(_DIR / f"{digest}.lock"):
         if not (_DIR / f"{digest}.json").is_file():
             _store_in(_DIR, digest, compute())
     result = _MEMO[digest] = _load(_DIR, digest)
     return result
+
+
+def shared_directory(name: str, make: Callable[[Path], object]) -> Path:
+    """The directory ``make(directory)`` fills, made once per session for ``name``."""
+    _ensure_configured()
+    d = _DIR / name
+    with _locked(_DIR / f"{name}.lock"):
+        if not (d / ".complete").is_file():   # a worker that died while making it left no mark
+            shutil.rmtree(d, ignore_errors=True)
+            d.mkdir()
+            make(d)
+            (d / ".complete").touch()
+    return d
+
+
+def _ensure_configured() -> None:
+    if _DIR is None:   # outside a pytest session (conftest.py configures it): this process only
+        import tempfile
+
+        configure(Path(tempfile.mkdtemp(prefix="slfm-session-cache-")))
 
 
 @contextlib.contextmanager
