@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from native_support import run_set
 from session_cache import scenario_run
 
 from orchestrator.analysis.metrics import contact_metrics, contact_windows, free_motion_metrics
@@ -24,7 +25,9 @@ def runs(plant_fmu):
         fmu_file(m)
     out = {}
     for name in ("paper_soft", "paper_stiff"):
-        out[name] = scenario_run(SC / f"{name}.toml")   # shared with the other files that need it
+        # the run the native-twin tests replay (every input and output recorded, the
+        # scenario's own columns among them), made once per session (session_cache.py)
+        out[name] = run_set(name)
         out[name + "_ideal"] = run_scenario(with_ideal_force(load_scenario(SC / f"{name}.toml")))
     out["free_motion"] = scenario_run(SC / "free_motion.toml")
     return out
@@ -85,5 +88,6 @@ def test_same_scenario_and_seed_give_bit_identical_results(runs):
     """A fresh run in this process against the shared one (made by whichever worker asked first)."""
     again = run_scenario(SC / "paper_soft.toml")
     a, b = runs["paper_soft"].data, again.data
-    for name in a.dtype.names:
+    assert len(b.dtype.names) > 20
+    for name in b.dtype.names:
         assert np.array_equal(a[name], b[name]), name
