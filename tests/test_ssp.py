@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 from lxml import etree
 from orch_helpers import write_scenario
-from session_cache import scenario_run
 from ssp_fmpy import fmpy_simulate
 
 from orchestrator.api import run_scenario
@@ -75,11 +74,16 @@ def test_export_is_valid_ssp_1_0(paper_ssp):
 
 
 def test_run_of_the_ssp_reproduces_the_scenario(paper_ssp):
+    from native_support import run_set
+
+    from orchestrator.api import check_scenario
+
     a = run_scenario(read_ssp(paper_ssp))
-    b = scenario_run(PAPER)
+    b = run_set("paper_soft")   # the TOML's run, every input and output recorded, shared (session_cache.py)
+    columns = ("time", *(f"{c}.{v.name}" for c, v in check_scenario(PAPER).record))
     assert a.status == b.status == "ok"
-    assert a.data.dtype.names == b.data.dtype.names
-    for n in b.data.dtype.names:
+    assert a.data.dtype.names == columns   # the scenario's own record, in its order
+    for n in columns:
         assert np.array_equal(a.data[n], b.data[n]), n
 
 
