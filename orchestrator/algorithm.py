@@ -70,17 +70,14 @@ class _Fail(Exception):
         self.i, self.call, self.k, self.r, self.status = i, call, k, r, status
 
 
-def simulate(wiring: Wiring, observers: list[Observer] | None = None, chunk: int = CHUNK,
-             slaves_from=None) -> tuple[Outcome, Recorder, Bus]:
-    """Run the wired scenario; never raises for an FMU failure or Ctrl-C
-    (status "failed" in the outcome, ``interrupted`` for Ctrl-C), always
-    gives every FMU instance back to ``slaves_from`` (default
-    :class:`FreshSlaves`: terminated and freed)."""
+def simulate(wiring: Wiring, bus: Bus, rec: Recorder, observers: list[Observer] | None = None,
+             chunk: int = CHUNK, slaves_from=None) -> Outcome:
+    """Run the wired scenario on its bus, recording into ``rec``; never raises
+    for an FMU failure or Ctrl-C (status "failed" in the outcome,
+    ``interrupted`` for Ctrl-C), always gives every FMU instance back to
+    ``slaves_from`` (default :class:`FreshSlaves`: terminated and freed)."""
     pool = slaves_from if slaves_from is not None else FreshSlaves()
     exp = wiring.scenario.experiment
-    bus = Bus(wiring)
-    columns = [f"{c}.{v.name}" for c, v in wiring.record]
-    rec = Recorder(columns, bus.record_slots, exp.n_steps, wiring.scenario.record.decimation)
     observers = list(observers or [])
     outcome = Outcome()
     extracted = Extracted()
@@ -92,7 +89,7 @@ def simulate(wiring: Wiring, observers: list[Observer] | None = None, chunk: int
             _initialise(wiring, bus, slaves)
             outcome.parameters = {name: s.reported_parameters() for name, s in slaves.items()}
             rec.take(bus.out, 0)
-            info = {"n_steps": exp.n_steps, "t0": exp.start, "h": exp.step, "columns": columns, "recorder": rec}
+            info = {"n_steps": exp.n_steps, "t0": exp.start, "h": exp.step, "columns": rec.columns, "recorder": rec}
             for ob in observers:
                 ob.started(info)
             started = True
@@ -100,7 +97,9 @@ def simulate(wiring: Wiring, observers: list[Observer] | None = None, chunk: int
         except _Fail as f:
             rec.n = f.r
             outcome.steps_done = f.k
-            raise RunFailure(_explain(f, bus, slaves, wiring, rec)) from None
+            if f.i < 0:   # the finite check failed: the point with the non-finite output is kept too
+                rec.extra_row(bus.out, f.k + 1)
+            raise RunFailure(_explain(f, bus, slaves, wiring)) from None
         except FmuCallError as exc:
             raise RunFailure(f"{exc} (during initialisation at t = {exp.start!r} s)") from None
     except RunFailure as exc:
@@ -121,7 +120,7 @@ def simulate(wiring: Wiring, observers: list[Observer] | None = None, chunk: int
                     ob.finished(outcome.status, outcome.error)
                 except Exception:  # noqa: BLE001 - an observer must not hide the run's own result
                     pass
-    return outcome, rec, bus
+    return outcome
 
 
 def _acquire(pool, wiring: Wiring, extracted: Extracted, slaves: dict[str, Slave]) -> None:
@@ -215,7 +214,7 @@ def _compile(bus: Bus, slaves: dict[str, Slave], wiring: Wiring, rec: Recorder):
     return kernel
 
 
-def _explain(f: _Fail, bus: Bus, slaves: dict[str, Slave], wiring: Wiring, rec: Recorder) -> str:
+def _explain(f: _Fail, bus: Bus, slaves: dict[str, Slave], wiring: Wiring) -> str:
     exp = wiring.scenario.experiment
     t_k = grid_time(exp.start, exp.step, f.k)
     t_k1 = grid_time(exp.start, exp.step, f.k + 1)
@@ -227,8 +226,6 @@ def _explain(f: _Fail, bus: Bus, slaves: dict[str, Slave], wiring: Wiring, rec: 
         comp, var = name.split(".", 1)
         stepped = f.i < 0 or wiring.order.index(comp) < f.i
         when = t_k1 if (f.i < 0 or stepped) else t_k
-        if f.i < 0:
-            rec.extra_row(bus.out, f.k + 1)
         msg = (f"FMU {comp} ({wiring.comps[comp].info.path.name}): output {var} = {float(vals[bad[0]])!r} "
                f"at t = {when!r} s")
         if bad.size > 1:
