@@ -90,6 +90,7 @@ HEAVY_FIRST = (
     "test_native_sources.py", "test_sweep.py", "test_native_observer.py", "test_sweep_executors.py",
     "test_native_ttarc.py", "test_sweep_cli.py", "test_paper.py", "test_fmu_interrupt.py", "test_ssp.py",
     "test_observer.py", "test_fmi3.py", "test_conform.py", "test_win64.py", "test_native_plant.py",
+    "test_settling.py",
     "test_catalogue_fmu.py", "test_native_set.py", "test_native_layer.py", "test_export_fmu.py",
     "test_catalogue_cli.py", "test_fmi_sim.py", "test_foreign_host.py", "test_catalogue_ssp.py",
     "test_orchestrator_parser.py", "test_native_blocks.py",
