@@ -74,9 +74,14 @@ sweep-robust: fmus
 sweeps: sweep-gamma sweep-robust
 
 # one worker per core (pytest-xdist); a test file stays on one worker, so its
-# module fixtures (recorded runs, built FMUs) are made once
+# module fixtures (recorded runs, built FMUs) are made once; the heaviest files
+# first, in conftest.py's order (docs/testing.md).  The suite makes and removes many
+# small files (extracted FMUs, run outputs): in RAM (/dev/shm, where it has 2 GB
+# free) that is about twice as fast as on a virtual disk.  TEST_TMPDIR=dir sets it.
+TEST_TMPDIR ?= $(shell df -Pk /dev/shm 2>/dev/null | awk 'NR == 2 && $$4 > 2097152 {print "/dev/shm"}')
+
 test: fmus fmi-sim
-	$(BIN)/python -m pytest -q -n auto --dist loadfile --no-loadscope-reorder
+	$(if $(TEST_TMPDIR),TMPDIR=$(TEST_TMPDIR) )$(BIN)/python -m pytest -q -n auto --dist loadfile --no-loadscope-reorder
 
 lint: $(STAMP)
 	$(BIN)/ruff check components orchestrator tests benchmarks

@@ -88,7 +88,9 @@ def _own_temporary_directory(tmp_path_factory):
 # never what: a file's tests keep their order, and a file not listed runs after these.
 HEAVY_FIRST = (
     "test_native_sources.py", "test_sweep.py", "test_native_observer.py", "test_sweep_executors.py",
-    "test_native_ttarc.py", "test_sweep_cli.py", "test_paper.py", "test_fmu_interrupt.py", "test_ssp.py",
+    # test_native_ttarc.py and test_paper.py read the recorded paper runs that test_native_observer.py
+    # makes first (session_cache.py): two files later, so that they rarely wait on its lock
+    "test_sweep_cli.py", "test_fmu_interrupt.py", "test_native_ttarc.py", "test_paper.py", "test_ssp.py",
     "test_observer.py", "test_fmi3.py", "test_conform.py", "test_win64.py", "test_native_plant.py",
     "test_settling.py",
     "test_catalogue_fmu.py", "test_native_set.py", "test_native_layer.py", "test_export_fmu.py",
