@@ -7,7 +7,8 @@ every time.  Before the fix, the interrupt met the FMUs' Python code and came
 back as "fmi2DoStep returned fmi2Fatal ... KeyboardInterrupt" and exit 1.
 The signal goes at a random moment in the stepping: the progress bar
 appears once the run has stepped for two seconds (observers.ProgressBar),
-and the test waits for it, then up to another half second.
+and the test waits for it, then up to another half second.  The five trials
+run side by side: their waits are most of the test's time.
 """
 from __future__ import annotations
 
@@ -43,11 +44,14 @@ def long_soft(tmp_path_factory) -> Path:
     return path
 
 
-def _interrupted_run(scenario: Path, out: Path, extra_delay: float):
+def _start(scenario: Path, out: Path) -> subprocess.Popen:
     args = [sys.executable, "-m", "orchestrator.cli", "run", str(scenario), "--out", str(out)]
     # a background job starts with SIGINT ignored, and Python keeps it so: restore it
-    p = subprocess.Popen(args, cwd=ROOT, stderr=subprocess.PIPE,
-                         preexec_fn=lambda: (os.setsid(), signal.signal(signal.SIGINT, signal.SIG_DFL)))
+    return subprocess.Popen(args, cwd=ROOT, stderr=subprocess.PIPE,
+                            preexec_fn=lambda: (os.setsid(), signal.signal(signal.SIGINT, signal.SIG_DFL)))
+
+
+def _interrupt(p: subprocess.Popen, extra_delay: float):
     try:
         first = p.stderr.read(1)  # the progress bar: two seconds into the stepping
         assert first, "the run ended before its progress bar appeared"
@@ -65,10 +69,18 @@ def _interrupted_run(scenario: Path, out: Path, extra_delay: float):
 
 
 def test_ctrl_c_exits_130_with_the_rows_so_far_every_time(long_soft, tmp_path):
+    """The trials run side by side (each waits two seconds for its progress bar, most of
+    this test's time): all processes are started first, from this thread, then one
+    thread a trial waits for its bar, its own random delay, and sends its signal."""
+    from concurrent.futures import ThreadPoolExecutor
+
     rng = random.Random(12)
-    for trial in range(TRIALS):
+    delays = [rng.uniform(0.0, 0.5) for _ in range(TRIALS)]
+    procs = [_start(long_soft, tmp_path / f"trial{trial}") for trial in range(TRIALS)]
+    with ThreadPoolExecutor(TRIALS) as pool:
+        outcomes = list(pool.map(_interrupt, procs, delays))
+    for trial, (rc, err) in enumerate(outcomes):
         out = tmp_path / f"trial{trial}"
-        rc, err = _interrupted_run(long_soft, out, rng.uniform(0.0, 0.5))
         lines = [ln.strip() for ln in err.replace("\r", "\n").splitlines() if ln.strip()]
         assert rc == 130, f"trial {trial}: exit {rc}: {err[-600:]}"
         assert lines[-1] == "slfm: interrupted", f"trial {trial}: {lines[-3:]}"
