@@ -74,11 +74,16 @@ def test_export_is_valid_ssp_1_0(paper_ssp):
 
 
 def test_run_of_the_ssp_reproduces_the_scenario(paper_ssp):
+    from native_support import run_set
+
+    from orchestrator.api import check_scenario
+
     a = run_scenario(read_ssp(paper_ssp))
-    b = run_scenario(PAPER)
+    b = run_set("paper_soft")   # the TOML's run, every input and output recorded, shared (session_cache.py)
+    columns = ("time", *(f"{c}.{v.name}" for c, v in check_scenario(PAPER).record))
     assert a.status == b.status == "ok"
-    assert a.data.dtype.names == b.data.dtype.names
-    for n in b.data.dtype.names:
+    assert a.data.dtype.names == columns   # the scenario's own record, in its order
+    for n in columns:
         assert np.array_equal(a.data[n], b.data[n]), n
 
 
@@ -98,8 +103,9 @@ def test_fmpy_cross_check(paper_ssp):
     both, _ = fmpy_simulate(paper_ssp, our_initialisation=True, grid_time=True)
     d = _diffs(both, ours)
     assert len(d) >= 20 and max(d.values()) == 0.0, d
-    plain, _ = fmpy_simulate(paper_ssp)
-    assert len(plain) == 14001            # one step past the stop time: 14000 additions of 0.001 < 14
+    # fmpy's own behaviours show within 2 s (past the trajectory's first transition at 1 s)
+    plain, _ = fmpy_simulate(paper_ssp, stop=2.0)
+    assert len(plain) == 2001             # one step past the stop time: 2000 additions of 0.001 < 2
     # the first step saw zeroed inputs (2.6e-4 V apart with the TTARC of issue 16; rounding would be ~1e-16)
     assert abs(plain["ttarc.u"][0] - ours["ttarc.u"][1]) > 1e-5
     d = _diffs(plain, ours)

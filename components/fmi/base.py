@@ -46,6 +46,7 @@ from . import state_format
 from .units import check_unit, unit_definition
 
 _TYPES = {float: Real, int: Integer, bool: Boolean}
+_INF = math.inf
 
 
 @dataclass(frozen=True)
@@ -138,10 +139,16 @@ class SlfmSlave(Fmi2Slave):
         for v in self.variables:
             setattr(self, v.name, v.type(v.start))
             self.register_variable(self._fmi_variable(v))
+        # every variable is a plain instance attribute: the per-step paths read and write
+        # the instance dict directly, which a property or class attribute would bypass
+        clash = [v.name for v in self.variables if hasattr(type(self), v.name)]
+        if clash:
+            raise TypeError(f"{type(self).__name__}: variables {clash} are also class attributes")
         # value reference -> name, per FMI type; and what each mode lets a host set
         self._by_vr: dict[str, dict[int, str]] = {t: {} for t in ("Real", "Integer", "Boolean", "String")}
         for vr, sv in self.vars.items():
             self._by_vr[_TYPE_NAME[type(sv)]][vr] = sv.name
+        self._real_names = self._by_vr["Real"]  # the hot get path's table, one lookup less
         self._settable = {mode: {t: {vr: n for vr, n in names.items() if self._spec[n].kind in kinds}
                                  for t, names in self._by_vr.items()}
                           for mode, kinds in _SETTABLE.items()}
@@ -155,6 +162,7 @@ class SlfmSlave(Fmi2Slave):
         self._fmi_mode = mode
         # the hot set path looks names up in this; an empty dict refuses everything
         self._set_real = self._settable[mode]["Real"]
+        self._stepping = mode == STEP
 
     # -- variables -----------------------------------------------------------------
     @staticmethod
@@ -260,22 +268,25 @@ class SlfmSlave(Fmi2Slave):
             self._fail(f"at {where}", exc)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
+        # called at every communication step: the finiteness tests are comparisons with
+        # infinity (false for NaN, as isfinite is), without a function call each
         try:
             if self.failed:
                 return False
-            if self._fmi_mode != STEP:
+            if not self._stepping:
                 self._out_of_mode("fmi2DoStep", "only after fmi2ExitInitializationMode")
                 return False
-            if not (step_size > 0.0 and math.isfinite(step_size)):
+            if not 0.0 < step_size < _INF:
                 self._refuse("fmi2DoStep", f"communication step size h = {step_size!r}: "
                                            "it must be positive and finite")
                 return False
-            if not math.isfinite(current_time):
+            if not -_INF < current_time < _INF:
                 self._refuse("fmi2DoStep", f"currentCommunicationPoint = {current_time!r} is not finite")
                 return False
+            values = self.__dict__
             for name in self._inputs:
-                v = getattr(self, name)
-                if not math.isfinite(v):
+                v = values[name]
+                if not -_INF < v < _INF:
                     raise BlockError(f"input {name} = {v!r} is not finite")
             self.step(current_time, step_size)
         except KeyboardInterrupt:
@@ -298,13 +309,14 @@ class SlfmSlave(Fmi2Slave):
     # pythonfmu calls these once per FMI call with the whole value-reference
     # list; its own versions go through a type check and a getter lambda per
     # variable.  A name lookup per value reference is several times cheaper,
-    # and these run a few times per communication step in every FMU.  Any
-    # miss (an unknown reference, or one not settable now) takes the slow path,
-    # which says why and changes nothing.
+    # and these run a few times per communication step in every FMU (the values
+    # are read from and written to the instance dict: no getattr/setattr call
+    # each).  Any miss (an unknown reference, or one not settable now) takes
+    # the slow path, which says why and changes nothing.
     def get_real(self, vrs):
         try:
-            names = self._by_vr["Real"]
-            return [float(getattr(self, names[vr])) for vr in vrs]
+            names, values = self._real_names, self.__dict__
+            return [float(values[names[vr]]) for vr in vrs]
         except KeyboardInterrupt:
             self._interrupted("fmi2GetReal")
         except Exception:  # noqa: BLE001
@@ -314,13 +326,12 @@ class SlfmSlave(Fmi2Slave):
     def set_real(self, vrs, values):
         try:
             names = self._set_real
-            pairs = [(names[vr], value) for vr, value in zip(vrs, values)]
+            targets = [names[vr] for vr in vrs]  # every reference checked before anything is set
         except KeyboardInterrupt:
             return self._interrupted("fmi2SetReal")
         except Exception:  # noqa: BLE001
             return self._refuse_set("Real", vrs)
-        for name, value in pairs:
-            setattr(self, name, value)
+        self.__dict__.update(zip(targets, values))
 
     def get_integer(self, vrs):
         return self._get_other("Integer", int, vrs, 0)

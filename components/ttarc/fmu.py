@@ -148,6 +148,5 @@ class TTARC(SlfmSlave):
         self.z_f = o.z_f
         self.saturated = int(o.saturated)
         estimates = o.estimates.tolist()  # float64 -> float: the values of float(v)
-        for name, v in zip(_HAT_NAMES, estimates):
-            setattr(self, name, v)
+        self.__dict__.update(zip(_HAT_NAMES, estimates))  # plain attributes (fmi/base.py)
         self.K_f1, self.K_f2, _ = self.model.fast_gains(estimates[0])

@@ -258,6 +258,7 @@ class TTARCModel:
         self.nominal = nominal_parameters(self.m, gains.Gamma)
         self.lo, self.hi = parameter_bounds(self.m, gains.Gamma, gains.theta_uncertainty, gains.d_max)
         self.rates = np.array(gains.rates, dtype=float) * gains.adapt_on
+        self._h_rates = (math.nan, self.rates)  # (h, h * rates) of the last step size
         self.zeta5 = float(self.m.zeta[5])
         self.K_cl = self.m.K_cl(gains.Gamma)
         # alpha'' = K_cl alpha + N2 y_G'' + n_fe f_e on the one-mode model with u eliminated
@@ -280,7 +281,7 @@ class TTARCModel:
         ``ddy_d`` is the desired acceleration before the impedance filter (default:
         ``ddy_r``); only the new fast loop uses it (docs/settling.md)."""
         g = self.g
-        th = self.theta_hat
+        th = self.theta_hat.tolist()  # floats: the same IEEE arithmetic as numpy scalars, cheaper
         k_u = th[IK_U]
         fast = bool(g.fast_on and g.mu_f > 0)
         kf1, kf2, n2 = fast_gains(self.zeta5, k_u, self.K_cl, g.p_fd)
@@ -322,7 +323,8 @@ class TTARCModel:
         u = min(umax, max(-umax, u_req))
         s_adapt = s - self.s_f if g.adapt_ignore_fast else s
         out = Output(u=u, e=y_G - y_r, s=s, u_slow=u_slow, u_fast=u_fast, y_G=y_G,
-                     saturated=int(u != u_req), s_adapt=s_adapt, z_f=self.z, q_f=q_f, estimates=th.copy())
+                     saturated=int(u != u_req), s_adapt=s_adapt, z_f=self.z, q_f=q_f,
+                     estimates=self.theta_hat.copy())
         phi = np.array([u, alpha, dtheta, dalpha, fric, f_c, 1.0])
         return out, phi
 
@@ -375,12 +377,18 @@ class TTARCModel:
         return fa2 / (f_e * f_e + fa2)
 
     def adapt(self, h: float, phi: np.ndarray, s: float, weight: float = 1.0) -> None:
-        rates = self.rates
         if weight != 1.0:
             # the offset d keeps its rate: it is the integral action that holds a steady force
-            rates = rates * weight
+            rates = self.rates * weight
             rates[ID] = self.rates[ID]
-        np.clip(self.theta_hat + h * rates * phi * s, self.lo, self.hi, out=self.theta_hat)
+            h_rates = h * rates
+        else:
+            # h * rates: the same product every step of one size, made once
+            if h != self._h_rates[0]:
+                self._h_rates = (h, h * self.rates)
+            h_rates = self._h_rates[1]
+        # the method, not np.clip: the same ufunc without two Python wrappers, once a step
+        (self.theta_hat + h_rates * phi * s).clip(self.lo, self.hi, out=self.theta_hat)
 
     # -- FMU state --------------------------------------------------------------
     def get_state(self) -> dict:
