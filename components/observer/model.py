@@ -99,6 +99,7 @@ ExtendedKalmanFilter = extended_kalman_filter()  # without scipy.stats: see filt
 
 # measurement matrix: theta and alpha (the fast path uses it as the slice [1::2])
 H = np.array([[0.0, 1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0, 0.0]])
+_HALVES_5x5 = np.full((5, 5), 0.5)  # never written: the symmetrisation's factor
 # attributes of filterpy's EKF that together are its whole state
 _EKF_STATE = ("x", "P", "F", "Q", "R", "K", "y", "S", "SI", "z", "x_prior", "P_prior", "x_post", "P_post")
 
@@ -317,6 +318,7 @@ class ObserverModel:
         self.rls_P0 = (100.0**2, 0.0, 10.0**2)
         self.rls_P = (1.0, 0.0, 1.0)
         self._x_of, self._x_list = None, []  # estimate(): ekf.x as floats, and the array they are of
+        self._R_of, self._R_list = None, []  # the fast path's ekf.R as floats, and the array they are of
 
     # -- transition -------------------------------------------------------------
     def _rhs(self, v: np.ndarray, u: float) -> tuple[np.ndarray, np.ndarray]:
@@ -399,7 +401,10 @@ class ObserverModel:
         ekf.F, ekf.x_prior, ekf.P_prior = F, x, P
         # H P H^T + R and z - H x with H selecting entries 1 and 3, as floats (small arrays are
         # built flat and reshaped: a nested list costs numpy three times as much)
-        r00, r01, r10, r11 = ekf.R.ravel().tolist()
+        R = ekf.R
+        if R is not self._R_of:  # R as floats, converted when the filter holds another array
+            self._R_of, self._R_list = R, R.ravel().tolist()
+        r00, r01, r10, r11 = self._R_list
         s00, s01 = P.item(6) + r00, P.item(8) + r01
         s10, s11 = P.item(16) + r10, P.item(18) + r11
         S = array([s00, s01, s10, s11]).reshape(2, 2)
@@ -413,7 +418,10 @@ class ObserverModel:
         P = P - K.dot(PHT.T)               # (I - K H) P: the Joseph form's value for the optimal K
         # that form leaves rounding's antisymmetric part undamped (it grew to the size of P
         # within seconds in a test run): symmetrise
-        P = 0.5 * (P + P.T)
+        # (the same elementwise operations as 0.5 * (P + P.T), at two thirds of the instructions:
+        # numpy adds a contiguous copy of the transpose faster than the strided view, and a
+        # product with an array of halves skips the Python scalar's conversion)
+        P = _HALVES_5x5 * (P + P.T.copy())
         # filterpy stores copies; here x_post is x, P_post is P, and F and x_prior are views of
         # one product's result: no code of ours or filterpy's writes into these arrays (each
         # step rebinds), and get_state copies each one

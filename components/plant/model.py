@@ -149,6 +149,9 @@ class PlantModel:
         self._z = (0.0, 0.0)
         self._mass = self.modes.mass_matrix()
         self._half_omega2 = 0.5 * self.modes.omega**2  # the factor of energy()'s (0.5 omega^2) @ q^2
+        # energy()'s 0.5 v as a product with an array of halves: the same products, without
+        # the Python scalar's conversion (a quarter of that ufunc call's instructions)
+        self._halves = np.full(self.lin.n, 0.5)
         self.x[0] = theta_0
         # a generator the native plant reproduces bit for bit (see noise.py)
         self.rng = Xoshiro256(int(seed))
@@ -306,7 +309,7 @@ class PlantModel:
         v = self.x[n:]
         q = self.x[1:n]
         # ndarray.dot: the BLAS calls of @, with less call overhead
-        return float((0.5 * v).dot(self._mass).dot(v) + self._half_omega2.dot(q * q))
+        return float((self._halves * v).dot(self._mass).dot(v) + self._half_omega2.dot(q * q))
 
     def measure(self) -> None:
         s = self.sensors
