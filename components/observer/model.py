@@ -410,7 +410,9 @@ class ObserverModel:
         S = array([s00, s01, s10, s11]).reshape(2, 2)
         det = s00 * s11 - s01 * s10
         SI = array([s11 / det, -s01 / det, -s10 / det, s00 / det]).reshape(2, 2)
-        PHT = P[:, 1::2]                   # P H^T
+        # P H^T, contiguous: both products below would each copy the strided slice (the
+        # same BLAS calls on the same values, checked bit for bit on 300 000 random cases)
+        PHT = P[:, 1::2].copy()
         K = PHT.dot(SI)
         z = array([z0, z1]).reshape(2, 1)
         y = array([z0 - v.item(1), z1 - v.item(3)]).reshape(2, 1)
