@@ -175,9 +175,16 @@ def _route(env, instance, status, category, message):
 _LOGGER = fmi2CallbackLoggerTYPE(_route)
 
 
-def _unconverted(fn):
-    """``fn`` (an fmi2Status function) callable with ctypes objects only, unchecked."""
-    return ctypes.CFUNCTYPE(ctypes.c_int)(ctypes.cast(fn, ctypes.c_void_p).value)
+def _unconverted(fn, keep_gil: bool = False):
+    """``fn`` (an fmi2Status function) callable with ctypes objects only, unchecked.
+
+    ``keep_gil``: called with the GIL held, for an FMU that runs Python in this process and
+    takes the GIL itself on every call (our loader's direct path, components/native/
+    py_calls.c): ctypes then neither drops the GIL before the call nor waits to retake it
+    after, and the loader's ``PyGILState_Ensure`` finds it held. Any other FMU's code runs
+    with the GIL released, so a C FMU never blocks the host's Python threads."""
+    proto = ctypes.PYFUNCTYPE if keep_gil else ctypes.CFUNCTYPE
+    return proto(ctypes.c_int)(ctypes.cast(fn, ctypes.c_void_p).value)
 
 
 class Slave:
@@ -229,8 +236,10 @@ class Slave:
         # the same entry points without ctypes' per-argument conversion (about
         # 0.9 us of a 1.5 us call): for the stepping kernel, which passes only
         # ctypes objects of the C types (the instance, two arrays, a c_size_t)
-        self.setRealRaw, self.getRealRaw = _unconverted(self.setReal), _unconverted(self.getReal)
-        self.doStepRaw = _unconverted(self.doStep)  # (instance, c_double, c_double, c_int)
+        # our Python FMUs' loader exports its direct path's entry points (loader.c)
+        py = hasattr(dll, "slfm_py_do_step")
+        self.setRealRaw, self.getRealRaw = _unconverted(self.setReal, py), _unconverted(self.getReal, py)
+        self.doStepRaw = _unconverted(self.doStep, py)  # (instance, c_double, c_double, c_int)
 
     def instantiate(self) -> None:
         from fmpy import calloc, free
