@@ -22,13 +22,14 @@ N_CTRL_C = 12
 
 
 @pytest.fixture(scope="module", autouse=True)
-def unreachable_scheduler(short_soft):
+def unreachable_scheduler(short_soft, tmp_path_factory):
     """`slfm sweep --scheduler` at an address where nothing listens, started with the
     module: Dask gives up on the address after its 10 s connect timeout, which passes
     while the other tests of this file run (test_cli_unreachable_scheduler_is_one_line
     reads what it said)."""
     p = subprocess.Popen(slfm_command("sweep", short_soft, "--grid", "ttarc.Gamma=0.3", "--scheduler",
-                                      "tcp://127.0.0.1:9"), cwd=ROOT, stdout=subprocess.DEVNULL,
+                                      "tcp://127.0.0.1:9", "--out",
+                                      tmp_path_factory.mktemp("unreachable") / "o"), cwd=ROOT, stdout=subprocess.DEVNULL,
                          stderr=subprocess.PIPE, text=True)
     yield p
     if p.poll() is None:
