@@ -127,11 +127,12 @@ def read_csv(path: Path) -> np.ndarray:
         np.empty(0), names[1:], np.empty((0, len(names) - 1)))
 
 
-def _jsonable(x):
+def jsonable(x):
+    """``x`` as JSON can hold it: paths as text, numpy numbers as Python ones, NaN and inf as their repr."""
     if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
+        return {str(k): jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
+        return [jsonable(v) for v in x]
     if isinstance(x, Path):
         return str(x)
     if isinstance(x, (np.integer,)):
@@ -165,7 +166,7 @@ def write(out_dir: Path, stem: str, result: Result) -> dict[str, Path]:
         meta["write_error"] = f"{csv_path}: {exc.strerror}"
         meta["rows_written"] = exc.rows
     meta["files"] = {k: str(v) for k, v in files.items()}
-    text = (json.dumps(_jsonable(meta), indent=2) + "\n").encode("utf-8")
+    text = (json.dumps(jsonable(meta), indent=2) + "\n").encode("utf-8")
     try:
         atomic_write(json_path, lambda f: f.write(text))
         json_ok = True

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.results import Result, _jsonable
+from orchestrator.results import Result, jsonable
 
 _DIR: Path | None = None
 _MEMO: dict[str, Result] = {}
@@ -90,7 +90,7 @@ def _locked(path: Path):
 
 def _store_in(directory: Path, digest: str, result: Result) -> None:
     np.save(directory / f"{digest}.npy", result.data, allow_pickle=False)
-    text = json.dumps({"meta": _jsonable(result.meta), "status": result.status, "error": result.error})
+    text = json.dumps({"meta": jsonable(result.meta), "status": result.status, "error": result.error})
     tmp = directory / f"{digest}.json.part"
     tmp.write_text(text)
     tmp.replace(directory / f"{digest}.json")   # the .json appears last: its presence means complete
