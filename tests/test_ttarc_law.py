@@ -143,6 +143,37 @@ def test_contact_slows_the_free_arm_model_but_not_the_offset():
     assert "d" in names and "K_u" in names
 
 
+def _numpy_adapt(c: TTARCModel, h: float, phi: np.ndarray, s: float, weight: float) -> np.ndarray:
+    """The update as the array expression it was written as before it went to floats."""
+    rates = c.rates * weight
+    rates[ID] = c.rates[ID]
+    return (c.theta_hat + (h * rates) * phi * s).clip(c.lo, c.hi)
+
+
+_edge = st.sampled_from([0.0, -0.0, 1.0, -1.0, 1e300, -1e300, math.inf, -math.inf, math.nan, 5e-324])
+
+
+@settings(max_examples=300, deadline=None)
+@given(start=st.lists(st.floats(allow_nan=True) | _edge, min_size=7, max_size=7),
+       phi=st.lists(st.floats(allow_nan=True) | _edge, min_size=7, max_size=7),
+       s=st.floats(allow_nan=True) | _edge, weight=st.floats(min_value=0.0, max_value=1.0) | st.just(1.0),
+       h=st.floats(min_value=1e-6, max_value=1.0), on_bound=st.lists(st.integers(0, 2), min_size=7, max_size=7))
+def test_float_adaptation_is_the_array_expression_to_the_bit(start, phi, s, weight, h, on_bound):
+    """adapt works on floats element by element; it must give numpy's bits, the clip's
+    included: ties with a bound (signed zeros too), infinities, a NaN kept."""
+    c = TTARCModel(Physical(), Gains(d_max=0.0))  # d's bounds are -0.0 and 0.0
+    # some starts exactly on a bound, so the update can land on it
+    start = [c.lo[i] if b == 1 else c.hi[i] if b == 2 else x for i, (x, b) in enumerate(zip(start, on_bound))]
+    c.theta_hat = np.array(start)
+    with np.errstate(all="ignore"):
+        want = _numpy_adapt(c, h, np.array(phi), s, weight)
+    c.adapt(h, phi, s, weight)
+
+    def bits(a):  # which NaN comes out of NaN + NaN (its sign bit) is the adder's choice
+        return np.where(np.isnan(a), np.nan, a).tobytes()
+    assert bits(c.theta_hat) == bits(want)
+
+
 def test_adapt_off_freezes_estimates():
     c = TTARCModel(Physical(), Gains(adapt_on=0, rates=(1e6,) * 7))
     for _k in range(20):

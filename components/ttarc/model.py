@@ -258,21 +258,26 @@ class TTARCModel:
         self.nominal = nominal_parameters(self.m, gains.Gamma)
         self.lo, self.hi = parameter_bounds(self.m, gains.Gamma, gains.theta_uncertainty, gains.d_max)
         self.rates = np.array(gains.rates, dtype=float) * gains.adapt_on
-        self._h_rates = (math.nan, self.rates)  # (h, h * rates) of the last step size
+        self._rate_list, self._lo, self._hi = self.rates.tolist(), self.lo.tolist(), self.hi.tolist()
         self.zeta5 = float(self.m.zeta[5])
         self.K_cl = self.m.K_cl(gains.Gamma)
+        self._kf_num = (gains.p_fd**2 + self.K_cl, -2.0 * gains.p_fd)  # see fast_gains
         # alpha'' = K_cl alpha + N2 y_G'' + n_fe f_e on the one-mode model with u eliminated
         self.n_fe = float(self.m.zeta[12] - self.zeta5 / self.nominal[IK_U] * self.nominal[5])
         self.theta_hat = self.nominal.copy()
+        self._th_of, self._th = None, []  # see _estimates
         self.s_f = 0.0
         self.z, self.v = 0.0, 0.0  # reference correction of the fast loop, and z' + c eta
+        self._ref_map: tuple = (math.nan, ())  # (h, its coefficients), see _reference_map
         # small-signal gain of u_s (inside the boundary layer)
         self.k_s = gains.k_r + gains.h_s / gains.eps
         self.out = Output(estimates=self.theta_hat.copy())
 
     def fast_gains(self, K_u_hat: float | None = None) -> tuple[float, float, float]:
-        k = self.theta_hat[IK_U] if K_u_hat is None else K_u_hat
-        return fast_gains(self.zeta5, k, self.K_cl, self.g.p_fd)
+        """``fast_gains`` of the nominal model at ``K_u_hat`` (default: the estimate),
+        with the numerators made once (the same operations: the same values)."""
+        n2 = self.zeta5 / (self._estimates()[IK_U] if K_u_hat is None else K_u_hat)
+        return self._kf_num[0] / n2, self._kf_num[1] / n2, n2
 
     def evaluate(self, y_r, dy_r, ddy_r, theta, dtheta, alpha, dalpha, f_e,
                  ddy_d: float | None = None) -> tuple[Output, np.ndarray]:
@@ -280,11 +285,18 @@ class TTARCModel:
 
         ``ddy_d`` is the desired acceleration before the impedance filter (default:
         ``ddy_r``); only the new fast loop uses it (docs/settling.md)."""
+        out, phi = self._law(y_r, dy_r, ddy_r, theta, dtheta, alpha, dalpha, f_e, ddy_d)
+        return out, np.array(phi)
+
+    def _law(self, y_r, dy_r, ddy_r, theta, dtheta, alpha, dalpha, f_e, ddy_d) -> tuple[Output, list[float]]:
+        """``evaluate`` with the regressor as floats, which ``adapt`` takes cheaper than an array."""
         g = self.g
-        th = self.theta_hat.tolist()  # floats: the same IEEE arithmetic as numpy scalars, cheaper
+        th = self._estimates()
         k_u = th[IK_U]
         fast = bool(g.fast_on and g.mu_f > 0)
-        kf1, kf2, n2 = fast_gains(self.zeta5, k_u, self.K_cl, g.p_fd)
+        kf1, kf2, n2 = self.fast_gains(k_u)
+        # the smooth gate of the force, once for its two users: alpha_s and the compensation
+        f_gated = force_gate(f_e, g.f_dead)
         q_f = 0.0
         if g.fast_in_reference:
             # The slow loop tracks y_r + z, z'' + 2w z' + w^2 z = -c eta', c = mu_f K_f2:
@@ -296,7 +308,7 @@ class TTARCModel:
             c = g.mu_f * kf2 if fast else 0.0
             # the force through a gate: in free motion f_e_hat is noise, and
             # feeding it in would let the observer's error reach z
-            f_q = self._gated(f_e)
+            f_q = f_gated if g.f_gate_smooth else math.copysign(max(0.0, abs(f_e) - g.f_dead), f_e)
             q_f = c * (alpha + (n2 * (ddy_r if ddy_d is None else ddy_d) + self.n_fe * f_q) / self.K_cl)
             dz = self.v - q_f
             ddz = -2.0 * w * self.v + 2.0 * w * q_f - w * w * self.z - c * dalpha
@@ -313,7 +325,7 @@ class TTARCModel:
         dx2eq = ddref - g.k1 * de
         # friction_on_reference: desired compensation, 0 at rest (docs/settling.md)
         fric = math.tanh(self.p.lambda_v * (dy_r if g.friction_on_reference else dtheta))
-        f_c = force_gate(f_e, g.f_dead) if g.f_gate_feedforward else f_e
+        f_c = f_gated if g.f_gate_feedforward else f_e
         comp = th[1] * alpha + th[2] * dtheta + th[3] * dalpha + th[4] * fric + th[5] * f_c + th[6]
         u_s = -g.k_r * s - g.h_s * min(1.0, max(-1.0, s / g.eps))
         u_slow = (-comp + dx2eq - ddz + u_s) / k_u
@@ -322,24 +334,19 @@ class TTARCModel:
         umax = self.p.u_max
         u = min(umax, max(-umax, u_req))
         s_adapt = s - self.s_f if g.adapt_ignore_fast else s
-        out = Output(u=u, e=y_G - y_r, s=s, u_slow=u_slow, u_fast=u_fast, y_G=y_G,
-                     saturated=int(u != u_req), s_adapt=s_adapt, z_f=self.z, q_f=q_f,
-                     estimates=self.theta_hat.copy())
-        phi = np.array([u, alpha, dtheta, dalpha, fric, f_c, 1.0])
-        return out, phi
-
-    def _gated(self, f_e: float) -> float:
-        """The force alpha_s takes: smooth gate or dead zone of width f_dead."""
-        if self.g.f_gate_smooth:
-            return force_gate(f_e, self.g.f_dead)
-        return math.copysign(max(0.0, abs(f_e) - self.g.f_dead), f_e)
+        # positional, in the field order (u, e, s, u_slow, u_fast, y_G, saturated, s_adapt,
+        # z_f, q_f, estimates): the keywords cost 4.8k instructions a step (docs/paper.md);
+        # theta_hat itself, not a copy: adapt rebinds it and nothing writes into it
+        out = Output(u, y_G - y_r, s, u_slow, u_fast, y_G, int(u != u_req), s_adapt, self.z, q_f,
+                     self.theta_hat)
+        return out, [u, alpha, dtheta, dalpha, fric, f_c, 1.0]
 
     def step(self, h: float, y_r, dy_r, ddy_r, theta, dtheta, alpha, dalpha, f_e,
              ddy_d: float | None = None) -> Output:
         """u for [t, t+h] from the inputs at t, then one Euler step of the projected adaptation."""
         if not (h > 0 and math.isfinite(h)):
             raise ValueError(f"step size h = {h!r} must be > 0")
-        out, phi = self.evaluate(y_r, dy_r, ddy_r, theta, dtheta, alpha, dalpha, f_e, ddy_d)
+        out, phi = self._law(y_r, dy_r, ddy_r, theta, dtheta, alpha, dalpha, f_e, ddy_d)
         # While the voltage saturates, s grows for want of authority, not from
         # parameter error: adapting then would only wind the estimates up.
         if not out.saturated:
@@ -357,15 +364,30 @@ class TTARCModel:
 
     def _advance_reference(self, h: float, q: float) -> None:
         """``z' = v - q``, ``v' = -2w v - w^2 z + 2w q`` over [t, t+h] with q = c eta held:
-        exact, from the closed-form exponential of the critically damped pair."""
-        w = -self.g.p_w
-        E = math.exp(-w * h)
-        wh = w * h
-        g1 = (1.0 - E * (1.0 + wh)) / (w * w)   # int_0^h tau e^(-w tau)
-        i1 = (1.0 - E) / w + w * g1             # first row of int e^(A tau) [1, 0]
+        exact, from the closed-form exponential of the critically damped pair.
+
+            z+ = E ((1 + wh) z + h v) - i1 q + 2w g1 q
+            v+ = E (-w wh z + (1 - wh) v) + w^2 g1 q + 2w h E q
+
+        with E = e^(-wh), g1 = int_0^h tau e^(-w tau) and i1 the first row of
+        int e^(A tau) [1, 0] (``_reference_map``)."""
+        E, a_z, i1, b_q, c_z, c_v, d_q, e_q = self._reference_map(h)
         z, v = self.z, self.v
-        self.z = E * ((1.0 + wh) * z + h * v) - i1 * q + g1 * 2.0 * w * q
-        self.v = E * (-w * wh * z + (1.0 - wh) * v) + w * w * g1 * q + h * E * 2.0 * w * q
+        self.z = E * (a_z * z + h * v) - i1 * q + b_q * q
+        self.v = E * (c_z * z + c_v * v) + d_q * q + e_q * q
+
+    def _reference_map(self, h: float) -> tuple[float, ...]:
+        """The coefficients of ``_advance_reference`` for step size h, made once per size.
+        Each is the left-to-right product that starts a term of the written-out map
+        (``g1 * 2.0 * w`` of ``g1 * 2.0 * w * q``, ...), so the terms keep their bits."""
+        if h != self._ref_map[0]:
+            w = -self.g.p_w
+            E = math.exp(-w * h)
+            wh = w * h
+            g1 = (1.0 - E * (1.0 + wh)) / (w * w)   # int_0^h tau e^(-w tau)
+            i1 = (1.0 - E) / w + w * g1             # first row of int e^(A tau) [1, 0]
+            self._ref_map = (h, (E, 1.0 + wh, i1, g1 * 2.0 * w, -w * wh, 1.0 - wh, w * w * g1, h * E * 2.0 * w))
+        return self._ref_map[1]
 
     def contact_weight(self, f_e: float) -> float:
         """The share of the adaptation rate the free arm's model keeps at force f_e:
@@ -376,19 +398,32 @@ class TTARCModel:
         fa2 = fa * fa
         return fa2 / (f_e * f_e + fa2)
 
-    def adapt(self, h: float, phi: np.ndarray, s: float, weight: float = 1.0) -> None:
-        if weight != 1.0:
-            # the offset d keeps its rate: it is the integral action that holds a steady force
-            rates = self.rates * weight
-            rates[ID] = self.rates[ID]
-            h_rates = h * rates
-        else:
-            # h * rates: the same product every step of one size, made once
-            if h != self._h_rates[0]:
-                self._h_rates = (h, h * self.rates)
-            h_rates = self._h_rates[1]
-        # the method, not np.clip: the same ufunc without two Python wrappers, once a step
-        (self.theta_hat + h_rates * phi * s).clip(self.lo, self.hi, out=self.theta_hat)
+    def adapt(self, h: float, phi, s: float, weight: float = 1.0) -> None:
+        """``th^ <- clip(th^ + (h G) phi s, lo, hi)``, G the rates, times ``weight`` but for d.
+
+        On floats, element by element: on 7-element arrays numpy's per-call cost is
+        most of the work.  The operations and their order are those of the array
+        expression, and the clip is np.clip's rule (max with lo, then min with hi, a
+        NaN kept), so the estimates are the same to the bit.  ``theta_hat`` is rebound,
+        never written into: the last Output holds it as its estimates."""
+        # (h (G weight)) phi s per estimate, the offset d at its full rate (weight 1, exact):
+        # it is the integral action that holds a steady force
+        weights = [weight] * len(PARAM_NAMES)
+        weights[ID] = 1.0
+        new = []
+        for t, r, c, f, lo, hi in zip(self._estimates(), self._rate_list, weights, phi, self._lo, self._hi):
+            x = t + h * (r * c) * f * s
+            x = lo if x <= lo else x
+            new.append(hi if x >= hi else x)
+        self.theta_hat = np.array(new)
+        self._th_of, self._th = self.theta_hat, new
+
+    def _estimates(self) -> list[float]:
+        """``theta_hat`` as floats (the same IEEE arithmetic as numpy scalars, cheaper),
+        converted once per array: every change rebinds it, so its identity says when."""
+        if self.theta_hat is not self._th_of:
+            self._th_of, self._th = self.theta_hat, self.theta_hat.tolist()
+        return self._th
 
     # -- FMU state --------------------------------------------------------------
     def get_state(self) -> dict:

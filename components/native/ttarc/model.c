@@ -187,14 +187,15 @@ void ttarc_evaluate(const TTARCModel *m, const TTARCInputs *in, Output *out, dou
     int fast = g->fast_on && g->mu_f > 0;
     double kf1, kf2, n2;
     fast_gains(m->zeta5, k_u, m->K_cl, g->p_fd, &kf1, &kf2, &n2);
+    /* the smooth gate of the force, once for its two users: alpha_s and the compensation */
+    double f_gated = force_gate(in->f_e, g->f_dead);
     double q_f = 0.0, ddz, ref, dref, ddref, u_f;
     if (g->fast_in_reference) {
         /* the slow loop tracks y_r + z: see model.h and docs/settling.md */
         double w = -g->p_w;
         double c = fast ? g->mu_f * kf2 : 0.0;
         /* the force through a gate: in free motion f_e_hat is noise */
-        double f_q = g->f_gate_smooth ? force_gate(in->f_e, g->f_dead)
-                                      : copysign(fmax(0.0, fabs(in->f_e) - g->f_dead), in->f_e);
+        double f_q = g->f_gate_smooth ? f_gated : copysign(fmax(0.0, fabs(in->f_e) - g->f_dead), in->f_e);
         q_f = c * (in->alpha + (n2 * in->ddy_d + m->n_fe * f_q) / m->K_cl);
         double dz = m->s.v - q_f;
         ddz = -2.0 * w * m->s.v + 2.0 * w * q_f - w * w * m->s.z - c * in->dalpha;
@@ -216,7 +217,7 @@ void ttarc_evaluate(const TTARCModel *m, const TTARCInputs *in, Output *out, dou
     double dx2eq = ddref - g->k1 * de;
     /* desired compensation: at rest the reference velocity is 0 */
     double fric = tanh(m->p.lambda_v * (g->friction_on_reference ? in->dy_r : in->dtheta));
-    double f_c = g->f_gate_feedforward ? force_gate(in->f_e, g->f_dead) : in->f_e;
+    double f_c = g->f_gate_feedforward ? f_gated : in->f_e;
     double comp = th[1] * in->alpha + th[2] * in->dtheta + th[3] * in->dalpha + th[4] * fric + th[5] * f_c + th[6];
     double u_s = -g->k_r * s - g->h_s * sat(s / g->eps);
     double u_slow = (-comp + dx2eq - ddz + u_s) / k_u;
@@ -240,7 +241,9 @@ void ttarc_evaluate(const TTARCModel *m, const TTARCInputs *in, Output *out, dou
 }
 
 /* TTARCModel._advance_reference: z' = v - q, v' = -2w v - w^2 z + 2w q over
- * [t, t+h] with q held, exact (closed-form exponential of the double pole) */
+ * [t, t+h] with q held, exact (closed-form exponential of the double pole);
+ * the coefficients are those of TTARCModel._reference_map, which Python makes
+ * once per step size (the same operations: the same values) */
 static void advance_reference(TTARCModel *m, double h, double q)
 {
     double w = -m->g.p_w;
@@ -248,9 +251,11 @@ static void advance_reference(TTARCModel *m, double h, double q)
     double wh = w * h;
     double g1 = (1.0 - E * (1.0 + wh)) / (w * w);
     double i1 = (1.0 - E) / w + w * g1;
+    double a_z = 1.0 + wh, b_q = g1 * 2.0 * w, c_z = -w * wh;
+    double c_v = 1.0 - wh, d_q = w * w * g1, e_q = h * E * 2.0 * w;
     double z = m->s.z, v = m->s.v;
-    m->s.z = E * ((1.0 + wh) * z + h * v) - i1 * q + g1 * 2.0 * w * q;
-    m->s.v = E * (-w * wh * z + (1.0 - wh) * v) + w * w * g1 * q + h * E * 2.0 * w * q;
+    m->s.z = E * (a_z * z + h * v) - i1 * q + b_q * q;
+    m->s.v = E * (c_z * z + c_v * v) + d_q * q + e_q * q;
 }
 
 /* TTARCModel.contact_weight: f_adapt^2/(f_e^2 + f_adapt^2), 1 when f_adapt is 0 */
@@ -266,8 +271,8 @@ static double contact_weight(const TTARCModel *m, double f_e)
 static void adapt(TTARCModel *m, double h, const double phi[TT_N_PARAMS], double s, double weight)
 {
     for (int i = 0; i < TT_N_PARAMS; i++) {
-        double rate = (weight != 1.0 && i != ID) ? m->rates[i] * weight : m->rates[i];
-        m->s.theta_hat[i] = clip(m->s.theta_hat[i] + h * rate * phi[i] * s, m->lo[i], m->hi[i]);
+        double c = i == ID ? 1.0 : weight; /* times 1.0: exact */
+        m->s.theta_hat[i] = clip(m->s.theta_hat[i] + h * (m->rates[i] * c) * phi[i] * s, m->lo[i], m->hi[i]);
     }
 }
 
