@@ -66,12 +66,13 @@ class ImpedanceModel:
         # z' = A z + b f_e with z = [e, e']
         self.A = np.array([[0.0, 1.0], [-K_d / M_d, -B_d / M_d]])
         self.b = np.array([0.0, 1.0 / (M_d * l)])
-        self._disc: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._disc: dict[float, tuple[np.ndarray, tuple[float, float]]] = {}
         self.z = np.zeros(2)
         self.f_e = 0.0
         self._z_of, self._z_floats = None, (0.0, 0.0)  # see _floats
 
-    def _discrete(self, h: float) -> tuple[np.ndarray, np.ndarray]:
+    def _discrete(self, h: float) -> tuple[np.ndarray, tuple[float, float]]:
+        """``(E, g)`` of ``z+ = E z + g f_e`` for step size h (g as floats), made once per size."""
         d = self._disc.get(h)
         if d is None:
             aug = np.zeros((3, 3))
@@ -80,7 +81,7 @@ class ImpedanceModel:
             full = expm(aug * h)
             if len(self._disc) > 16:  # a master with a wildly varying step must not grow this forever
                 self._disc.clear()
-            d = self._disc[h] = (full[:2, :2].copy(), full[:2, 2].copy())
+            d = self._disc[h] = (full[:2, :2].copy(), tuple(full[:2, 2].tolist()))
         return d
 
     def hold(self, f_e: float) -> None:
@@ -96,8 +97,15 @@ class ImpedanceModel:
         if self.f_e == 0.0 and e == 0.0 and de == 0.0:
             return  # at rest with no force: stays at rest (keeps e exactly 0.0, never -0.0)
         E, g = self._discrete(h)
-        # ndarray.dot: the BLAS gemv of @, with less call overhead
-        self.z = E.dot(self.z) + g * self.f_e
+        # z+ = E z + g f_e: ndarray.dot is the BLAS gemv of @ with less call overhead, and
+        # the held force's term is added on floats, the same two products and sums as the
+        # array expression's, without its two numpy calls (and z's floats come with it)
+        y0, y1 = E.dot(self.z).tolist()
+        g0, g1 = g
+        f = self.f_e
+        floats = (y0 + g0 * f, y1 + g1 * f)
+        self.z = np.array(floats)
+        self._z_of, self._z_floats = self.z, floats
 
     def _floats(self) -> tuple[float, float]:
         """``z`` as two floats, converted once per state: every step reads them four times.

@@ -92,6 +92,10 @@ class TrajectoryModel:
         self.y_low, self.y_high = float(y_low), float(y_high)
         self.t_first, self.half_period = float(t_first), float(half_period)
         self.profile = Profile.make(abs(self.y_high - self.y_low), float(v_max), float(a_max))
+        # (start, direction, end) of the even moves (from y_low) and of the odd ones
+        up = 1.0 if self.y_high >= self.y_low else -1.0
+        down = 1.0 if self.y_low >= self.y_high else -1.0
+        self._moves = ((self.y_low, up, self.y_high), (self.y_high, down, self.y_low))
         # a move must end before the next starts, else the wave is not a square wave
         if not self.profile.duration < self.half_period:
             raise ValueError(f"parameter half_period = {half_period!r} s must exceed the move duration "
@@ -115,11 +119,8 @@ class TrajectoryModel:
         elif tau >= self.half_period:
             k += 1
             tau -= self.half_period
-        if k % 2 == 0:
-            start, sign = self.y_low, (1.0 if self.y_high >= self.y_low else -1.0)
-        else:
-            start, sign = self.y_high, (1.0 if self.y_low >= self.y_high else -1.0)
+        start, sign, end = self._moves[k % 2]
         s, ds, dds = self.profile.at(tau)
         if s == self.profile.D:  # land exactly on the level, not on start + D
-            return (self.y_high if k % 2 == 0 else self.y_low), 0.0, 0.0
+            return end, 0.0, 0.0
         return start + sign * s, sign * ds, sign * dds
