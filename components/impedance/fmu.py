@@ -35,5 +35,4 @@ class Impedance(SlfmSlave):
         self._publish()
 
     def _publish(self) -> None:
-        self.y_r, self.dy_r, self.ddy_r = self.model.reference(self.y_d, self.dy_d, self.ddy_d)
-        self.e_imp = self.model.e
+        self.y_r, self.dy_r, self.ddy_r, self.e_imp = self.model.outputs(self.y_d, self.dy_d, self.ddy_d)

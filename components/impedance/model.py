@@ -126,12 +126,18 @@ class ImpedanceModel:
     @property
     def dde(self) -> float:
         """``e''`` from the ODE at the current state and the force just applied."""
-        e, de = self._floats()
+        return self._dde(*self._floats())
+
+    def _dde(self, e: float, de: float) -> float:
         return (self.f_e / self.l - self.B_d * de - self.K_d * e) / self.M_d
 
     def reference(self, y_d: float, dy_d: float, ddy_d: float) -> tuple[float, float, float]:
+        return self.outputs(y_d, dy_d, ddy_d)[:3]
+
+    def outputs(self, y_d: float, dy_d: float, ddy_d: float) -> tuple[float, float, float, float]:
+        """``(y_r, y_r', y_r'', e)``: the reference and the deviation, what the FMU publishes."""
         e, de = self._floats()
-        return y_d + e, dy_d + de, ddy_d + self.dde
+        return y_d + e, dy_d + de, ddy_d + self._dde(e, de), e
 
     def get_state(self) -> dict:
         return {"z": self.z.copy(), "f_e": self.f_e}

@@ -15,7 +15,7 @@ that starts there is returned.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 
 @dataclass(frozen=True)
@@ -27,10 +27,10 @@ class Profile:
     v_peak: float
     t_a: float
     t_c: float
+    duration: float = field(init=False)  # 2 t_a + t_c, a field: at() reads it every step
 
-    @property
-    def duration(self) -> float:
-        return 2.0 * self.t_a + self.t_c
+    def __post_init__(self):
+        object.__setattr__(self, "duration", 2.0 * self.t_a + self.t_c)  # frozen
 
     @property
     def triangular(self) -> bool:

@@ -29,9 +29,6 @@ ESTIMATES = {
 assert tuple(ESTIMATES) == PARAM_NAMES
 
 
-_HAT_NAMES = tuple(f"{name}_hat" for name in PARAM_NAMES)  # the estimates' outputs, in order
-
-
 class TTARC(SlfmSlave):
     model_description = ("Two-time-scale adaptive robust inner controller (paper 3.1-3.3): redefined output "
                          "y_G = theta + Gamma alpha, projected parameter adaptation, smooth robust term, "
@@ -148,5 +145,9 @@ class TTARC(SlfmSlave):
         self.z_f = o.z_f
         self.saturated = int(o.saturated)
         estimates = o.estimates.tolist()  # float64 -> float: the values of float(v)
-        self.__dict__.update(zip(_HAT_NAMES, estimates))  # plain attributes (fmi/base.py)
+        # the "<name>_hat" outputs in PARAM_NAMES order, one attribute store each: 5k instructions
+        # a step less than a dict.update (docs/paper.md); tests/test_ttarc_closed_loop.py reads
+        # them back by name
+        (self.K_u_hat, self.c_alpha_hat, self.c_dtheta_hat, self.c_dalpha_hat, self.c_fric_hat, self.c_fe_hat,
+         self.d_hat) = estimates
         self.K_f1, self.K_f2, _ = self.model.fast_gains(estimates[0])
