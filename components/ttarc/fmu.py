@@ -143,7 +143,7 @@ class TTARC(SlfmSlave):
         self.u_slow, self.u_fast, self.y_G = o.u_slow, o.u_fast, o.y_G
         self.s_adapt = o.s_adapt
         self.z_f = o.z_f
-        self.saturated = int(o.saturated)
+        self.saturated = o.saturated  # an int already (TTARCModel._law)
         estimates = o.estimates.tolist()  # float64 -> float: the values of float(v)
         # the "<name>_hat" outputs in PARAM_NAMES order, one attribute store each: 5k instructions
         # a step less than a dict.update (docs/paper.md); tests/test_ttarc_closed_loop.py reads

@@ -293,7 +293,7 @@ class TTARCModel:
         g = self.g
         th = self._estimates()
         k_u = th[IK_U]
-        fast = bool(g.fast_on and g.mu_f > 0)
+        fast = g.fast_on and g.mu_f > 0  # tested for truth only
         kf1, kf2, n2 = self.fast_gains(k_u)
         # the smooth gate of the force, once for its two users: alpha_s and the compensation
         f_gated = force_gate(f_e, g.f_dead)
@@ -337,7 +337,7 @@ class TTARCModel:
         # positional, in the field order (u, e, s, u_slow, u_fast, y_G, saturated, s_adapt,
         # z_f, q_f, estimates): the keywords cost 4.8k instructions a step (docs/paper.md);
         # theta_hat itself, not a copy: adapt rebinds it and nothing writes into it
-        out = Output(u, y_G - y_r, s, u_slow, u_fast, y_G, int(u != u_req), s_adapt, self.z, q_f,
+        out = Output(u, y_G - y_r, s, u_slow, u_fast, y_G, 1 if u != u_req else 0, s_adapt, self.z, q_f,
                      self.theta_hat)
         return out, [u, alpha, dtheta, dalpha, fric, f_c, 1.0]
 
