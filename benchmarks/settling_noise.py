@@ -67,7 +67,7 @@ def split(data: np.ndarray) -> None:
     for k in range(n):
         x = [float(data[f"ttarc.{v}"][k]) for v in INPUTS]
         out, phi = m.evaluate(*x[:8], ddy_d=x[8])
-        th, k_u = out.estimates, out.estimates[0]
+        th, k_u = np.array(out.estimates), out.estimates[0]
         u_s = -g.k_r * out.s - g.h_s * min(1.0, max(-1.0, out.s / g.eps))
         model = -th[1:] * phi[1:]
         ddz = out.u_fast * k_u

@@ -320,7 +320,7 @@ def test_fmu_parameters_reach_the_model(ttarc_fmu, driver):
             o = m.step(H, *x)
             got = d.get("u", "e_r", "s_r", "u_slow", "u_fast", "y_G", "s_adapt", "z_f",
                         *[f"{n}_hat" for n in PARAM_NAMES])
-            assert got == [o.u, o.e, o.s, o.u_slow, o.u_fast, o.y_G, o.s_adapt, o.z_f, *o.estimates.tolist()]
+            assert got == [o.u, o.e, o.s, o.u_slow, o.u_fast, o.y_G, o.s_adapt, o.z_f, *o.estimates]
         assert (o.z_f != 0.0) == bool(g.fast_in_reference)
     assert d.get("Gamma_star") == m.gamma_star
     assert d.get("K_f1", "K_f2") == list(m.fast_gains(float(o.estimates[0]))[:2])

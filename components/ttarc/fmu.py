@@ -144,7 +144,7 @@ class TTARC(SlfmSlave):
         self.s_adapt = o.s_adapt
         self.z_f = o.z_f
         self.saturated = o.saturated  # an int already (TTARCModel._law)
-        estimates = o.estimates.tolist()  # float64 -> float: the values of float(v)
+        estimates = o.estimates  # floats (TTARCModel._law)
         # the "<name>_hat" outputs in PARAM_NAMES order, one attribute store each: 5k instructions
         # a step less than a dict.update (docs/paper.md); tests/test_ttarc_closed_loop.py reads
         # them back by name

@@ -68,7 +68,7 @@ The new default design (issue 16, docs/settling.md); ``OLD_DESIGN`` restores the
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -238,7 +238,7 @@ class Output:
     s_adapt: float = 0.0    # the signal the adaptation integrates [rad/s]
     z_f: float = 0.0        # the fast loop's correction z of the slow loop's reference [rad]
     q_f: float = 0.0        # c eta, the input of the reference correction [rad/s]
-    estimates: np.ndarray = field(default_factory=lambda: np.zeros(len(PARAM_NAMES)))
+    estimates: tuple = (0.0,) * len(PARAM_NAMES)  # th^ the law used, as floats
 
 
 class TTARCModel:
@@ -264,19 +264,20 @@ class TTARCModel:
         self._kf_num = (gains.p_fd**2 + self.K_cl, -2.0 * gains.p_fd)  # see fast_gains
         # alpha'' = K_cl alpha + N2 y_G'' + n_fe f_e on the one-mode model with u eliminated
         self.n_fe = float(self.m.zeta[12] - self.zeta5 / self.nominal[IK_U] * self.nominal[5])
-        self.theta_hat = self.nominal.copy()
-        self._th_of, self._th = None, []  # see _estimates
+        # the estimates as a tuple of floats (see theta_hat)
+        self._th: tuple = tuple(self.nominal.tolist())
+        self._th_array: tuple = (None, None)  # (the tuple, its array), see theta_hat
         self.s_f = 0.0
         self.z, self.v = 0.0, 0.0  # reference correction of the fast loop, and z' + c eta
         self._ref_map: tuple = (math.nan, ())  # (h, its coefficients), see _reference_map
         # small-signal gain of u_s (inside the boundary layer)
         self.k_s = gains.k_r + gains.h_s / gains.eps
-        self.out = Output(estimates=self.theta_hat.copy())
+        self.out = Output(estimates=self._th)
 
     def fast_gains(self, K_u_hat: float | None = None) -> tuple[float, float, float]:
         """``fast_gains`` of the nominal model at ``K_u_hat`` (default: the estimate),
         with the numerators made once (the same operations: the same values)."""
-        n2 = self.zeta5 / (self._estimates()[IK_U] if K_u_hat is None else K_u_hat)
+        n2 = self.zeta5 / (self._th[IK_U] if K_u_hat is None else K_u_hat)
         return self._kf_num[0] / n2, self._kf_num[1] / n2, n2
 
     def evaluate(self, y_r, dy_r, ddy_r, theta, dtheta, alpha, dalpha, f_e,
@@ -291,7 +292,7 @@ class TTARCModel:
     def _law(self, y_r, dy_r, ddy_r, theta, dtheta, alpha, dalpha, f_e, ddy_d) -> tuple[Output, list[float]]:
         """``evaluate`` with the regressor as floats, which ``adapt`` takes cheaper than an array."""
         g = self.g
-        th = self._estimates()
+        th = self._th
         k_u = th[IK_U]
         fast = g.fast_on and g.mu_f > 0  # tested for truth only
         kf1, kf2, n2 = self.fast_gains(k_u)
@@ -335,10 +336,9 @@ class TTARCModel:
         u = min(umax, max(-umax, u_req))
         s_adapt = s - self.s_f if g.adapt_ignore_fast else s
         # positional, in the field order (u, e, s, u_slow, u_fast, y_G, saturated, s_adapt,
-        # z_f, q_f, estimates): the keywords cost 4.8k instructions a step (docs/paper.md);
-        # theta_hat itself, not a copy: adapt rebinds it and nothing writes into it
+        # z_f, q_f, estimates): the keywords cost 4.8k instructions a step (docs/paper.md)
         out = Output(u, y_G - y_r, s, u_slow, u_fast, y_G, 1 if u != u_req else 0, s_adapt, self.z, q_f,
-                     self.theta_hat)
+                     th)
         return out, [u, alpha, dtheta, dalpha, fric, f_c, 1.0]
 
     def step(self, h: float, y_r, dy_r, ddy_r, theta, dtheta, alpha, dalpha, f_e,
@@ -404,37 +404,44 @@ class TTARCModel:
         On floats, element by element: on 7-element arrays numpy's per-call cost is
         most of the work.  The operations and their order are those of the array
         expression, and the clip is np.clip's rule (max with lo, then min with hi, a
-        NaN kept), so the estimates are the same to the bit.  ``theta_hat`` is rebound,
-        never written into: the last Output holds it as its estimates."""
+        NaN kept), so the estimates are the same to the bit."""
         # (h (G weight)) phi s per estimate, the offset d at its full rate (weight 1, exact):
         # it is the integral action that holds a steady force
         weights = [weight] * len(PARAM_NAMES)
         weights[ID] = 1.0
         new = []
-        for t, r, c, f, lo, hi in zip(self._estimates(), self._rate_list, weights, phi, self._lo, self._hi):
+        for t, r, c, f, lo, hi in zip(self._th, self._rate_list, weights, phi, self._lo, self._hi):
             x = t + h * (r * c) * f * s
             x = lo if x <= lo else x
             new.append(hi if x >= hi else x)
-        self.theta_hat = np.array(new)
-        self._th_of, self._th = self.theta_hat, new
+        self._th = tuple(new)
 
-    def _estimates(self) -> list[float]:
-        """``theta_hat`` as floats (the same IEEE arithmetic as numpy scalars, cheaper),
-        converted once per array: every change rebinds it, so its identity says when."""
-        if self.theta_hat is not self._th_of:
-            self._th_of, self._th = self.theta_hat, self.theta_hat.tolist()
-        return self._th
+    @property
+    def theta_hat(self) -> np.ndarray:
+        """The estimates th^ as a read-only array, made when asked for: the step works on
+        floats, and an array a step (4k instructions) would be made only to be read back.
+        Set the estimates by assigning a whole array; writing into this one is refused."""
+        th, arr = self._th_array
+        if th is not self._th:
+            arr = np.array(self._th)
+            arr.flags.writeable = False
+            self._th_array = (self._th, arr)
+        return arr
+
+    @theta_hat.setter
+    def theta_hat(self, value) -> None:
+        self._th = tuple(np.asarray(value, dtype=float).tolist())
 
     # -- FMU state --------------------------------------------------------------
     def get_state(self) -> dict:
         out = {f.name: getattr(self.out, f.name) for f in fields(Output)}
-        out["estimates"] = self.out.estimates.copy()
-        return {"theta_hat": self.theta_hat.copy(), "s_f": self.s_f, "z": self.z, "v": self.v, "out": out}
+        out["estimates"] = np.array(self.out.estimates)
+        return {"theta_hat": np.array(self._th), "s_f": self.s_f, "z": self.z, "v": self.v, "out": out}
 
     def set_state(self, st: dict) -> None:
-        self.theta_hat = np.array(st["theta_hat"], dtype=float)
+        self.theta_hat = st["theta_hat"]
         self.s_f = float(st["s_f"])
         self.z, self.v = float(st["z"]), float(st["v"])
         out = dict(st["out"])
-        out["estimates"] = np.array(out["estimates"], dtype=float)
+        out["estimates"] = tuple(np.asarray(out["estimates"], dtype=float).tolist())
         self.out = Output(**out)
