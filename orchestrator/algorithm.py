@@ -40,12 +40,15 @@ it reads for NaN/inf.
 from __future__ import annotations
 
 import ctypes
+import textwrap
 from collections.abc import Callable
+from contextlib import nullcontext
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .connections import Stage
+from .direct_calls import HeldInterrupts
 from .interface import Wiring
 from .run_observers import Observer
 from .signals import grid_time
@@ -165,11 +168,13 @@ def _acquire(pool, wiring: Wiring, extracted: Extracted, slaves: dict[str, Slave
 def _step(kernel, exp, chunk: int, outcome: Outcome, observers: list[Observer]) -> None:
     """Every step, in chunks with the observers told between them."""
     k = 0
+    held = getattr(kernel, "held", None) or nullcontext()
     # inf * 0 in the finite check is expected to be NaN: no warning for it
     with np.errstate(invalid="ignore", over="ignore"):
         while k < exp.n_steps:
             k_end = min(k + chunk, exp.n_steps)
-            outcome.rows = kernel(k, k_end, outcome.rows)
+            with held:  # per chunk: the observers between chunks run with the host's own handler
+                outcome.rows = kernel(k, k_end, outcome.rows)
             k = k_end
             outcome.steps_done = k
             t = grid_time(exp.start, exp.step, k)
@@ -237,17 +242,32 @@ def _compile(plan: Plan, slaves: dict[str, Slave], exp):
     env.update({"t0": exp.start, "h": exp.step, "Fail": _Fail,
                 "Tc": ctypes.c_double(), "Hc": ctypes.c_double(exp.step), "ONE": ctypes.c_int(1)})
     stages = [(st.gather, _calls(st, slaves[st.port.name], env)) for st in plan.stages]
-    lines = ["Tc.value = t0 + k * h", *ALGORITHMS[exp.ordering].arrange(stages), "k1 = k + 1", *plan.tail]
+    direct = [s for s in slaves.values() if getattr(s, "direct", None) is not None]
+    held = HeldInterrupts() if direct else None
+    if not direct:
+        clock = ["Tc.value = t0 + k * h"]
+    else:
+        # the direct path passes the step's time and size as the floats the C doubles hold
+        # (direct_calls.py); tn is what the loader records as the last successful time
+        exact = type(exp.start) is float and type(exp.step) is float
+        clock = ["tk = t0 + k * h" if exact else "tk = fl(t0 + k * h)", "tn = tk + hs"]
+        if len(direct) < len(slaves):
+            clock.append("Tc.value = tk")
+        env.update({"hs": float(exp.step), "fl": float, "pend": held.pend, "deliver": held.deliver})
+    lines = [*clock, *ALGORITHMS[exp.ordering].arrange(stages), "k1 = k + 1", *plan.tail]
+    if direct:
+        lines.append("if pend: deliver()")  # a Ctrl-C held during the step (HeldInterrupts)
     names = sorted(env)
     src = (f"def kernel(k_begin, k_end, r, {', '.join(f'{n}={n}' for n in names)}):\n"
            "    nxt = r * dec\n"
            "    for k in range(k_begin, k_end):\n"
-           + "".join(f"        {ln}\n" for ln in lines)
+           + "".join(textwrap.indent(ln, " " * 8) + "\n" for ln in lines)
            + "    return r\n")
     ns = dict(env)
     exec(compile(src, "<orchestrator kernel>", "exec"), ns)  # noqa: S102 - our own generated source
     kernel = ns["kernel"]
     kernel.source = src
+    kernel.held = held
     return kernel
 
 

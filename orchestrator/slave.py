@@ -30,6 +30,7 @@ from fmpy.fmi2 import (
     fmi2CallbackLoggerTYPE,
 )
 
+from .direct_calls import Direct, open_direct
 from .files import file_version
 from .interface import FmuInfo
 
@@ -225,6 +226,7 @@ class Slave:
         self.fmu = self.FMU(guid=info.guid, unzipDirectory=unzip_dir, modelIdentifier=info.model_identifier,
                             instanceName=name)
         self.c = None
+        self.direct: Direct | None = None  # this run's direct path (direct_calls.py), if any
         self._bind(self.fmu.dll)
 
     def _bind(self, dll) -> None:
@@ -370,21 +372,51 @@ class Slave:
                                                    f"{name}b{i}"))
 
         sets, gets = [], {}
-        if p.in_n:
+        self.direct = open_direct(self, i, p.in_vr, p.out_vr, env["Fail"]) if p.in_n or p.out_n else None
+        if self.direct is not None:
+            sets, step, gets = self._direct_lines(p, env)
+        elif p.in_n:
             sets.append(array_call("SetReal", self.kernel_function("SetReal"), p.in_vr, p.in_n, p.in_view, "sr"))
         for typ, spec, fn in (("Integer", p.int_in, self.setInteger), ("Boolean", p.bool_in, self.setBoolean)):
             if spec:
                 # the 2.0-shaped call in either FMI version (Booleans are converted, Integers rare)
                 env.update({f"s{typ}{i}": fn, f"s{typ}vr{i}": spec[0], f"s{typ}b{i}": spec[1]})
                 sets.append(checked(f"Set{typ}", f"s{typ}{i}(c{i}, s{typ}vr{i}, {len(spec[2])}, s{typ}b{i})", {}))
-        env[f"ds{i}"] = self.kernel_function("DoStep")
-        step = [checked("DoStep", *self.kernel_call("step", i, f"ds{i}", f"c{i}"))]
-        if p.out_n:
-            gets["Real"] = array_call("GetReal", self.kernel_function("GetReal"), p.out_vr, p.out_n, p.out_view, "gr")
+        if self.direct is None:
+            env[f"ds{i}"] = self.kernel_function("DoStep")
+            step = [checked("DoStep", *self.kernel_call("step", i, f"ds{i}", f"c{i}"))]
+            if p.out_n:
+                gets["Real"] = array_call("GetReal", self.kernel_function("GetReal"), p.out_vr, p.out_n, p.out_view,
+                                          "gr")
         for typ, spec, fn in (("Integer", p.int_out, self.getInteger), ("Boolean", p.bool_out, self.getBoolean)):
             if spec:
                 env.update({f"g{typ}{i}": fn, f"g{typ}vr{i}": spec[0], f"g{typ}b{i}": spec[1]})
                 gets[typ] = checked(f"Get{typ}", f"g{typ}{i}(c{i}, g{typ}vr{i}, {len(spec[2])}, g{typ}b{i})", {})
+        return sets, step, gets
+
+    def _direct_lines(self, p, env: dict) -> tuple[list[str], list[str], dict[str, str]]:
+        """The Real calls of a step on the direct path (direct_calls.py): the inputs written
+        into the block's instance dict, its ``do_step`` called with the step's time ``tk``
+        and size ``hs`` (then ``tn = tk + hs`` recorded as the last successful time), the
+        outputs read from the dict; what is unusual (a declined, flagged or logging step,
+        an escaped exception, an output the fast read cannot take) goes to the handle's
+        methods, which do what the loader does.  Every name the FMU supplies is bound in
+        ``env``, never written into the source."""
+        i, d = p.index, self.direct
+        env.update({f"dv{i}": d.values, f"ds{i}": d.obj.do_step, f"dF{i}": d.flag, f"dQ{i}": d.queue,
+                    f"dLT{i}": d.last_time, f"dr{i}": d.raised, f"dst{i}": d.stepped, f"drd{i}": d.read, "fl": float})
+        sets, gets = [], {}
+        if p.in_n:
+            env.update({f"dn{i}_{j}": name for j, name in enumerate(d.inputs)})
+            sets.append("; ".join(f"dv{i}[dn{i}_{j}] = I[{p.in_lo + j}]" for j in range(p.in_n)))
+        step = [f"try:\n    ok{i} = ds{i}(tk, hs)\nexcept BaseException as exc:\n    dr{i}(exc, 'fmi2DoStep', k, r)",
+                f"if not ok{i} or dF{i}[0] or dQ{i}: dst{i}(ok{i}, tk, hs, k, r)",
+                f"dLT{i}[0] = tn"]
+        if p.out_n:
+            env.update({f"do{i}_{j}": name for j, name in enumerate(d.outputs)})
+            env[f"dgv{i}"] = p.out_view
+            reads = "; ".join(f"O[{p.out_lo + j}] = fl(dv{i}[do{i}_{j}])" for j in range(p.out_n))
+            gets["Real"] = f"try:\n    {reads}\nexcept Exception:\n    drd{i}(dgv{i}, k, r)"
         return sets, step, gets
 
     def recycle(self, how: str = "reset") -> bool:
@@ -393,6 +425,7 @@ class Slave:
         fmi2FreeInstance + fmi2Instantiate (``"reinstantiate"``).  False when
         the FMU refuses (the caller then closes it)."""
         fn = self._lifecycle
+        self.direct = None  # Reset builds a new Python object; the next run asks again
         try:
             if self.state in ("init", "running", "failed"):
                 if fn("Terminate")(self.c) > 1:
@@ -419,6 +452,7 @@ class Slave:
 
     def close(self) -> None:
         """Terminate (if initialised) and free; never raises, safe to call twice."""
+        self.direct = None
         if self.state in ("init", "running", "failed"):
             try:
                 self._lifecycle("Terminate")(self.c)

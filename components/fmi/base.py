@@ -333,6 +333,24 @@ class SlfmSlave(Fmi2Slave):
             return self._refuse_set("Real", vrs)
         self.__dict__.update(zip(targets, values))
 
+    def direct_names(self, in_vrs, out_vrs):
+        """For a host that calls this object from its own interpreter (orchestrator/slave.py's
+        direct path): ``(values, inputs, outputs)``, the instance dict and the names of the
+        value references, such that while the instance stays in step mode and is not failed,
+        ``values[name] = x`` for an input is what ``set_real`` does and ``float(values[name])``
+        for an output what ``get_real`` reads; None when that does not hold (not in step
+        mode, failed, a reference not a Real input settable there or not a Real, or
+        ``set_real``/``get_real`` replaced by the block), and the host calls the methods."""
+        cls, own = type(self), self.__dict__
+        if cls.set_real is not SlfmSlave.set_real or cls.get_real is not SlfmSlave.get_real \
+                or "set_real" in own or "get_real" in own or not self._stepping or self.failed:
+            return None
+        settable = self._settable[STEP]["Real"]
+        if self._set_real is not settable or any(vr not in settable for vr in in_vrs) \
+                or any(vr not in self._real_names for vr in out_vrs):
+            return None
+        return self.__dict__, [settable[vr] for vr in in_vrs], [self._real_names[vr] for vr in out_vrs]
+
     def get_integer(self, vrs):
         return self._get_other("Integer", int, vrs, 0)
 

@@ -560,6 +560,22 @@ static fmi2Status py_do_step(fmi2Component c, fmi2Real t, fmi2Real h)
     return fmi2Discard;
 }
 
+/* The direct path of a host that runs in the block's own interpreter (orchestrator/
+ * slave.py, docs/orchestrator.md): the block's object (a new reference) when this
+ * instance's per-step calls go to it (point 5), it is neither lost nor failed and the
+ * host's debug logging is off (the host then needs no category filter), and the caller
+ * holds the GIL of that interpreter (py_calls.c); else NULL.  The host then calls the
+ * object's methods itself, and keeps what fmi2DoStep records here for the status
+ * inquiries: *last_time, *stop_wanted. */
+__attribute__((visibility("default"))) void *slfm_py_direct(fmi2Component c, const void *host_gil_ensure,
+                                                            double **last_time, int **stop_wanted)
+{
+    if (!c || W->lost || !W->py || !W->py_log_queue || W->debug_logging || (W->error & FLAG_FAILED)) return NULL;
+    if (last_time) *last_time = &W->last_time;
+    if (stop_wanted) *stop_wanted = &W->stop_wanted;
+    return slfm_py_new_ref(W->py, host_gil_ensure);
+}
+
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[])
 {
     ARRAYS(n, vr, v);
