@@ -34,7 +34,10 @@ _FAILED, _REFUSED, _INTERRUPTED = 1, 2, 4
 _OK, _DISCARD, _ERROR, _FATAL = 0, 2, 3, 4
 _WHY_BYTES = 511  # the loader's message buffer (py_calls.c: char why[512])
 
-_PROTO = ctypes.PYFUNCTYPE(ctypes.py_object, ctypes.c_void_p, ctypes.c_void_p,
+# called with the GIL held (the loader checks that it is): the object's address, borrowed,
+# becomes a reference of ours before the GIL can go.  Not restype py_object: ctypes
+# (3.11) crashes on a NULL result of that type (Py_DECREF of NULL).
+_PROTO = ctypes.PYFUNCTYPE(ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
                            ctypes.POINTER(ctypes.POINTER(ctypes.c_double)), ctypes.POINTER(ctypes.POINTER(ctypes.c_int)))
 
 
@@ -185,11 +188,11 @@ def open_direct(slave, index: int, in_vr, out_vr, fail) -> Direct | None:
     if entry is None or not enabled():
         return None
     last_time, stop_wanted = ctypes.POINTER(ctypes.c_double)(), ctypes.POINTER(ctypes.c_int)()
-    try:
-        obj = _PROTO(ctypes.cast(entry, ctypes.c_void_p).value)(slave.c, _host_gil_ensure(), ctypes.byref(last_time),
+    address = _PROTO(ctypes.cast(entry, ctypes.c_void_p).value)(slave.c, _host_gil_ensure(), ctypes.byref(last_time),
                                                                 ctypes.byref(stop_wanted))
-    except ValueError:  # NULL: not an instance this interpreter may call itself
+    if not address:  # not an instance this interpreter may call itself
         return None
+    obj = ctypes.cast(address, ctypes.py_object).value
     names = getattr(obj, "direct_names", None)
     if names is None or getattr(obj, "_error_flag", None) is None or not isinstance(getattr(obj, "log_queue", None),
                                                                                     list):

@@ -51,3 +51,45 @@ variables = ["integ.y", "g1.y", "g2.y"]
 
 def chain(ordering="gauss-seidel", stop=0.01, step=0.001) -> str:
     return CHAIN.format(ordering=ordering, stop=stop, step=step)
+
+
+# an Integrator into a FaultInjector (failing at 5 ms as ``mode`` says) into a Gain
+FAULT = """
+[experiment]
+stop = 0.01
+step = 0.001
+ordering = "{ordering}"
+
+[components.integ]
+fmu = "@Integrator@"
+
+[components.f]
+fmu = "@FaultInjector@"
+parameters = {{ t_fail = 0.005, mode = {mode} }}
+
+[components.g]
+fmu = "@Gain@"
+
+[sources]
+"integ.u" = 1.0
+
+[[connections]]
+from = "integ.y"
+to = "f.u"
+
+[[connections]]
+from = "f.y"
+to = "g.u"
+"""
+
+
+def paper_soft_copy(folder: Path, stop: float) -> Path:
+    """scenarios/paper_soft.toml stopped at ``stop``, its FMU paths absolute, written into ``folder``."""
+    from conftest import ROOT
+
+    text = (ROOT / "scenarios" / "paper_soft.toml").read_text()
+    assert "stop = 14.0" in text and '"../fmus/' in text
+    text = text.replace("stop = 14.0", f"stop = {stop!r}").replace('"../fmus/', f'"{ROOT / "fmus"}/')
+    path = folder / f"paper_soft_{stop:g}s.toml"
+    path.write_text(text)
+    return path

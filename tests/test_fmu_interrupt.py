@@ -23,7 +23,7 @@ from pathlib import Path
 
 import pytest
 from conftest import ROOT, fmu_file
-from orch_helpers import write_scenario
+from orch_helpers import paper_soft_copy, write_scenario
 
 from orchestrator.cli import main
 
@@ -34,14 +34,9 @@ TRIALS = 5
 
 @pytest.fixture(scope="module")
 def long_soft(tmp_path_factory) -> Path:
-    """paper_soft over 60 s (the stepping outlasts the signal on any machine), FMU paths absolute."""
+    """paper_soft over 60 s (the stepping outlasts the signal on any machine)."""
     fmu_file("FlexibleLinkPlant")
-    text = (ROOT / "scenarios" / "paper_soft.toml").read_text()
-    assert "stop = 14.0" in text and '"../fmus/' in text
-    text = text.replace("stop = 14.0", "stop = 60.0").replace('"../fmus/', f'"{ROOT / "fmus"}/')
-    path = tmp_path_factory.mktemp("interrupt") / "long_soft.toml"
-    path.write_text(text)
-    return path
+    return paper_soft_copy(tmp_path_factory.mktemp("interrupt"), 60.0)
 
 
 def _start(scenario: Path, out: Path) -> subprocess.Popen:
@@ -85,11 +80,11 @@ def test_ctrl_c_exits_130_with_the_rows_so_far_every_time(long_soft, tmp_path):
         assert rc == 130, f"trial {trial}: exit {rc}: {err[-600:]}"
         assert lines[-1] == "slfm: interrupted", f"trial {trial}: {lines[-3:]}"
         assert "Traceback" not in err and "fmi2" not in err, err[-600:]
-        meta = json.loads((out / "long_soft.json").read_text())
+        meta = json.loads((out / f"{long_soft.stem}.json").read_text())
         assert meta["status"] == "failed" and meta["error"].startswith("interrupted at t = "), meta["error"]
         n_steps = meta["experiment"]["steps_done"]
         assert 1000 <= n_steps < meta["experiment"]["n_steps"], n_steps
-        rows = (out / "long_soft.csv").read_text().count("\n") - 1
+        rows = (out / f"{long_soft.stem}.csv").read_text().count("\n") - 1
         assert rows == meta["rows"] == n_steps + 1, (rows, meta["rows"], n_steps)
         assert not any(meta["fmu_log"].values()), meta["fmu_log"]  # the FMUs saw no interrupt
 

@@ -7,7 +7,7 @@ import json
 
 import numpy as np
 import pytest
-from orch_helpers import write_scenario
+from orch_helpers import FAULT, write_scenario
 
 pytest_plugins = ("orch_support",)  # the test_fmus fixture
 
@@ -15,34 +15,6 @@ from orchestrator import slave as slave_mod
 from orchestrator.api import run_scenario
 from orchestrator.cli import main
 from orchestrator.results import read_csv
-
-FAULT = """
-[experiment]
-stop = 0.01
-step = 0.001
-ordering = "{ordering}"
-
-[components.integ]
-fmu = "@Integrator@"
-
-[components.f]
-fmu = "@FaultInjector@"
-parameters = {{ t_fail = 0.005, mode = {mode} }}
-
-[components.g]
-fmu = "@Gain@"
-
-[sources]
-"integ.u" = 1.0
-
-[[connections]]
-from = "integ.y"
-to = "f.u"
-
-[[connections]]
-from = "f.y"
-to = "g.u"
-"""
 
 
 @pytest.fixture

@@ -561,7 +561,7 @@ static fmi2Status py_do_step(fmi2Component c, fmi2Real t, fmi2Real h)
 }
 
 /* The direct path of a host that runs in the block's own interpreter (orchestrator/
- * slave.py, docs/orchestrator.md): the block's object (a new reference) when this
+ * direct_calls.py, docs/orchestrator.md): the block's object (borrowed) when this
  * instance's per-step calls go to it (point 5), it is neither lost nor failed and the
  * host's debug logging is off (the host then needs no category filter), and the caller
  * holds the GIL of that interpreter (py_calls.c); else NULL.  The host then calls the
@@ -573,7 +573,7 @@ __attribute__((visibility("default"))) void *slfm_py_direct(fmi2Component c, con
     if (!c || W->lost || !W->py || !W->py_log_queue || W->debug_logging || (W->error & FLAG_FAILED)) return NULL;
     if (last_time) *last_time = &W->last_time;
     if (stop_wanted) *stop_wanted = &W->stop_wanted;
-    return slfm_py_new_ref(W->py, host_gil_ensure);
+    return slfm_py_for_host(W->py, host_gil_ensure);
 }
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[])

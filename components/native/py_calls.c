@@ -51,7 +51,6 @@ static struct {
     void (*err_clear)(void);
     PyObj *(*repr)(PyObj *);
     int (*gil_check)(void);
-    void (*incref)(PyObj *);
     PyObj *none;
     PyObj *get_real, *set_real, *do_step;
 } py;
@@ -84,7 +83,6 @@ static int resolve(void)
     SYM(err_clear, "PyErr_Clear");
     SYM(repr, "PyObject_Repr");
     SYM(gil_check, "PyGILState_Check");
-    SYM(incref, "Py_IncRef");
     SYM(none, "_Py_NoneStruct");
     void **all = (void **)&py.is_initialized;
     for (void **p = all; p <= (void **)&py.none; p++)
@@ -105,14 +103,13 @@ static int resolve(void)
 
 int slfm_py_available(void) { return resolve(); }
 
-/* A new reference to the block's object for a host that calls it itself (loader.c,
- * slfm_py_direct): only for a caller of the interpreter these calls use (its
- * PyGILState_Ensure is ours) that holds the GIL on this thread, so the object is
- * never handed to another interpreter or touched without the GIL. */
-void *slfm_py_new_ref(void *self, const void *host_gil_ensure)
+/* The block's object for a host that calls it itself (loader.c, slfm_py_direct): only
+ * for a caller of the interpreter these calls use (its PyGILState_Ensure is ours) that
+ * holds the GIL on this thread, so the object is never handed to another interpreter,
+ * and the caller takes its own reference before it lets the GIL go. */
+void *slfm_py_for_host(void *self, const void *host_gil_ensure)
 {
     if (!self || !resolve() || host_gil_ensure != (const void *)py.gil_ensure || !py.gil_check()) return NULL;
-    py.incref(self);
     return self;
 }
 

@@ -11,9 +11,9 @@ typedef void slfm_py_log(void *ctx, int status, const char *category, const char
  * loader's business), -1 when it raised or returned something unusable: then
  * ``why`` says what, and no value was written. */
 int slfm_py_available(void);
-/* a new reference to ``self`` for a caller that holds the GIL of this interpreter (its
+/* ``self`` (borrowed) for a caller that holds the GIL of this interpreter (its
  * PyGILState_Ensure at ``host_gil_ensure``), else NULL */
-void *slfm_py_new_ref(void *self, const void *host_gil_ensure);
+void *slfm_py_for_host(void *self, const void *host_gil_ensure);
 int slfm_py_get_real(void *self, void *log_queue, const unsigned int *vr, size_t n, double *v, slfm_py_log *log,
                      void *ctx, char *why, size_t why_len);
 int slfm_py_set_real(void *self, void *log_queue, const unsigned int *vr, size_t n, const double *v,
