@@ -13,6 +13,10 @@ in fmus/native/, as ``slfm run --native``) and the native plant alone, side by s
 and the native set closed in the compiled C host of tests/c/host.c (when every
 component is native), microseconds per step.
 
+The Python set runs twice: on the master's direct path to the Python FMUs (the default,
+orchestrator/direct_calls.py) and on the FMI path (``SLFM_DIRECT_CALLS=0``), the per-FMU
+split coming from the latter.
+
 Issue 15's figures, each beside its "before-style" twin in the same run (the
 Python set with every FMI call through pythonfmu, SLFM_PYTHONFMU_CALLS=1, and
 each process unzipping its FMUs anew, SLFM_FMU_CACHE empty; the imports
@@ -62,6 +66,13 @@ class _Timed:
 
 
 def instrumented_run(scenario: Path, fmu: dict) -> tuple[dict[str, float], int]:
+    """Seconds inside each FMU's FMI entry points, on the FMI path (the direct path's calls
+    are lines of the kernel, not functions to wrap)."""
+    with _Env({"SLFM_DIRECT_CALLS": "0"}):
+        return _instrumented_run(scenario, fmu)
+
+
+def _instrumented_run(scenario: Path, fmu: dict) -> tuple[dict[str, float], int]:
     buckets: dict[str, list] = {}
     original = algorithm._compile
 
@@ -83,6 +94,8 @@ def instrumented_run(scenario: Path, fmu: dict) -> tuple[dict[str, float], int]:
 
 # the before-style of issue 15: every FMI call through pythonfmu, every process unzipping anew
 BEFORE_STYLE = {"SLFM_PYTHONFMU_CALLS": "1", "SLFM_FMU_CACHE": ""}
+# each set's environment: the FMI-path twin of the Python set has the direct path off
+SET_ENV = {"python before": BEFORE_STYLE, "python FMI path": {"SLFM_DIRECT_CALLS": "0"}}
 
 
 class _Env:
@@ -112,8 +125,9 @@ def _process(scenario: Path, fmu: dict, env: dict) -> float:
     return time.perf_counter() - t0
 
 
-def one_step_copy(scenario: Path, dest: Path) -> Path:
-    """The scenario with its stop time one step after its start, its FMU paths made absolute."""
+def shortened_copy(scenario: Path, dest: Path, stop: float | None = None) -> Path:
+    """The scenario stopped at ``stop`` (default: one step after its start), its FMU paths
+    made absolute, written into ``dest``."""
     from orchestrator.scenario_file import load_scenario
 
     exp = load_scenario(scenario).experiment
@@ -124,12 +138,18 @@ def one_step_copy(scenario: Path, dest: Path) -> Path:
         return m.group(1) + str(p if p.is_absolute() else (scenario.parent / p).resolve()) + '"'
 
     text = re.sub(r'^(\s*fmu\s*=\s*")([^"]+)"', absolute, text, flags=re.M)
-    text, n = re.subn(r"^stop\s*=.*$", f"stop = {exp.start + exp.step!r}", text, count=1, flags=re.M)
+    stop = exp.start + exp.step if stop is None else stop
+    text, n = re.subn(r"^stop\s*=.*$", f"stop = {stop!r}", text, count=1, flags=re.M)
     if n != 1:
         raise SystemExit(f"{scenario}: no 'stop =' line to shorten")
-    out = dest / f"{scenario.stem}_one_step.toml"
+    out = dest / f"{scenario.stem}_{'one_step' if stop == exp.start + exp.step else f'{stop:g}s'}.toml"
     out.write_text(text)
     return out
+
+
+def one_step_copy(scenario: Path, dest: Path) -> Path:
+    """The scenario with its stop time one step after its start, its FMU paths made absolute."""
+    return shortened_copy(scenario, dest)
 
 
 def one_step_processes(scenario: Path, runs: int, before: dict | None = None) -> dict[str, list[float]]:
@@ -242,6 +262,8 @@ def _loops_and_processes(scenario: Path, sets: dict[str, tuple[dict, dict]], run
     # machine scatters by 10-20 %, more than the master's own share
     for _ in range(runs):
         for label, (fmu, env) in sets.items():
+            if label == "python":
+                continue  # its split is its FMI-path twin's (instrumented_run)
             with _Env(env):
                 got, _n = instrumented_run(scenario, fmu)
             inside = res[label]["inside"]
@@ -337,7 +359,7 @@ def main() -> int:
     print(f"  after / before-style, pair by pair: {_ratios(one['after'], one['before-style'])}")
     if before:
         print(f"  after / --before, pair by pair: {_ratios(one['after'], one['--before'])}")
-    sets = {"python": {}, "python before": {}, "native": with_native({}, sc).fmu}
+    sets = {"python": {}, "python FMI path": {}, "python before": {}, "native": with_native({}, sc).fmu}
     if "plant" in sets["native"]:
         sets["native plant"] = {"plant": sets["native"]["plant"]}
     if args.fmu:
@@ -345,8 +367,7 @@ def main() -> int:
     if before:
         sets["--before"] = before
     results = _loops_and_processes(
-        scenario, {label: (fmu, BEFORE_STYLE if label == "python before" else {}) for label, fmu in sets.items()},
-        args.runs)
+        scenario, {label: (fmu, SET_ENV.get(label, {})) for label, fmu in sets.items()}, args.runs)
     any_res = next(iter(results.values()))
     n, h = any_res["n"], any_res["h"]
     sim_time = n * h
@@ -359,15 +380,20 @@ def main() -> int:
         loop, proc, cpu = min(res["loops"]), min(res["procs"]), min(res["cpus"])
         print(f"  {label:14s} {loop:8.3f} {sim_time / loop:7.1f} {loop / n * 1e6:8.1f} {cpu / n * 1e6:12.1f} "
               f"{proc:10.3f} {sim_time / proc:7.1f}")
-    a, b = results["python"], results["python before"]
+    a, b, f = results["python"], results["python before"], results["python FMI path"]
+    for what, name in (("loops", "loop"), ("cpus", "loop CPU"), ("procs", "process")):
+        print(f"  python / python FMI path, {name} pair by pair: {_ratios(a[what], f[what])}")
     for what, name in (("loops", "loop"), ("procs", "process")):
         print(f"  python / python before, {name} pair by pair: {_ratios(a[what], b[what])}")
     if before:
         for what, name in (("loops", "loop"), ("cpus", "loop CPU"), ("procs", "process")):
             print(f"  python / --before, {name} pair by pair: {_ratios(a[what], results['--before'][what])}")
     for label, res in results.items():
-        _print_split(label, res)
-    print("  (python before: every FMI call through pythonfmu and no FMU cache, the before-style of issue 15)")
+        if label != "python":
+            _print_split(label, res)
+    print("  (python: the master's direct path to the Python FMUs; python FMI path: the same with "
+          "SLFM_DIRECT_CALLS=0;\n   python before: every FMI call through pythonfmu and no FMU cache, the before-style "
+          "of issue 15)")
     us, what = c_host_loop(scenario, sets["native"], n)
     print("  the native set in the C host of tests/c/host.c, closed loop: "
           + (f"{us:.2f} us per step ({what})" if us is not None else f"skipped: {what}"))
