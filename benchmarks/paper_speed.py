@@ -215,6 +215,27 @@ def _spread(xs: list[float]) -> str:
     return f"{min(xs):.3f} (median {sorted(xs)[len(xs) // 2]:.3f}, max {max(xs):.3f})"
 
 
+class _DirectSlaves:
+    """How many of the run's slaves took the master's direct path (orchestrator/direct_calls.py)."""
+
+    def __init__(self):
+        self.count = 0
+
+    def __enter__(self):
+        self.original = original = algorithm._compile
+
+        def spied(plan, slaves, exp):
+            kernel = original(plan, slaves, exp)
+            self.count = sum(1 for s in slaves.values() if s.direct is not None)
+            return kernel
+
+        algorithm._compile = spied
+        return self
+
+    def __exit__(self, *exc):
+        algorithm._compile = self.original
+
+
 class _LoopCpu:
     """The CPU time of this thread inside the master's stepping loop (algorithm._step), which
     a loaded machine inflates far less than the wall time: the time slices other processes
@@ -247,8 +268,9 @@ def _loops_and_processes(scenario: Path, sets: dict[str, tuple[dict, dict]], run
     res = {label: {"loops": [], "cpus": [], "walls": [], "procs": [], "inside": {}} for label in sets}
     for _ in range(runs):
         for label, (fmu, env) in sets.items():
-            with _Env(env), _LoopCpu() as cpu:
+            with _Env(env), _LoopCpu() as cpu, _DirectSlaves() as direct:
                 r = run_scenario(scenario, fmu=fmu)
+            res[label]["direct"] = direct.count
             assert r.status == "ok", r.error
             res[label]["loops"].append(r.meta["metrics"]["stepping_wall_time_s"])
             res[label]["cpus"].append(cpu.seconds)
@@ -335,6 +357,9 @@ def _print_split(label: str, res: dict) -> None:
         print(f"    {name:10s} {t / n * 1e6:8.1f}  (set + doStep + get, through the FMI C API)")
         total += t
     print(f"    {'FMUs':10s} {total / n * 1e6:8.1f}")
+    if res.get("direct"):  # the split is the FMI path's, the loop is not
+        print(f"    {'master':10s}      -    (the loop runs {res['direct']} FMUs on the direct path)")
+        return
     print(f"    {'master':10s} {loop / n * 1e6 - total / n * 1e6:8.1f}  (uninstrumented loop {loop / n * 1e6:.1f} - FMUs)")
 
 

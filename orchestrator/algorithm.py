@@ -205,6 +205,9 @@ def _initialise(exp, stages: list[Stage], slaves: dict[str, Slave]) -> None:
 class GaussSeidel:
     """Each component takes its inputs just before its own step."""
 
+    # its moves and its input calls are adjacent: a slave may take the moves as its input calls
+    moves_at_the_call = True
+
     @staticmethod
     def arrange(stages: list[tuple[list[str], list[str]]]) -> list[str]:
         return [line for gather, calls in stages for line in gather + calls]
@@ -212,6 +215,8 @@ class GaussSeidel:
 
 class Jacobi:
     """Every component takes its inputs before any component steps."""
+
+    moves_at_the_call = False  # the moves are a snapshot at t_k, taken before any call
 
     @staticmethod
     def arrange(stages: list[tuple[list[str], list[str]]]) -> list[str]:
@@ -221,15 +226,19 @@ class Jacobi:
 ALGORITHMS = {"gauss-seidel": GaussSeidel, "jacobi": Jacobi}
 
 
-def _calls(st: Stage, slave: Slave, env: dict) -> list[str]:
-    """A stage's calls: the slave's inputs and step, then each type's output
-    call with the bus's moves out of it right after."""
-    sets, step, gets = slave.kernel_lines(st.port, env)
+def _stage(st: Stage, slave: Slave, env: dict, moves_at_the_call: bool) -> tuple[list[str], list[str]]:
+    """A stage's moves and calls: the slave's inputs and step, then each type's output
+    call with the bus's moves out of it right after.  Where the moves come right before
+    the calls, a slave on the direct path takes them as its input calls (the moves write
+    into the block, the input buffer is skipped)."""
+    into = st.gather_into if moves_at_the_call else None
+    sets, step, gets = slave.kernel_lines(st.port, env, into)
+    gather = [] if into is not None and getattr(slave, "direct", None) is not None else st.gather
     calls = sets + step
     for typ in ("Real", "Integer", "Boolean"):
         if typ in gets:
             calls += [gets[typ]] + st.scatter.get(typ, [])
-    return calls
+    return gather, calls
 
 
 def _compile(plan: Plan, slaves: dict[str, Slave], exp):
@@ -241,7 +250,8 @@ def _compile(plan: Plan, slaves: dict[str, Slave], exp):
     env = dict(plan.env)
     env.update({"t0": exp.start, "h": exp.step, "Fail": _Fail,
                 "Tc": ctypes.c_double(), "Hc": ctypes.c_double(exp.step), "ONE": ctypes.c_int(1)})
-    stages = [(st.gather, _calls(st, slaves[st.port.name], env)) for st in plan.stages]
+    strategy = ALGORITHMS[exp.ordering]
+    stages = [_stage(st, slaves[st.port.name], env, strategy.moves_at_the_call) for st in plan.stages]
     direct = [s for s in slaves.values() if getattr(s, "direct", None) is not None]
     held = HeldInterrupts() if direct else None
     if not direct:
@@ -254,7 +264,7 @@ def _compile(plan: Plan, slaves: dict[str, Slave], exp):
         if len(direct) < len(slaves):
             clock.append("Tc.value = tk")
         env.update({"hs": float(exp.step), "fl": float, "pend": held.pend, "deliver": held.deliver})
-    lines = [*clock, *ALGORITHMS[exp.ordering].arrange(stages), "k1 = k + 1", *plan.tail]
+    lines = [*clock, *strategy.arrange(stages), "k1 = k + 1", *plan.tail]
     if direct:
         lines.append("if pend: deliver()")  # a Ctrl-C held during the step (HeldInterrupts)
     names = sorted(env)

@@ -91,6 +91,9 @@ class Stage:
     scatter: dict[str, list[str]]               # by type, the moves out of its outputs once read
     inputs_at_t0: Callable[[set[str]], list]    # the driven inputs whose drivers are ready
     outputs_at_t0: Callable                     # from its slave, after it left initialisation mode
+    # the gather's Real moves written elsewhere than into the input buffer: a function of the
+    # input buffer's index gives the target (a slave that takes its inputs without fmi2SetReal)
+    gather_into: Callable[[Callable[[int], str]], list[str]] | None = None
 
 
 def output_key(comp: str, var: str) -> tuple[str, str]:
@@ -248,7 +251,8 @@ class Bus:
             cw = self.wiring.comps[p.name]
             stages.append(Stage(p, [(v.type, v.vr, to_fmu(v, val)) for v, val, _ in cw.parameters], p.constants,
                                 self.gather_lines(p, env), self.scatter_lines(p, env),
-                                partial(self.initial_inputs, p), partial(self.read_outputs, p=p)))
+                                partial(self.initial_inputs, p), partial(self.read_outputs, p=p),
+                                partial(self.gather_lines, p, env)))
         return stages
 
     def initial_inputs(self, p: Port, ready: set[str]) -> list[tuple[str, int, object]]:
@@ -271,10 +275,11 @@ class Bus:
                     self.out[sl] = buf[j]
 
     # -- the per-step kernel's moves (names bound in ``env``) ------------------------
-    def gather_lines(self, p: Port, env: dict) -> list[str]:
-        """Into ``p``'s input buffers, from the slots that drive them."""
+    def gather_lines(self, p: Port, env: dict, target: Callable[[int], str] | None = None) -> list[str]:
+        """Into ``p``'s input buffers, from the slots that drive them (the Real ones into
+        ``target(d)`` instead of ``I[d]``, if given)."""
         i = p.index
-        lines = [_move(d, src, p.in_maps.get(d)) for d, src in p.moves]
+        lines = [_move(target(d) if target else f"I[{d}]", src, p.in_maps.get(d)) for d, src in p.moves]
         for name, spec, conv in (("int_in", p.int_in, "int(O[{s}])"), ("bool_in", p.bool_in, "int(O[{s}] != 0.0)")):
             if spec:
                 env[f"{name}_b{i}"] = spec[1]
@@ -311,10 +316,10 @@ class Bus:
         return ["if chk(Z) != 0.0: raise Fail(-1, 'non-finite', k, r)"]
 
 
-def _move(d: int, src: int, conv) -> str:
-    """One connection move; a mapped input gets the inverse of its map (floats
+def _move(dest: str, src: int, conv) -> str:
+    """One connection move into ``dest``; a mapped input gets the inverse of its map (floats
     as repr literals: exact, and no lookup per step)."""
     if conv is None:
-        return f"I[{d}] = O[{src}]"
+        return f"{dest} = O[{src}]"
     a, b = conv
-    return f"I[{d}] = (O[{src}] - {b!r}) / {a!r}" if b else f"I[{d}] = O[{src}] / {a!r}"
+    return f"{dest} = (O[{src}] - {b!r}) / {a!r}" if b else f"{dest} = O[{src}] / {a!r}"

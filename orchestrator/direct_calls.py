@@ -109,7 +109,7 @@ class Direct:
         self.flag[0] = e & _FAILED
         if e & _INTERRUPTED:
             _thread.interrupt_main()  # the loader's PyErr_SetInterrupt
-        return _ERROR if e else status
+        return _ERROR if e & (_FAILED | _REFUSED | _INTERRUPTED) else status
 
     def raised(self, exc: BaseException, call: str, k: int, r: int):
         """An exception escaped the block's method: failed, with the loader's message."""
@@ -142,14 +142,14 @@ class Direct:
             vals = self.obj.get_real(list(self.out_vr))
         except BaseException as exc:  # noqa: BLE001 - as the loader: the block raised
             self.raised(exc, call, k, r)
-        if type(vals) is not list or len(vals) != len(self.out_vr):
+        if not isinstance(vals, list) or len(vals) != len(self.out_vr):
             self.flag[0] |= _FAILED
             self._log(_ERROR, f"{call}: get_real did not return a list of {len(self.out_vr)} values")
             raise self.fail(self.index, call, k, r, self.finish(_ERROR))
         for j, x in enumerate(vals):
             try:
-                view[j] = x
-            except BaseException as exc:  # noqa: BLE001
+                view[j] = x  # PyFloat_AsDouble, as the loader converts
+            except BaseException as exc:  # noqa: BLE001 - the base's get_real returns floats: not reached
                 self.raised(exc, call, k, r)
         self.drain()
         status = self.finish(_OK)

@@ -354,10 +354,12 @@ class Slave:
             vals.update({v.name: to_contract(v, g) for v, g in zip(vs, got)})
         return vals
 
-    def kernel_lines(self, p, env: dict) -> tuple[list[str], list[str], dict[str, str]]:
+    def kernel_lines(self, p, env: dict, gather_into=None) -> tuple[list[str], list[str], dict[str, str]]:
         """One step's FMI calls for the bus port ``p`` as kernel source, each
         status checked: (the input calls, the step, {type: its output call});
-        the ctypes functions and arrays they use are bound in ``env``."""
+        the ctypes functions and arrays they use are bound in ``env``.  On the direct
+        path with ``gather_into`` (the stage's moves, ``Stage.gather_into``) the moves go
+        straight into the block and are the input calls."""
         i = p.index
         env[f"c{i}"] = self.c
 
@@ -374,7 +376,7 @@ class Slave:
         sets, gets = [], {}
         self.direct = open_direct(self, i, p.in_vr, p.out_vr, env["Fail"]) if p.in_n or p.out_n else None
         if self.direct is not None:
-            sets, step, gets = self._direct_lines(p, env)
+            sets, step, gets = self._direct_lines(p, env, gather_into)
         elif p.in_n:
             sets.append(array_call("SetReal", self.kernel_function("SetReal"), p.in_vr, p.in_n, p.in_view, "sr"))
         for typ, spec, fn in (("Integer", p.int_in, self.setInteger), ("Boolean", p.bool_in, self.setBoolean)):
@@ -394,7 +396,7 @@ class Slave:
                 gets[typ] = checked(f"Get{typ}", f"g{typ}{i}(c{i}, g{typ}vr{i}, {len(spec[2])}, g{typ}b{i})", {})
         return sets, step, gets
 
-    def _direct_lines(self, p, env: dict) -> tuple[list[str], list[str], dict[str, str]]:
+    def _direct_lines(self, p, env: dict, gather_into=None) -> tuple[list[str], list[str], dict[str, str]]:
         """The Real calls of a step on the direct path (direct_calls.py): the inputs written
         into the block's instance dict, its ``do_step`` called with the step's time ``tk``
         and size ``hs`` (then ``tn = tk + hs`` recorded as the last successful time), the
@@ -406,8 +408,10 @@ class Slave:
         env.update({f"dv{i}": d.values, f"ds{i}": d.obj.do_step, f"dF{i}": d.flag, f"dQ{i}": d.queue,
                     f"dLT{i}": d.last_time, f"dr{i}": d.raised, f"dst{i}": d.stepped, f"drd{i}": d.read, "fl": float})
         sets, gets = [], {}
-        if p.in_n:
-            env.update({f"dn{i}_{j}": name for j, name in enumerate(d.inputs)})
+        env.update({f"dn{i}_{j}": name for j, name in enumerate(d.inputs)})
+        if gather_into is not None:
+            sets = gather_into(lambda dest: f"dv{i}[dn{i}_{dest - p.in_lo}]")
+        elif p.in_n:
             sets.append("; ".join(f"dv{i}[dn{i}_{j}] = I[{p.in_lo + j}]" for j in range(p.in_n)))
         step = [f"try:\n    ok{i} = ds{i}(tk, hs)\nexcept BaseException as exc:\n    dr{i}(exc, 'fmi2DoStep', k, r)",
                 f"if not ok{i} or dF{i}[0] or dQ{i}: dst{i}(ok{i}, tk, hs, k, r)",

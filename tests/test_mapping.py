@@ -129,6 +129,29 @@ def test_linear_map_through_connections(tmp_path, fmus):
     assert abs(res.meta["components"]["g"]["parameters"]["bias"] - 2 * DEG) < 1e-15
 
 
+@pytest.mark.parametrize("ordering", ["gauss-seidel", "jacobi"])
+def test_mapped_values_are_the_same_bytes_on_the_direct_path(tmp_path, fmus, ordering, monkeypatch):
+    """The master's direct path to the Python FMUs (orchestrator/direct_calls.py) moves mapped
+    inputs and outputs, and an Integer output read through FMI beside them, as the FMI path does."""
+    from orchestrator import algorithm
+
+    text = LINEAR.replace("stop = 0.01", f'stop = 0.01\nordering = "{ordering}"')
+    sc = write_scenario(tmp_path, fmus, text)
+    original, direct = algorithm._compile, []
+
+    def spy(plan, slaves, exp):
+        kernel = original(plan, slaves, exp)
+        direct.extend(n for n, sl in slaves.items() if sl.direct is not None)
+        return kernel
+
+    monkeypatch.setattr(algorithm, "_compile", spy)
+    for switch in ("0", "1"):
+        monkeypatch.setenv("SLFM_DIRECT_CALLS", switch)
+        assert run_scenario(sc, out_dir=tmp_path / switch).status == "ok"
+    assert sorted(direct) == ["g", "g2", "integ"]  # all three on the second run only
+    assert (tmp_path / "0" / "scenario.csv").read_bytes() == (tmp_path / "1" / "scenario.csv").read_bytes()
+
+
 def test_kernel_has_one_multiply_add_per_mapped_value(tmp_path, fmus):
     from orchestrator.algorithm import Plan, _compile
     from orchestrator.connections import Bus
