@@ -198,7 +198,10 @@ def open_direct(slave, index: int, in_vr, out_vr, fail) -> Direct | None:
                                                                                     list):
         return None
     in_vr, out_vr = list(in_vr or []), list(out_vr or [])
-    got = names(in_vr, out_vr)
+    try:
+        got = names(in_vr, out_vr)
+    except Exception:  # noqa: BLE001 - an object that cannot say: the FMI path
+        return None
     if got is None or not last_time or not stop_wanted:
         return None
     values, inputs, outputs = got

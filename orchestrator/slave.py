@@ -373,23 +373,23 @@ class Slave:
             return checked(what, *self.kernel_call("array", i, f"{name}{i}", f"c{i}", f"{name}vr{i}", f"{name}n{i}",
                                                    f"{name}b{i}"))
 
-        sets, gets = [], {}
         self.direct = open_direct(self, i, p.in_vr, p.out_vr, env["Fail"]) if p.in_n or p.out_n else None
         if self.direct is not None:
             sets, step, gets = self._direct_lines(p, env, gather_into)
-        elif p.in_n:
-            sets.append(array_call("SetReal", self.kernel_function("SetReal"), p.in_vr, p.in_n, p.in_view, "sr"))
-        for typ, spec, fn in (("Integer", p.int_in, self.setInteger), ("Boolean", p.bool_in, self.setBoolean)):
-            if spec:
-                # the 2.0-shaped call in either FMI version (Booleans are converted, Integers rare)
-                env.update({f"s{typ}{i}": fn, f"s{typ}vr{i}": spec[0], f"s{typ}b{i}": spec[1]})
-                sets.append(checked(f"Set{typ}", f"s{typ}{i}(c{i}, s{typ}vr{i}, {len(spec[2])}, s{typ}b{i})", {}))
-        if self.direct is None:
+        else:
+            sets, gets = [], {}
+            if p.in_n:
+                sets.append(array_call("SetReal", self.kernel_function("SetReal"), p.in_vr, p.in_n, p.in_view, "sr"))
             env[f"ds{i}"] = self.kernel_function("DoStep")
             step = [checked("DoStep", *self.kernel_call("step", i, f"ds{i}", f"c{i}"))]
             if p.out_n:
                 gets["Real"] = array_call("GetReal", self.kernel_function("GetReal"), p.out_vr, p.out_n, p.out_view,
                                           "gr")
+        for typ, spec, fn in (("Integer", p.int_in, self.setInteger), ("Boolean", p.bool_in, self.setBoolean)):
+            if spec:
+                # the 2.0-shaped call in either FMI version (Booleans are converted, Integers rare)
+                env.update({f"s{typ}{i}": fn, f"s{typ}vr{i}": spec[0], f"s{typ}b{i}": spec[1]})
+                sets.append(checked(f"Set{typ}", f"s{typ}{i}(c{i}, s{typ}vr{i}, {len(spec[2])}, s{typ}b{i})", {}))
         for typ, spec, fn in (("Integer", p.int_out, self.getInteger), ("Boolean", p.bool_out, self.getBoolean)):
             if spec:
                 env.update({f"g{typ}{i}": fn, f"g{typ}vr{i}": spec[0], f"g{typ}b{i}": spec[1]})
