@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import ctypes
 import gc
+import json
 import os
 from contextlib import contextmanager
 from pathlib import Path
@@ -175,6 +176,35 @@ def test_the_same_fault_gives_the_same_report_on_both_paths(tmp_path, test_fmus,
         assert direct.meta["fmu_log"]["f"] == ["[warning] at 3 ms: 100% of the warnings reach the master"]
     else:
         assert direct.status == "failed" and expected in direct.error, direct.error
+
+
+def _ctrl_c_inside(obj):
+    import signal
+
+    step = type(obj).step.__get__(obj)
+
+    def interrupted(t, h):
+        if 0.0025 < t < 0.0035:
+            signal.raise_signal(signal.SIGINT)  # a Ctrl-C while the block's own code runs
+        step(t, h)
+    return interrupted
+
+
+def test_a_ctrl_c_during_a_block_reaches_the_master_only(tmp_path, test_fmus):
+    """Held while the block runs (the loader's guard, or HeldInterrupts on the direct path):
+    the block never sees a KeyboardInterrupt, the master stops as on Ctrl-C."""
+    sc = write_scenario(tmp_path, test_fmus, FAULT.format(ordering="gauss-seidel", mode=0))
+    metas = []
+    for direct in (False, True):
+        with _path(direct) as used, _patched("FaultInjector", "f", "step", _ctrl_c_inside):
+            with pytest.raises(KeyboardInterrupt):
+                run_scenario(sc, out_dir=tmp_path / str(direct))
+        assert len(used) == (3 if direct else 0)
+        metas.append(json.loads((tmp_path / str(direct) / "scenario.json").read_text()))
+    for meta in metas:
+        assert meta["status"] == "failed" and meta["error"] == "interrupted at t = 0.0 s", meta["error"]
+        assert not any(meta["fmu_log"].values()), meta["fmu_log"]  # no block saw the interrupt
+    assert (tmp_path / "False" / "scenario.csv").read_bytes() == (tmp_path / "True" / "scenario.csv").read_bytes()
 
 
 class _Kept(FreshSlaves):
