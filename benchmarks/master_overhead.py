@@ -8,7 +8,9 @@ Prints microseconds per communication step for
           + fmi2GetReal per FMU (preallocated arrays, no value moves, no
           checks): the time spent inside the FMUs and the FFI, the baseline;
 - master: ``run_scenario`` on the chain, stepping phase only (value moves,
-          status and NaN checks, recording every output at every step);
+          status and NaN checks, recording every output at every step), on the FMI
+          path (``SLFM_DIRECT_CALLS=0``) as raw is, and on the master's direct path to
+          our Python FMUs (orchestrator/direct_calls.py: no FMI crossing);
 - direct: the same Python block classes called directly, without FMI;
 
 and the master's own overhead (master - raw) as a share of raw.  Each number
@@ -19,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import ctypes
+import os
 import sys
 import tempfile
 import time
@@ -99,6 +102,19 @@ def direct_us(n: int, steps: int) -> float:
     return (time.perf_counter() - t0) / steps * 1e6
 
 
+def _master(scenario: Path, direct: str) -> float:
+    """``run_scenario``'s stepping cost per step, with the master's direct path on ("1") or off."""
+    saved = os.environ.get("SLFM_DIRECT_CALLS")
+    os.environ["SLFM_DIRECT_CALLS"] = direct
+    try:
+        return run_scenario(scenario).meta["metrics"]["us_per_step"]
+    finally:
+        if saved is None:
+            del os.environ["SLFM_DIRECT_CALLS"]
+        else:
+            os.environ["SLFM_DIRECT_CALLS"] = saved
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=5, help="number of Gain FMUs in the chain")
@@ -111,8 +127,9 @@ def main() -> None:
         gs = chain_scenario(d, gain, args.n, args.steps, "gauss-seidel")
         jac = chain_scenario(d, gain, args.n, args.steps, "jacobi")
         runs = {"raw": lambda: raw_us(gain, args.n, args.steps),
-                "master gauss-seidel": lambda: run_scenario(gs).meta["metrics"]["us_per_step"],
-                "master jacobi": lambda: run_scenario(jac).meta["metrics"]["us_per_step"],
+                "master gauss-seidel": lambda: _master(gs, "0"),
+                "master jacobi": lambda: _master(jac, "0"),
+                "master g-s, direct path": lambda: _master(gs, "1"),
                 "direct": lambda: direct_us(args.n, args.steps)}
         # interleaved, so that a change in the machine's load hits every variant alike
         res = {label: float("inf") for label in runs}
@@ -126,6 +143,8 @@ def main() -> None:
         m = res[label]
         print(f"  {label:<26} {m:8.2f} us/step  master's own overhead {m - raw:6.2f} us/step "
               f"= {100 * (m - raw) / raw:5.1f} % of raw")
+    print(f"  {'master g-s, direct path':<26} {res['master g-s, direct path']:8.2f} us/step  "
+          "(the master calling the Python blocks itself, no FMI crossing)")
     print(f"  direct Python calls        {res['direct']:8.2f} us/step  "
           f"(FMI master / direct = {res['master gauss-seidel'] / res['direct']:.1f}x)")
 
