@@ -14,8 +14,9 @@ Two float64 arrays hold every value the master moves:
          ``fmi2SetReal`` sends them all.
 
 A connection is then one pair (input index, output slot): moving it is a
-scalar copy ``inp[i] = out[s]`` between two ctypes views, the cheapest move
-Python offers (no per-step allocation, dict lookup or numpy call).  Integer
+scalar copy ``inp[i] = out[s]`` between two memoryviews of the buffers, the
+cheapest move Python offers (no per-step allocation, dict lookup or numpy
+call; a memoryview item costs a third less than a ctypes one).  Integer
 and Boolean values travel through small per-component ``c_int`` arrays.
 Inputs driven by a constant are set once, during initialisation.
 
@@ -91,6 +92,9 @@ class Stage:
     scatter: dict[str, list[str]]               # by type, the moves out of its outputs once read
     inputs_at_t0: Callable[[set[str]], list]    # the driven inputs whose drivers are ready
     outputs_at_t0: Callable                     # from its slave, after it left initialisation mode
+    # the gather's Real moves written elsewhere than into the input buffer: a function of the
+    # input buffer's index gives the target (a slave that takes its inputs without fmi2SetReal)
+    gather_into: Callable[[Callable[[int], str]], list[str]] | None = None
 
 
 def output_key(comp: str, var: str) -> tuple[str, str]:
@@ -172,8 +176,6 @@ class Bus:
         for i, c in enumerate(order):
             p, lo = self._port(i, comps[c], lo)
             self.ports.append(p)
-        self.out_c = (ctypes.c_double * len(self.out)).from_buffer(self.out)
-        self.inp_c = (ctypes.c_double * len(self.inp)).from_buffer(self.inp)
         # record columns: an output's slot, or the slot of whatever drives an input
         self.record_slots = np.array([self.driver_slot(c, v) for c, v in wiring.record], dtype=np.intp)
         self.record_columns = [f"{c}.{v.name}" for c, v in wiring.record]
@@ -242,13 +244,16 @@ class Bus:
     def stages(self, env: dict) -> list[Stage]:
         """Per component in order, what the bus moves for it (the kernel's lines
         use the names bound in ``env``)."""
-        env.update({"O": self.out_c, "I": self.inp_c})
+        # the kernel's moves through memoryviews of the buffers (a third cheaper per item than
+        # the ctypes views, the same doubles); the FMI calls get the ctypes views (Port)
+        env.update({"O": memoryview(self.out), "I": memoryview(self.inp)})
         stages = []
         for p in self.ports:
             cw = self.wiring.comps[p.name]
             stages.append(Stage(p, [(v.type, v.vr, to_fmu(v, val)) for v, val, _ in cw.parameters], p.constants,
                                 self.gather_lines(p, env), self.scatter_lines(p, env),
-                                partial(self.initial_inputs, p), partial(self.read_outputs, p=p)))
+                                partial(self.initial_inputs, p), partial(self.read_outputs, p=p),
+                                partial(self.gather_lines, p, env)))
         return stages
 
     def initial_inputs(self, p: Port, ready: set[str]) -> list[tuple[str, int, object]]:
@@ -271,10 +276,11 @@ class Bus:
                     self.out[sl] = buf[j]
 
     # -- the per-step kernel's moves (names bound in ``env``) ------------------------
-    def gather_lines(self, p: Port, env: dict) -> list[str]:
-        """Into ``p``'s input buffers, from the slots that drive them."""
+    def gather_lines(self, p: Port, env: dict, target: Callable[[int], str] | None = None) -> list[str]:
+        """Into ``p``'s input buffers, from the slots that drive them (the Real ones into
+        ``target(d)`` instead of ``I[d]``, if given)."""
         i = p.index
-        lines = [_move(d, src, p.in_maps.get(d)) for d, src in p.moves]
+        lines = [_move(target(d) if target else f"I[{d}]", src, p.in_maps.get(d)) for d, src in p.moves]
         for name, spec, conv in (("int_in", p.int_in, "int(O[{s}])"), ("bool_in", p.bool_in, "int(O[{s}] != 0.0)")):
             if spec:
                 env[f"{name}_b{i}"] = spec[1]
@@ -311,10 +317,10 @@ class Bus:
         return ["if chk(Z) != 0.0: raise Fail(-1, 'non-finite', k, r)"]
 
 
-def _move(d: int, src: int, conv) -> str:
-    """One connection move; a mapped input gets the inverse of its map (floats
+def _move(dest: str, src: int, conv) -> str:
+    """One connection move into ``dest``; a mapped input gets the inverse of its map (floats
     as repr literals: exact, and no lookup per step)."""
     if conv is None:
-        return f"I[{d}] = O[{src}]"
+        return f"{dest} = O[{src}]"
     a, b = conv
-    return f"I[{d}] = (O[{src}] - {b!r}) / {a!r}" if b else f"I[{d}] = O[{src}] / {a!r}"
+    return f"{dest} = (O[{src}] - {b!r}) / {a!r}" if b else f"{dest} = O[{src}] / {a!r}"
