@@ -214,6 +214,20 @@ def test_fast_path_is_filterpys_predict_and_update(plant_runs):
     assert np.abs(fast.ekf.P - fast.ekf.P.T).max() == 0.0  # kept symmetric
 
 
+def test_fast_path_record_arrays_are_built_once_from_the_updates_values():
+    """The fast path leaves S and z as floats, made arrays on the first read (_Deferred):
+    H P_prior H^T + R and the readings exactly, and the same array at every read."""
+    ob = ObserverModel(Physical())
+    ob.step(H, 0.5, 0.01, 0.001)
+    S, z = ob.ekf.S, ob.ekf.z
+    assert S is ob.ekf.S and z is ob.ekf.z
+    assert np.array_equal(S, ob.ekf.P_prior[np.ix_([1, 3], [1, 3])] + ob.ekf.R)
+    assert np.array_equal(z, [[0.01], [0.001]]) and z.shape == (2, 1)
+    other = np.eye(2)
+    ob.ekf.S = other  # an array a caller assigns is what it reads back
+    assert ob.ekf.S is other
+
+
 def test_static_correction_matches_the_beam_static_tip_compliance():
     p = Physical()
     m, scale = corrected_model(p, True)

@@ -159,7 +159,7 @@ class _Lawson:
         self.T = T
 
     def __call__(self, v: list[float], u: float) -> tuple[np.ndarray, np.ndarray]:
-        """``(v+, F)`` from the state as 5 floats."""
+        """``(v+, F)`` from the state as 5 floats; ``v+`` as a (5, 1) column, the filter's shape."""
         tanh, lam, cl, h = math.tanh, self.lam, self.cl, self.h
         v0, v1, v2, v3, v4 = v
         p, q = self.p, self.q
@@ -187,7 +187,7 @@ class _Lawson:
         w4 = h6 * d4
         r = np.array([v0, v1, v2, v3, v4, u, h6 * r1, h3 * (r2 + r3), h6 * r4, h6 * d1,
                       h3 * (d2 * a2 + d3 * a3), h3 * (d2 + d3 * b3), w4 * m * a3, w4 * m * b3, w4, 1.0]).dot(self.T)
-        return r[:5], r[5:].reshape(5, 5)
+        return r[:5, None], r[5:].reshape(5, 5)  # r[:5, None]: one indexing call, not two
 
 
 class _Plan:
@@ -195,6 +195,30 @@ class _Plan:
 
     def __init__(self, n: int, schemes: list[_Lawson], Q: np.ndarray):
         self.n, self.schemes, self.Q = n, schemes, Q
+
+
+class _Deferred:
+    """An attribute of the filter that may hold a tuple of floats, the array of ``shape`` they
+    make built when it is first read (the same values; every later read gives that same
+    array). Whatever else is assigned is kept as it is."""
+
+    def __init__(self, shape: tuple[int, int]):
+        self.shape = shape
+
+    def __set_name__(self, owner, name: str):
+        self.slot = "_" + name
+
+    def __get__(self, obj, owner=None):
+        if obj is None:
+            return self
+        value = getattr(obj, self.slot)
+        if type(value) is tuple:
+            value = np.array(value).reshape(self.shape)
+            setattr(obj, self.slot, value)
+        return value
+
+    def __set__(self, obj, value) -> None:
+        setattr(obj, self.slot, value)
 
 
 class _OneModeEKF(ExtendedKalmanFilter):
@@ -211,6 +235,12 @@ class _OneModeEKF(ExtendedKalmanFilter):
         x, F = self.transition(self.x[:, 0], *u)
         self.x = x.reshape(-1, 1)
         self.F = F  # filterpy propagates P with self.F right after predict_x
+
+    # ``S`` and ``z`` are only the record of the last update: no step reads them. The fast path
+    # stores their floats as a tuple, and the array is built when first read (_Deferred): two
+    # small arrays built per step were 11k of the observer's 158k instructions.
+    S = _Deferred((2, 2))
+    z = _Deferred((2, 1))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -357,12 +387,13 @@ class ObserverModel:
             x, Fs = scheme(v, u)
             F = Fs if F is None else Fs.dot(F)
             if i + 1 < plan.n:
-                v = x.tolist()
+                v = x.ravel().tolist()
         return x, F
 
     def transition(self, v: np.ndarray, u: float, h: float) -> tuple[np.ndarray, np.ndarray]:
         """The discrete map over ``h`` and its Jacobian ``F``."""
-        return self._propagate([float(a) for a in v], float(u), self._plan(h))
+        x, F = self._propagate([float(a) for a in v], float(u), self._plan(h))
+        return x[:, 0], F
 
     def _process_noise(self, h: float) -> np.ndarray:
         s_th, s_al, q_f = self.q
@@ -395,8 +426,7 @@ class ObserverModel:
         filter's attributes as those would (module doc: why, and what differs)."""
         # ndarray.dot: the BLAS calls of @ and np.dot, with the least call overhead
         ekf, array = self.ekf, np.array
-        v, F = self._propagate(self.estimate(), u, plan)
-        x = v.reshape(5, 1)
+        x, F = self._propagate(self.estimate(), u, plan)
         P = F.dot(ekf.P).dot(F.T) + plan.Q
         ekf.F, ekf.x_prior, ekf.P_prior = F, x, P
         # H P H^T + R and z - H x with H selecting entries 1 and 3, as floats (small arrays are
@@ -407,15 +437,13 @@ class ObserverModel:
         r00, r01, r10, r11 = self._R_list
         s00, s01 = P.item(6) + r00, P.item(8) + r01
         s10, s11 = P.item(16) + r10, P.item(18) + r11
-        S = array([s00, s01, s10, s11]).reshape(2, 2)
         det = s00 * s11 - s01 * s10
         SI = array([s11 / det, -s01 / det, -s10 / det, s00 / det]).reshape(2, 2)
         # P H^T, contiguous: both products below would each copy the strided slice (the
         # same BLAS calls on the same values, checked bit for bit on 300 000 random cases)
         PHT = P[:, 1::2].copy()
         K = PHT.dot(SI)
-        z = array([z0, z1]).reshape(2, 1)
-        y = array([z0 - v.item(1), z1 - v.item(3)]).reshape(2, 1)
+        y = array([z0 - x.item(1), z1 - x.item(3)]).reshape(2, 1)
         x = x + K.dot(y)
         P = P - K.dot(PHT.T)               # (I - K H) P: the Joseph form's value for the optimal K
         # that form leaves rounding's antisymmetric part undamped (it grew to the size of P
@@ -427,7 +455,8 @@ class ObserverModel:
         # filterpy stores copies; here x_post is x, P_post is P, and F and x_prior are views of
         # one product's result: no code of ours or filterpy's writes into these arrays (each
         # step rebinds), and get_state copies each one
-        ekf.S, ekf.SI, ekf.K, ekf.y, ekf.z = S, SI, K, y, z
+        # S and z as floats, made arrays when read (_OneModeEKF)
+        ekf._S, ekf.SI, ekf.K, ekf.y, ekf._z = (s00, s01, s10, s11), SI, K, y, (z0, z1)
         ekf.x = ekf.x_post = x
         ekf.P = ekf.P_post = P
         ekf._log_likelihood = ekf._likelihood = ekf._mahalanobis = None
@@ -513,7 +542,8 @@ class ObserverModel:
 
     @property
     def f_e_std(self) -> float:
-        return math.sqrt(max(0.0, self.ekf.P.item(24)))
+        p = self.ekf.P.item(24)
+        return math.sqrt(p) if p > 0.0 else 0.0  # max(0.0, p) without its call (also 0.0 for NaN)
 
     @property
     def dy_hat(self) -> float:
