@@ -98,6 +98,22 @@ def test_lossless_plant_conserves_energy():
 
 
 # -- the FMU ---------------------------------------------------------------------------
+@pytest.mark.parametrize("n_modes", [1, 2, 3, 4, 5])
+def test_padded_dot_products_are_the_sliced_ones_bit_for_bit(n_modes):
+    """tip_z and energy() take their dot products on the whole state with zero-padded
+    coefficients (model.py): on random states of many scales they give what the products
+    on the slices of the state give, to the bit."""
+    m = PlantModel(Physical(), n_modes=n_modes)
+    n, pe = m.lin.n, m.modes.phi_e / m.p.l
+    w = 0.5 * m.modes.omega**2
+    rng = np.random.default_rng(n_modes)
+    for x in rng.standard_normal((3000, 2 * n)) * 10.0 ** rng.uniform(-8, 2, (3000, 1)):
+        m.x = x
+        q, v = x[1:n], x[n:]
+        assert m.tip_z() == (float(pe.dot(q)), float(pe.dot(x[n + 1:])))
+        assert m.energy() == float((0.5 * v).dot(m._mass).dot(v) + w.dot(q * q))
+
+
 def test_every_fmu_validates_with_zero_problems(plant_fmu):
     fmus = sorted(Path(plant_fmu).parent.glob("*.fmu"))
     assert fmus

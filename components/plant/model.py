@@ -101,6 +101,10 @@ class ExpRK4:
         E2, G2 = blocks(held_input_exponential(lin.A, lin.b, h / 2))
         d1, d2 = lin.d_fric, lin.d_contact
         self.h = h
+        # the step's factors of the stages and of the final weights, made once per step size
+        self.hh = 0.5 * h
+        self.w = h / 6.0
+        self.w23 = 2 * self.w  # stages 2 and 3 weigh twice
         # x_new = P @ [x, u, c1..c6] with c the stage-weighted nonlinear terms
         self.P = np.column_stack([E, G, E @ d1, E @ d2, E2 @ d1, E2 @ d2, d1, d2])
         L = lin.L
@@ -137,6 +141,7 @@ class PlantModel:
         self.lin = self.lins[-1]
         self.env_dir = int(env_dir)
         self._lambda_v = p.lambda_v
+        self._neg_A_f = -p.A_f  # the friction's -A_f tanh(lambda_v theta'), negated once
         self._has_friction = p.A_f > 0
         self.sensors = sensors
         self.max_substep = max_substep
@@ -144,11 +149,23 @@ class PlantModel:
         self._substeps: dict[float, int] = {}  # substeps(h, max_substep) per step size
         self.x = np.zeros(2 * self.lin.n)
         self._buf = np.zeros(2 * self.lin.n + 7)  # [x, u, stage terms] for the final product
-        self._phi_tip = self.modes.phi_e / p.l
+        # z and z' (tip_z) and energy()'s modal strain term as dot products with the whole state
+        # and zero-padded coefficients: the other entries of x meet zeros, whose products add
+        # nothing (a + 0 is a but for a = -0, which these sums reach only by underflow), and
+        # OpenBLAS's ddot, on at most 12 entries, sums the same products in the same order as
+        # on the slices (bit for bit on 300 000 random states for 1 to 5 modes; tests/test_plant.py),
+        # without a slice per call (1.3k instructions each). The mass term keeps its slice: a
+        # padded matrix goes another way through gemv and changes last bits (1 % of random states).
+        n = self.lin.n
+        self._tip_of_q = np.zeros(2 * n)
+        self._tip_of_q[1:n] = self.modes.phi_e / p.l
+        self._tip_of_v = np.zeros(2 * n)
+        self._tip_of_v[n + 1:] = self.modes.phi_e / p.l
         self._z_of = None  # the state vector self._z was computed from
         self._z = (0.0, 0.0)
         self._mass = self.modes.mass_matrix()
-        self._half_omega2 = 0.5 * self.modes.omega**2  # the factor of energy()'s (0.5 omega^2) @ q^2
+        self._half_omega2 = np.zeros(2 * n)  # energy()'s (0.5 omega^2) @ q^2, padded (above)
+        self._half_omega2[1:n] = 0.5 * self.modes.omega**2
         # energy()'s 0.5 v as a product with an array of halves: the same products, without
         # the Python scalar's conversion (a quarter of that ufunc call's instructions)
         self._halves = np.full(self.lin.n, 0.5)
@@ -223,9 +240,8 @@ class PlantModel:
     def _substep(self, s: ExpRK4, damping: float, x: np.ndarray, u: float):
         """One Lawson-RK4 step; the stages run on plain floats (three
         functionals each), only the final combination touches the full state."""
-        h = s.h
-        hh = 0.5 * h
-        A_f, lam = self.p.A_f, self._lambda_v
+        h, hh, w, w23 = s.h, s.hh, s.w, s.w23
+        neg_A_f, lam = self._neg_A_f, self._lambda_v
         tanh, atan, contact = math.tanh, math.atan, self.contact_force
         # ndarray.dot: the BLAS call of @ and np.dot, with the least call overhead
         th, z, dth, p0, p1, p2, q0, q1, q2 = s.M9.dot(x).tolist()
@@ -239,21 +255,20 @@ class PlantModel:
         q0 += G[0] * u
         q1 += G[1] * u
         q2 += G[2] * u
-        f1 = -A_f * tanh(lam * dth) + damping * dth
+        f1 = neg_A_f * tanh(lam * dth) + damping * dth
         c1 = 0.0 if free else contact(th + atan(z))
         v0, v1, v2 = p0 + hh * (f1 * a1[0] + c1 * a2[0]), p1 + hh * (f1 * a1[1] + c1 * a2[1]), p2 + hh * (f1 * a1[2] + c1 * a2[2])
-        f2 = -A_f * tanh(lam * v2) + damping * v2
+        f2 = neg_A_f * tanh(lam * v2) + damping * v2
         c2 = 0.0 if free else contact(v0 + atan(v1))
         w0, w1, w2 = p0 + hh * (f2 * d1[0] + c2 * d2[0]), p1 + hh * (f2 * d1[1] + c2 * d2[1]), p2 + hh * (f2 * d1[2] + c2 * d2[2])
-        f3 = -A_f * tanh(lam * w2) + damping * w2
+        f3 = neg_A_f * tanh(lam * w2) + damping * w2
         c3 = 0.0 if free else contact(w0 + atan(w1))
         r0, r1, r2 = q0 + h * (f3 * a1[0] + c3 * a2[0]), q1 + h * (f3 * a1[1] + c3 * a2[1]), q2 + h * (f3 * a1[2] + c3 * a2[2])
-        f4 = -A_f * tanh(lam * r2) + damping * r2
+        f4 = neg_A_f * tanh(lam * r2) + damping * r2
         c4 = 0.0 if free else contact(r0 + atan(r1))
-        w = h / 6.0
         buf = self._buf
         buf[:-7] = x
-        buf[-7:] = (u, w * f1, w * c1, 2 * w * (f2 + f3), 2 * w * (c2 + c3), w * f4, w * c4)
+        buf[-7:] = (u, w * f1, w * c1, w23 * (f2 + f3), w23 * (c2 + c3), w * f4, w * c4)
         return s.P.dot(buf), (v2, w2, r2)
 
     # -- outputs ---------------------------------------------------------------------
@@ -270,9 +285,7 @@ class PlantModel:
         outputs ask for them several times after every step."""
         x = self.x
         if self._z_of is not x:
-            n = self.lin.n
-            pe = self._phi_tip
-            self._z = (float(pe.dot(x[1:n])), float(pe.dot(x[n + 1:])))
+            self._z = (float(self._tip_of_q.dot(x)), float(self._tip_of_v.dot(x)))
             self._z_of = x
         return self._z
 
@@ -305,11 +318,10 @@ class PlantModel:
 
     def energy(self) -> float:
         """Mechanical energy: kinetic of hub and link plus modal strain energy [J]."""
-        n = self.lin.n
-        v = self.x[n:]
-        q = self.x[1:n]
+        x = self.x
+        v = x[self.lin.n:]
         # ndarray.dot: the BLAS calls of @, with less call overhead
-        return float((self._halves * v).dot(self._mass).dot(v) + self._half_omega2.dot(q * q))
+        return float((self._halves * v).dot(self._mass).dot(v) + self._half_omega2.dot(x * x))
 
     def measure(self) -> None:
         s = self.sensors
