@@ -146,6 +146,10 @@ class _Lawson:
         self.p = tuple(float(a) for a in E2[0]) + (float(G2[0]),)
         self.q = tuple(float(a) for a in E[0]) + (float(G[0]),)
         self.beta, self.gamma = float(E2g[0]), float(g[0])
+        # the stages' step factors, made once per step size (the same products as in the stages)
+        self.hb, hg = h * self.beta, h * self.gamma
+        self.half_hb, self.half_hg = 0.5 * self.hb, 0.5 * hg
+        self.h6, self.h3 = h / 6.0, h / 3.0
         # One product gives both v+ and F: with
         #   w = [v, u, h/6 rho1, h/3 (rho2 + rho3), h/6 rho4,  coef_1..coef_6, 1]
         # v+ = [E, G, E g, E2 g, g] @ w[:9] and F = E + sum_k coef_k (col_k row_k^T)
@@ -160,33 +164,34 @@ class _Lawson:
 
     def __call__(self, v: list[float], u: float) -> tuple[np.ndarray, np.ndarray]:
         """``(v+, F)`` from the state as 5 floats; ``v+`` as a (5, 1) column, the filter's shape."""
-        tanh, lam, cl, h = math.tanh, self.lam, self.cl, self.h
+        tanh, lam, cl = math.tanh, self.lam, self.cl
+        hb, half_hb, half_hg, h6, h3 = self.hb, self.half_hb, self.half_hg, self.h6, self.h3
         v0, v1, v2, v3, v4 = v
         p, q = self.p, self.q
         a = p[0] * v0 + p[1] * v1 + p[2] * v2 + p[3] * v3 + p[4] * v4 + p[5] * u
         b = q[0] * v0 + q[1] * v1 + q[2] * v2 + q[3] * v3 + q[4] * v4 + q[5] * u
-        hb, hg = h * self.beta, h * self.gamma
         t = tanh(lam * v0)
         r1, d1 = t - cl * v0, lam * (1.0 - t * t) - cl      # rho and rho' of each stage
-        s = a + 0.5 * hb * r1
+        s = a + half_hb * r1
         t = tanh(lam * s)
         r2, d2 = t - cl * s, lam * (1.0 - t * t) - cl
-        s = a + 0.5 * hg * r2
+        s = a + half_hg * r2
         t = tanh(lam * s)
         r3, d3 = t - cl * s, lam * (1.0 - t * t) - cl
         s = b + hb * r3
         t = tanh(lam * s)
         r4, d4 = t - cl * s, lam * (1.0 - t * t) - cl
-        h6, h3 = h / 6.0, h / 3.0
         # d s_k / d v as combinations of e0, E2[0], E[0]:
         #   ds2 = a2 e0 + E2[0],  ds3 = a3 e0 + b3 E2[0],  ds4 = m a3 e0 + m b3 E2[0] + E[0]
-        a2 = 0.5 * hb * d1
-        k = 0.5 * hg * d2
+        a2 = half_hb * d1
+        k = half_hg * d2
         a3, b3 = k * a2, 1.0 + k
         m = hb * d3
         w4 = h6 * d4
+        # (the dtype given: numpy skips finding it, an eighth of the build)
         r = np.array([v0, v1, v2, v3, v4, u, h6 * r1, h3 * (r2 + r3), h6 * r4, h6 * d1,
-                      h3 * (d2 * a2 + d3 * a3), h3 * (d2 + d3 * b3), w4 * m * a3, w4 * m * b3, w4, 1.0]).dot(self.T)
+                      h3 * (d2 * a2 + d3 * a3), h3 * (d2 + d3 * b3), w4 * m * a3, w4 * m * b3, w4, 1.0],
+                     float).dot(self.T)
         return r[:5, None], r[5:].reshape(5, 5)  # r[:5, None]: one indexing call, not two
 
 
