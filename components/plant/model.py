@@ -325,12 +325,12 @@ class PlantModel:
 
     def measure(self) -> None:
         s = self.sensors
-        th = self.theta
+        th = self.x.item(0)  # theta and (below) alpha without their properties' calls
         if s.theta_noise > 0:
             th += s.theta_noise * self.rng.standard_normal()
         if s.theta_resolution > 0:
             th = s.theta_resolution * round(th / s.theta_resolution)
-        al = self.alpha
+        al = math.atan(self.tip_z()[0])
         if s.alpha_noise > 0:
             al += s.alpha_noise * self.rng.standard_normal()
         self.theta_meas, self.alpha_meas = th, al
