@@ -314,7 +314,8 @@ class PlantModel:
         z, dz = self.tip_z()
         alpha = math.atan(z)
         y = theta + alpha
-        return theta, x.item(self.lin.n), alpha, dz / (1.0 + z * z), y, self.contact_force(y)
+        f_e = 0.0 if self.K_e == 0.0 else self.contact_force(y)  # its value without an environment, uncalled
+        return theta, x.item(self.lin.n), alpha, dz / (1.0 + z * z), y, f_e
 
     def energy(self) -> float:
         """Mechanical energy: kinetic of hub and link plus modal strain energy [J]."""
