@@ -1,16 +1,17 @@
 """Instructions per communication step of the plant's and the observer's FMU facades (callgrind).
 
-    .venv/bin/python benchmarks/block_instructions.py [--steps 6000] [--block plant obs]
+    .venv/bin/python benchmarks/block_instructions.py [--steps 6000] [--block plant obs] [--keep DIR]
 
 Timings on this shared 2-core machine scatter by tens of percent; instruction counts do
 not. So, for each block: the inputs it was given in the first ``--steps`` steps of the
-all-Python paper_soft are recorded once (a normal run), then replayed on the facade alone
-(set_real + do_step + get_real, the calls the loader makes, in Python) under valgrind's
-callgrind, with collection switched on only inside the replay loop (a two-line C function
-named in ``--toggle-collect`` runs it), ``OPENBLAS_NUM_THREADS=1`` (idle BLAS threads
-would count nothing but spin) and ``PYTHONHASHSEED=0``. The printed figure is the
-instructions (Ir) of the loop divided by the steps; the same tree gives the same count
-to a few instructions per step.
+all-Python paper_soft are recorded once (a normal run), replayed on the facade alone
+(set_real + do_step + get_real, the calls the loader makes, in Python) with a check that
+it gives the recorded outputs bit for bit, then replayed again under valgrind's callgrind
+with collection switched on only around the replay loop (callgrind's client requests, in
+a two-line C function compiled here), ``OPENBLAS_NUM_THREADS=1`` (no BLAS worker thread)
+and ``PYTHONHASHSEED=0``. The printed figure is the instructions (Ir) of the loop divided
+by the steps; the same tree gives the same count within 0.1 %. Under valgrind OpenBLAS
+picks other kernels (valgrind has no AVX-512), so the check is made outside it.
 """
 from __future__ import annotations
 
