@@ -150,8 +150,8 @@ class PlantModel:
         self.x = np.zeros(2 * self.lin.n)
         self._buf = np.zeros(2 * self.lin.n + 7)  # [x, u, stage terms] for the final product
         # z and z' (tip_z) and energy()'s modal strain term as dot products with the whole state
-        # and zero-padded coefficients: the other entries of x meet zeros, whose products add
-        # nothing (a + 0 is a but for a = -0, which these sums reach only by underflow), and
+        # and zero-padded coefficients: the other entries of a finite x meet zeros, whose products
+        # add nothing (a + 0 is a but for a = -0, which these sums reach only by underflow), and
         # OpenBLAS's ddot, on at most 12 entries, sums the same products in the same order as
         # on the slices (bit for bit on 300 000 random states for 1 to 5 modes; tests/test_plant.py),
         # without a slice per call (1.3k instructions each). The mass term keeps its slice: a
