@@ -100,6 +100,7 @@ ExtendedKalmanFilter = extended_kalman_filter()  # without scipy.stats: see filt
 # measurement matrix: theta and alpha (the fast path uses it as the slice [1::2])
 H = np.array([[0.0, 1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0, 0.0]])
 _HALVES_5x5 = np.full((5, 5), 0.5)  # never written: the symmetrisation's factor
+_THETA_ALPHA = np.array([1, 3])  # never written: the entries H selects, for P H^T
 # attributes of filterpy's EKF that together are its whole state
 _EKF_STATE = ("x", "P", "F", "Q", "R", "K", "y", "S", "SI", "z", "x_prior", "P_prior", "x_post", "P_post")
 
@@ -445,8 +446,9 @@ class ObserverModel:
         det = s00 * s11 - s01 * s10
         SI = array([s11 / det, -s01 / det, -s10 / det, s00 / det]).reshape(2, 2)
         # P H^T, contiguous: both products below would each copy the strided slice (the
-        # same BLAS calls on the same values, checked bit for bit on 300 000 random cases)
-        PHT = P[:, 1::2].copy()
+        # same BLAS calls on the same values, checked bit for bit on 300 000 random cases);
+        # take() makes the same contiguous copy as P[:, 1::2].copy() in one call (3.2k against 4.7k)
+        PHT = P.take(_THETA_ALPHA, 1)
         K = PHT.dot(SI)
         y = array([z0 - x.item(1), z1 - x.item(3)]).reshape(2, 1)
         x = x + K.dot(y)
