@@ -20,6 +20,7 @@ import copy
 import ctypes
 import os
 import re
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -146,6 +147,10 @@ def main() -> int:
         tmp = Path(a.lib)
         replay(a.replay, Path(a.data), _region_library(tmp), check=a.check)
         return 0
+    for tool, package in (("valgrind", "valgrind"), ("cc", "gcc")):
+        if shutil.which(tool) is None:
+            print(f"block_instructions.py: {tool} is not installed (Debian package {package})", file=sys.stderr)
+            return 2
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(a.keep or d)
         tmp.mkdir(parents=True, exist_ok=True)
