@@ -25,7 +25,7 @@ is the recorded run's, and a change that keeps the results keeps it.
 
     .venv/bin/python benchmarks/block_instructions.py [--blocks plant,obs,ttarc,imp,traj] [--steps 6000] [--inputs DIR]
 
-``--inputs DIR`` keeps the recording there (DIR/paper_soft-<steps>.npz, data only) and
+``--inputs DIR`` keeps the recording there (DIR/paper_soft-<200 + steps>.npz, data only) and
 reuses it; a recording rebuilds the FMUs first when a source is newer.  Needs valgrind
 (Debian: ``apt-get install valgrind``, which has callgrind.h) and a C compiler; exits 2
 with one line naming what is missing.
