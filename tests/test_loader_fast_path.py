@@ -72,6 +72,19 @@ def test_a_reset_instance_is_the_new_object(impedance):
     assert _real(s, vr, "y_r") != 0.0
 
 
+def test_a_reset_instance_forgets_the_last_runs_step_status(impedance):
+    s, vr = impedance
+    real, boolean = ctypes.c_double(), ctypes.c_int(7)
+    _block_object("Impedance", "fastpath").do_step = lambda t, h: False  # the block declines
+    assert s.doStep(s.c, 0.0, 1e-3, 1) == 2  # fmi2Discard
+    assert s.fmu.dll.fmi2GetBooleanStatus(s.c, 3, ctypes.byref(boolean)) == 0 and boolean.value == 1
+    assert s.fmu.dll.fmi2Reset(s.c) == 0
+    assert s.fmu.dll.fmi2GetRealStatus(s.c, 2, ctypes.byref(real)) == 0  # fmi2LastSuccessfulTime
+    assert real.value != real.value, "a reset instance has made no step: NaN, as before its first"
+    assert s.fmu.dll.fmi2GetBooleanStatus(s.c, 3, ctypes.byref(boolean)) == 0  # fmi2Terminated
+    assert boolean.value == 0, "the declined step belongs to the run before the reset"
+
+
 def test_an_exception_escaping_the_block_fails_the_instance_with_a_reason(impedance):
     s, vr = impedance
 

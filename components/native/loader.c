@@ -511,6 +511,8 @@ fmi2Status fmi2Reset(fmi2Component c)
     pending = W; /* pythonfmu builds a new Python object, which claims the flag again */
     W->error = 0;
     W->py = W->py_log_queue = NULL; /* the old object goes; the new one registers */
+    W->last_time = 0.0 / 0.0;       /* the status inquiries of a new instance, not of the last run */
+    W->stop_wanted = 0;
     fmi2Status s;
     GUARDED(s, p_Reset(W->inner));
     pending = NULL;
