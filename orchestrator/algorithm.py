@@ -49,10 +49,11 @@ import numpy as np
 
 from .connections import Stage
 from .direct_calls import HeldInterrupts
+from .fmu_log import STATUS
 from .interface import Wiring
 from .run_observers import Observer
 from .signals import grid_time
-from .slave import STATUS, Extracted, FmuCallError, Slave
+from .slave import Extracted, FmuCallError, Slave
 from .slave_pool import FreshSlaves
 
 CHUNK = 1000  # steps between observer calls

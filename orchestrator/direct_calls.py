@@ -27,6 +27,8 @@ import os
 import signal
 import threading
 
+from .fmu_log import to_instance
+
 SWITCH = "SLFM_DIRECT_CALLS"  # "0": every per-step call through the FMI C API
 
 # the loader's error-flag bits (components/native/loader.c, components/fmi/base.py)
@@ -73,12 +75,7 @@ class Direct:
     # -- what the loader does after a call (loader.c: finish, py_calls.c: drain) --------
     def _log(self, status: int, text: str) -> None:
         # as our logger (slave._route) receives a message: by instance name, label by status
-        from .slave import _LIVE, STATUS
-
-        target = _LIVE.get(self.slave.name)
-        if target is not None:
-            label = STATUS[status] if 0 <= status < len(STATUS) else str(status)
-            target.log.append(f"[{label}] {text}")
+        to_instance(self.slave.name, status, text)
 
     def drain(self) -> None:
         """The block's queued messages to the log, then the queue emptied, as the loader

@@ -32,9 +32,8 @@ from fmpy.fmi2 import (
 
 from .direct_calls import Direct, open_direct
 from .files import file_version
+from .fmu_log import LIVE, STATUS, to_instance
 from .interface import FmuInfo
-
-STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 
 
 class FmuCallError(RuntimeError):
@@ -158,17 +157,11 @@ atexit.register(Extracted.remove_all)
 # fmpy's varargs-formatting logger proxy is one global in its C helper: it
 # forwards every FMU's messages to the logger registered last.  So there is
 # one logger, and it routes each message by the instance name it carries.
-_LIVE: dict[str, Slave] = {}
-
-
 def _route(env, instance, status, category, message):
     try:
         name = instance.decode("utf-8", "replace") if instance else ""
         text = message.decode("utf-8", "replace") if message else ""
-        target = _LIVE.get(name)
-        if target is not None:
-            label = STATUS[status] if 0 <= status < len(STATUS) else str(status)
-            target.log.append(f"[{label}] {text}")
+        to_instance(name, status, text)
     except Exception:  # noqa: BLE001 - a logger must never raise into C
         pass
 
@@ -257,7 +250,7 @@ class Slave:
         except Exception:  # noqa: BLE001 - without the proxy messages arrive unformatted
             pass
         self._callbacks = cb  # the FMU keeps the pointer: keep the struct alive
-        _LIVE[self.name] = self
+        LIVE[self.name] = self
         try:
             self.fmu.instantiate(callbacks=cb, loggingOn=False)
         except Exception as exc:  # noqa: BLE001
@@ -452,7 +445,7 @@ class Slave:
         """Taken again for another run (a reused instance): its interface as that run
         sees it, and the FMU's messages routed to it again."""
         self.info = info
-        _LIVE[self.name] = self
+        LIVE[self.name] = self
 
     def close(self) -> None:
         """Terminate (if initialised) and free; never raises, safe to call twice."""
@@ -473,5 +466,5 @@ class Slave:
             except Exception:  # noqa: BLE001
                 pass
         self.state = "freed"
-        if _LIVE.get(self.name) is self:
-            del _LIVE[self.name]
+        if LIVE.get(self.name) is self:
+            del LIVE[self.name]

@@ -14,7 +14,8 @@ import ctypes
 
 from fmpy.fmi3 import FMU3Slave
 
-from .slave import STATUS, FmuCallError, Slave
+from .fmu_log import line
+from .slave import FmuCallError, Slave
 
 # FMI 2.0 call names of the master's messages, as FMI 3.0 names them
 FMI3_NAMES = {"SetReal": "SetFloat64", "GetReal": "GetFloat64", "SetInteger": "SetInt32",
@@ -78,8 +79,7 @@ class Slave3(Slave):
 
     def _log(self, env, status, category, message):
         try:
-            label = STATUS[status] if 0 <= status < len(STATUS) else str(status)
-            self.log.append(f"[{label}] " + (message.decode("utf-8", "replace") if message else ""))
+            self.log.append(line(status, message.decode("utf-8", "replace") if message else ""))
         except Exception:  # noqa: BLE001 - a logger must never raise into C
             pass
 
