@@ -261,7 +261,6 @@ class TTARCModel:
         self._rate_list, self._lo, self._hi = self.rates.tolist(), self.lo.tolist(), self.hi.tolist()
         self.zeta5 = float(self.m.zeta[5])
         self.K_cl = self.m.K_cl(gains.Gamma)
-        self._kf_num = (gains.p_fd**2 + self.K_cl, -2.0 * gains.p_fd)  # see fast_gains
         # alpha'' = K_cl alpha + N2 y_G'' + n_fe f_e on the one-mode model with u eliminated
         self.n_fe = float(self.m.zeta[12] - self.zeta5 / self.nominal[IK_U] * self.nominal[5])
         # the estimates as a tuple of floats (see theta_hat)
@@ -275,10 +274,8 @@ class TTARCModel:
         self.out = Output(estimates=self._th)
 
     def fast_gains(self, K_u_hat: float | None = None) -> tuple[float, float, float]:
-        """``fast_gains`` of the nominal model at ``K_u_hat`` (default: the estimate),
-        with the numerators made once (the same operations: the same values)."""
-        n2 = self.zeta5 / (self._th[IK_U] if K_u_hat is None else K_u_hat)
-        return self._kf_num[0] / n2, self._kf_num[1] / n2, n2
+        """``fast_gains`` of the nominal model at ``K_u_hat`` (default: the estimate)."""
+        return fast_gains(self.zeta5, self._th[IK_U] if K_u_hat is None else K_u_hat, self.K_cl, self.g.p_fd)
 
     def evaluate(self, y_r, dy_r, ddy_r, theta, dtheta, alpha, dalpha, f_e,
                  ddy_d: float | None = None) -> tuple[Output, np.ndarray]:
