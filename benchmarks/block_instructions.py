@@ -36,15 +36,15 @@ import argparse
 import copy
 import fnmatch
 import hashlib
-import os
-import re
-import shutil
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # callgrind.py, also when loaded by path (tests)
+import callgrind  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "paper_soft.toml"
@@ -58,14 +58,6 @@ BLOCKS = {
     "imp": "components.impedance.fmu:Impedance",
     "traj": "components.trajectory.fmu:Trajectory",
 }
-
-# valgrind's client requests, one C function each, for ctypes to call
-_TOGGLE_C = r"""
-#include <valgrind/callgrind.h>
-void count_on(void) { CALLGRIND_START_INSTRUMENTATION; CALLGRIND_TOGGLE_COLLECT; }
-void count_off(void) { CALLGRIND_TOGGLE_COLLECT; CALLGRIND_STOP_INSTRUMENTATION; }
-"""
-
 
 def _driver(sc, comp: str, var: str) -> str:
     """What drives ``comp.var``: "source", or the output of a block stepped "before" or "after"
@@ -177,36 +169,14 @@ def replay(block: str, path: Path, steps: int, toggle: Path | None) -> None:
     print("outputs sha256", hashlib.sha256(got.tobytes()).hexdigest()[:16])
 
 
-def _missing_tool() -> str | None:
-    if shutil.which("valgrind") is None:
-        return "valgrind is not installed (Debian: apt-get install valgrind)"
-    if shutil.which("cc") is None:
-        return "no C compiler: cc is not installed (Debian: apt-get install gcc)"
-    return None
-
-
-def _toggle_library(d: Path) -> Path:
-    src, so = d / "toggle.c", d / "toggle.so"
-    src.write_text(_TOGGLE_C)
-    r = subprocess.run(["cc", "-shared", "-fPIC", "-O1", str(src), "-o", str(so)],
-                       capture_output=True, text=True, check=False)
-    if r.returncode != 0:
-        first = (r.stderr.strip().splitlines() or ["no message"])[0]
-        _exit(f"cannot compile callgrind's client requests ({first}): valgrind's callgrind.h is missing? "
-              "(Debian: apt-get install valgrind)")
-        raise SystemExit(2)
-    return so
-
-
 def _exit(msg: str) -> None:
     print(f"block_instructions.py: {msg}", file=sys.stderr)
 
 
 def _run(block: str, data: Path, steps: int, valgrind: list[str], toggle: Path | None) -> str:
     cmd = [*valgrind, sys.executable, __file__, "--replay", block, "--data", str(data), "--steps", str(steps)]
-    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "PYTHONHASHSEED": "0"}
     r = subprocess.run([*cmd, *(["--toggle", str(toggle)] if toggle else [])],
-                       capture_output=True, text=True, env=env, check=False)
+                       capture_output=True, text=True, env=callgrind.environment(), check=False)
     if r.returncode != 0:
         last = (r.stderr.strip().splitlines() or [""])[-1]
         raise SystemExit(last if last.startswith("block_instructions.py:") else
@@ -218,10 +188,8 @@ def count(block: str, data: Path, steps: int, d: Path, toggle: Path) -> tuple[fl
     """(Ir per counted step, outputs' hash outside valgrind, under valgrind)."""
     sha = _run(block, data, steps, [], None)
     out = d / f"callgrind.{block}.out"
-    sha_vg = _run(block, data, steps, ["valgrind", "--tool=callgrind", "--instr-atstart=no",
-                                       "--collect-atstart=no", f"--callgrind-out-file={out}"], toggle)
-    total = re.search(r"^totals:\s+(\d+)", out.read_text(), re.M)
-    return int(total.group(1)) / steps, sha, sha_vg
+    sha_vg = _run(block, data, steps, callgrind.command(out), toggle)
+    return callgrind.total(out) / steps, sha, sha_vg
 
 
 def main() -> int:
@@ -244,12 +212,15 @@ def main() -> int:
     if a.inputs is not None and a.inputs.exists() and not a.inputs.is_dir():
         _exit(f"--inputs: {a.inputs} is not a directory")
         return 2
-    if (missing := _missing_tool()) is not None:
+    if (missing := callgrind.missing_tool()) is not None:
         _exit(missing)
         return 2
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
-        toggle = _toggle_library(d)
+        toggle = callgrind.toggle_library(d)
+        if isinstance(toggle, str):
+            _exit(toggle)
+            return 2
         data = (a.inputs or d) / f"{SCENARIO.stem}-{WARM_UP + a.steps}.npz"
         if a.inputs is None or not data.is_file():
             data.parent.mkdir(parents=True, exist_ok=True)

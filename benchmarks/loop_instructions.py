@@ -15,9 +15,7 @@ Needs valgrind with its headers (Debian: valgrind) and a C compiler; says so oth
 from __future__ import annotations
 
 import argparse
-import os
 import re
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -26,9 +24,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+import callgrind  # noqa: E402
 from paper_speed import shortened_copy  # noqa: E402
-
-TOGGLE_C = "#include <valgrind/callgrind.h>\nvoid slfm_cg_toggle(void) { CALLGRIND_TOGGLE_COLLECT; }\n"
 
 # run inside valgrind: the scenario cut to STOP, collection toggled around algorithm._step
 CHILD = r"""
@@ -36,14 +33,14 @@ import json, ctypes, sys
 sys.path.insert(0, sys.argv[1])
 from orchestrator import algorithm
 from orchestrator.api import run_scenario
-toggle = ctypes.CDLL(sys.argv[2]).slfm_cg_toggle
+lib = ctypes.CDLL(sys.argv[2])
 original = algorithm._step
 def counted(*args, **kwargs):
-    toggle()
+    lib.count_on()
     try:
         return original(*args, **kwargs)
     finally:
-        toggle()
+        lib.count_off()
 algorithm._step = counted
 r = run_scenario(sys.argv[3])
 print(json.dumps({"status": r.status, "steps": r.meta["experiment"]["steps_done"]}))
@@ -53,13 +50,10 @@ print(json.dumps({"status": r.status, "steps": r.meta["experiment"]["steps_done"
 def count(scenario: Path, env: dict, lib: Path, td: Path) -> tuple[int, int]:
     """(instructions inside the loop, steps) for one variant."""
     out = td / f"callgrind.{len(list(td.iterdir()))}.out"
-    cmd = ["valgrind", "--tool=callgrind", "--collect-atstart=no", f"--callgrind-out-file={out}",
-           sys.executable, "-c", CHILD, str(ROOT), str(lib), str(scenario)]
-    run_env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "PYTHONHASHSEED": "0", **env}
-    p = subprocess.run(cmd, capture_output=True, text=True, env=run_env, check=True)
+    cmd = [*callgrind.command(out), sys.executable, "-c", CHILD, str(ROOT), str(lib), str(scenario)]
+    p = subprocess.run(cmd, capture_output=True, text=True, env=callgrind.environment(env), check=True)
     steps = int(re.findall(r'"steps": (\d+)', p.stdout)[-1])
-    total = re.search(r"^(?:summary|totals):\s+(\d+)", out.read_text(), re.M)
-    return int(total.group(1)), steps
+    return callgrind.total(out), steps
 
 
 def main() -> int:
@@ -67,15 +61,15 @@ def main() -> int:
     ap.add_argument("scenario", nargs="?", default=str(ROOT / "scenarios" / "paper_soft.toml"))
     ap.add_argument("--stop", type=float, default=6.0, help="the scenario's stop time for the count (s)")
     args = ap.parse_args()
-    cc = shutil.which("cc") or shutil.which("gcc")
-    if shutil.which("valgrind") is None or cc is None or not Path("/usr/include/valgrind/callgrind.h").is_file():
-        print("skipped: needs valgrind (with valgrind/callgrind.h) and a C compiler")
+    if (missing := callgrind.missing_tool()) is not None:
+        print(f"skipped: {missing}")
         return 0
     with tempfile.TemporaryDirectory(prefix="slfm_cg_") as td:
         td = Path(td)
-        (td / "toggle.c").write_text(TOGGLE_C)
-        lib = td / "libtoggle.so"
-        subprocess.run([cc, "-O1", "-shared", "-fPIC", str(td / "toggle.c"), "-o", str(lib)], check=True)
+        lib = callgrind.toggle_library(td)
+        if isinstance(lib, str):
+            print(f"skipped: {lib}")
+            return 0
         work = td / "out"
         work.mkdir()
         short = shortened_copy(Path(args.scenario), td, args.stop)
