@@ -83,13 +83,14 @@ to = "g.u"
 """
 
 
-def paper_soft_copy(folder: Path, stop: float) -> Path:
-    """scenarios/paper_soft.toml stopped at ``stop``, its FMU paths absolute, written into ``folder``."""
+def paper_soft_copy(folder: Path, stop: float, name: str = "") -> Path:
+    """scenarios/paper_soft.toml stopped at ``stop``, its FMU paths absolute, written into ``folder``
+    as ``name``.toml (default paper_soft_<stop>s.toml)."""
     from conftest import ROOT
 
     text = (ROOT / "scenarios" / "paper_soft.toml").read_text()
     assert "stop = 14.0" in text and '"../fmus/' in text
     text = text.replace("stop = 14.0", f"stop = {stop!r}").replace('"../fmus/', f'"{ROOT / "fmus"}/')
-    path = folder / f"paper_soft_{stop:g}s.toml"
+    path = folder / f"{name or f'paper_soft_{stop:g}s'}.toml"
     path.write_text(text)
     return path

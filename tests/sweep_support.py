@@ -17,10 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def short_soft(tmp_path_factory) -> Path:
     """paper_soft cut to 1.2 s, its FMU paths absolute."""
     from conftest import fmu_file
+    from orch_helpers import paper_soft_copy
 
     fmu_file("TTARC")  # builds the FMUs if stale
-    text = (ROOT / "scenarios" / "paper_soft.toml").read_text()
-    text = text.replace("stop = 14.0", "stop = 1.2").replace('"../fmus/', f'"{ROOT / "fmus"}/')
-    p = tmp_path_factory.mktemp("sweep") / "short_soft.toml"
-    p.write_text(text)
-    return p
+    return paper_soft_copy(tmp_path_factory.mktemp("sweep"), 1.2, "short_soft")
