@@ -26,6 +26,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from unittest import mock
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -104,15 +105,8 @@ def direct_us(n: int, steps: int) -> float:
 
 def _master(scenario: Path, direct: str) -> float:
     """``run_scenario``'s stepping cost per step, with the master's direct path on ("1") or off."""
-    saved = os.environ.get("SLFM_DIRECT_CALLS")
-    os.environ["SLFM_DIRECT_CALLS"] = direct
-    try:
+    with mock.patch.dict(os.environ, {"SLFM_DIRECT_CALLS": direct}):
         return run_scenario(scenario).meta["metrics"]["us_per_step"]
-    finally:
-        if saved is None:
-            del os.environ["SLFM_DIRECT_CALLS"]
-        else:
-            os.environ["SLFM_DIRECT_CALLS"] = saved
 
 
 def main() -> None:

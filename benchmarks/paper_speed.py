@@ -44,6 +44,7 @@ import tempfile
 import time
 import zipfile
 from pathlib import Path
+from unittest import mock
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -68,7 +69,7 @@ class _Timed:
 def instrumented_run(scenario: Path, fmu: dict) -> tuple[dict[str, float], int]:
     """Seconds inside each FMU's FMI entry points, on the FMI path (the direct path's calls
     are lines of the kernel, not functions to wrap)."""
-    with _Env({"SLFM_DIRECT_CALLS": "0"}):
+    with _env({"SLFM_DIRECT_CALLS": "0"}):
         return _instrumented_run(scenario, fmu)
 
 
@@ -98,22 +99,9 @@ BEFORE_STYLE = {"SLFM_PYTHONFMU_CALLS": "1", "SLFM_FMU_CACHE": ""}
 SET_ENV = {"python before": BEFORE_STYLE, "python FMI path": {"SLFM_DIRECT_CALLS": "0"}}
 
 
-class _Env:
+def _env(env: dict):
     """os.environ with ``env`` added for the block (read by the loader at fmi2Instantiate)."""
-
-    def __init__(self, env: dict):
-        self.env, self.saved = env, {}
-
-    def __enter__(self):
-        self.saved = {k: os.environ.get(k) for k in self.env}
-        os.environ.update(self.env)
-
-    def __exit__(self, *exc):
-        for k, v in self.saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+    return mock.patch.dict(os.environ, env)
 
 
 def _process(scenario: Path, fmu: dict, env: dict) -> float:
@@ -268,7 +256,7 @@ def _loops_and_processes(scenario: Path, sets: dict[str, tuple[dict, dict]], run
     res = {label: {"loops": [], "cpus": [], "walls": [], "procs": [], "inside": {}} for label in sets}
     for _ in range(runs):
         for label, (fmu, env) in sets.items():
-            with _Env(env), _LoopCpu() as cpu, _DirectSlaves() as direct:
+            with _env(env), _LoopCpu() as cpu, _DirectSlaves() as direct:
                 r = run_scenario(scenario, fmu=fmu)
             res[label]["direct"] = direct.count
             assert r.status == "ok", r.error
@@ -286,7 +274,7 @@ def _loops_and_processes(scenario: Path, sets: dict[str, tuple[dict, dict]], run
         for label, (fmu, env) in sets.items():
             if label == "python":
                 continue  # its split is its FMI-path twin's (instrumented_run)
-            with _Env(env):
+            with _env(env):
                 got, _n = instrumented_run(scenario, fmu)
             inside = res[label]["inside"]
             for k, v in got.items():
