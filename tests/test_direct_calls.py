@@ -9,6 +9,7 @@ import json
 import os
 from contextlib import contextmanager
 from pathlib import Path
+from unittest import mock
 
 import pytest
 from conftest import ROOT, fmu_file
@@ -25,23 +26,16 @@ pytest_plugins = ("orch_support",)  # the test_fmus fixture
 @contextmanager
 def _path(direct: bool):
     """The direct path on or off; yields the names of the components that ran on it."""
-    saved, used, original = os.environ.get(direct_calls.SWITCH), [], algorithm._compile
+    used, original = [], algorithm._compile
 
     def spy(plan, slaves, exp):
         kernel = original(plan, slaves, exp)
         used.extend(n for n, s in slaves.items() if s.direct is not None)
         return kernel
 
-    os.environ[direct_calls.SWITCH] = "1" if direct else "0"
-    algorithm._compile = spy
-    try:
+    with mock.patch.dict(os.environ, {direct_calls.SWITCH: "1" if direct else "0"}), \
+            mock.patch.object(algorithm, "_compile", spy):
         yield used
-    finally:
-        algorithm._compile = original
-        if saved is None:
-            del os.environ[direct_calls.SWITCH]
-        else:
-            os.environ[direct_calls.SWITCH] = saved
 
 
 def _both(run):
